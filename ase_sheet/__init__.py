@@ -1,0 +1,43 @@
+"""ase_sheet: thin elastic sheets as a Seung–Nelson triangular spring lattice in ASE.
+
+Public names are imported lazily so that ``import ase_sheet`` (which ``ase.io`` and
+``ase.db`` trigger through the ``ase.ioformats`` entry point) stays cheap: it only
+registers :class:`MirrorSymmetry` with ASE and does not load numba or SciPy.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING
+
+from .constraints import MirrorSymmetry
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "hexagonal_sheet": ".lattice",
+    "sheet_from_triangles": ".lattice",
+    "Topology": ".lattice",
+    "SheetCalculator": ".calculator",
+    "RepulsivePotential": ".terms",
+    "ExternalTerm": ".terms",
+    "material": ".material",
+}
+
+__all__ = ["MirrorSymmetry", "__version__", *_LAZY]
+
+if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
+    from . import material  # noqa: F401
+    from .calculator import SheetCalculator  # noqa: F401
+    from .lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401
+    from .terms import ExternalTerm, RepulsivePotential  # noqa: F401
+
+
+def __getattr__(name: str):
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'ase_sheet' has no attribute {name!r}")
+    module = import_module(mod, __name__)
+    value = module if name == mod.lstrip(".") else getattr(module, name)
+    globals()[name] = value
+    return value

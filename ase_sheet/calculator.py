@@ -1,0 +1,329 @@
+"""SheetCalculator: the ASE face of the Seung–Nelson spring/hinge lattice."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from ase import Atoms
+from ase.calculators.calculator import Calculator, all_changes
+
+from .hessian import build_pattern
+from .kernels.hinges import hinge_energy_forces, hinge_hessian
+from .kernels.springs import spring_energy_forces, spring_hessian
+from .lattice import Topology
+from .material import J_from_thickness
+from .terms import ExternalTerm, term_from_dict
+
+_EMPTY = np.zeros(0)
+
+
+class SheetCalculator(Calculator):
+    r"""Springs, dihedral bending and external terms on a triangulated sheet.
+
+    .. math::
+
+        E = \sum_{\rm bonds} \frac{k}{2}(|r_i - r_j| - \ell_{ij})^2
+          + \sum_{\rm hinges} J (1 - \hat n_1 \cdot \hat n_2) + \sum_{\rm terms} U
+
+    (Seung & Nelson 1988; paper Sec. III).  Units are lattice units unless chosen
+    otherwise: lengths in a, energies in k a^2.
+
+    Parameters
+    ----------
+    k : spring constant, scalar or (B,) per bond (>= 0).
+    J : hinge constant, scalar or (H,) per hinge (>= 0).  Exactly one of J, thickness.
+    thickness : h in lattice units; J = k h^2 / 8 (i.e. h = a sqrt(8 J / k), a = 1).
+    potentials : external terms (:class:`~ase_sheet.RepulsivePotential`, ...), or their
+        ``todict()`` forms.
+    rest_lengths : (B,) rest lengths; default: the flat lengths stored in the topology.
+
+    The topology is read from ``atoms.info`` the first time the calculator sees the
+    sheet and never enters ``parameters`` (ASE writes ``todict()`` into every frame).
+
+    Results: ``energy``, ``free_energy`` (= energy, no entropy), ``forces`` (N, 3),
+    ``energies`` (N,) per node: half of each spring to each end, a quarter of each
+    hinge to each of its four nodes, each node's own external energy.  The split into
+    parts is :meth:`get_energy_split`; per-node parts are :meth:`get_node_energies`.
+    Exact derivatives: :meth:`get_hessian` (sparse 3N x 3N) and
+    :meth:`hessian_vector_product`.
+    """
+
+    implemented_properties = ["energy", "free_energy", "forces", "energies"]
+    default_parameters: dict[str, Any] = {
+        "k": 1.0,
+        "J": None,
+        "thickness": None,
+        "potentials": [],
+        "rest_lengths": None,
+    }
+    nolabel = True
+
+    def __init__(
+        self,
+        k: float | np.ndarray = 1.0,
+        J: float | np.ndarray | None = None,
+        thickness: float | None = None,
+        potentials=(),
+        rest_lengths: np.ndarray | None = None,
+        **kwargs,
+    ):
+        self._topo: Topology | None = None
+        self._pattern = None
+        self._scratch = None
+        self.terms: list[ExternalTerm] = []
+        super().__init__(
+            k=k,
+            J=J,
+            thickness=thickness,
+            potentials=potentials,
+            rest_lengths=rest_lengths,
+            **kwargs,
+        )
+
+    # ----------------------------------------------------------------- parameters
+    def set(self, **kwargs):
+        """Change parameters; any change discards cached results.
+
+        Setting one of ``J`` / ``thickness`` clears the other.
+        """
+        if kwargs.get("thickness") is not None and "J" not in kwargs:
+            kwargs["J"] = None
+        if kwargs.get("J") is not None and "thickness" not in kwargs:
+            kwargs["thickness"] = None
+        terms = None
+        if "potentials" in kwargs:
+            terms = [term_from_dict(p) for p in kwargs["potentials"]]
+            kwargs["potentials"] = [t.todict() for t in terms]
+        self._validate({**self.parameters, **kwargs})
+        changed = super().set(**kwargs)
+        if changed:
+            self.reset()
+        if terms is not None:
+            self.terms = terms
+        p = self.parameters
+        self._k = np.atleast_1d(np.asarray(p["k"], dtype=float))
+        if p["J"] is None:
+            if self._k.size != 1:
+                raise ValueError("thickness needs a uniform k; give per-hinge J instead")
+            J = J_from_thickness(p["thickness"], k=float(self._k[0]))
+        else:
+            J = p["J"]
+        self._J = np.atleast_1d(np.asarray(J, dtype=float))
+        if self._topo is not None:
+            self._check_sizes(self._topo)
+        return changed
+
+    @staticmethod
+    def _validate(p: dict) -> None:
+        if (p.get("J") is None) == (p.get("thickness") is None):
+            raise ValueError("give exactly one of J and thickness")
+        k = np.atleast_1d(np.asarray(p["k"], dtype=float))
+        if not np.all(np.isfinite(k)) or np.any(k < 0):
+            raise ValueError("k must be finite and >= 0")
+        if p.get("J") is not None:
+            J = np.atleast_1d(np.asarray(p["J"], dtype=float))
+            if not np.all(np.isfinite(J)) or np.any(J < 0):
+                raise ValueError("J must be finite and >= 0")
+        else:
+            h = p["thickness"]
+            if not (np.isscalar(h) and np.isfinite(h) and h > 0):
+                raise ValueError(f"thickness must be a positive number, got {h!r}")
+
+    @property
+    def J(self) -> np.ndarray:
+        """Hinge constant(s) in use, (1,) or (H,), energy units."""
+        return self._J
+
+    # ----------------------------------------------------------------- topology
+    @property
+    def topology(self) -> Topology:
+        if self._topo is None:
+            raise ValueError("the calculator has not seen a sheet yet")
+        return self._topo
+
+    def _bind(self, atoms: Atoms) -> Topology:
+        topo = self._topo
+        desc = atoms.info.get("ase_sheet")
+        if topo is None or topo.n_nodes != len(atoms) or not _same(desc, topo.descriptor):
+            topo = Topology.from_atoms(atoms)
+            self._check_sizes(topo)
+            self._topo = topo
+            self._pattern = None
+            self._scratch = None
+        return topo
+
+    def _check_sizes(self, topo: Topology) -> None:
+        nb, nh = topo.n_bonds, topo.n_hinges
+        for name, arr, n in (("k", self._k, nb), ("J", self._J, nh)):
+            if arr.size not in (1, n):
+                raise ValueError(f"{name} has {arr.size} values; the sheet needs 1 or {n}")
+        rl = self.parameters["rest_lengths"]
+        if rl is not None and np.shape(rl) != (nb,):
+            raise ValueError(f"rest_lengths must have shape ({nb},), got {np.shape(rl)}")
+
+    def _rest(self, topo: Topology) -> np.ndarray:
+        rl = self.parameters["rest_lengths"]
+        return topo.rest_lengths if rl is None else np.asarray(rl, dtype=float)
+
+    # ----------------------------------------------------------------- caching
+    def check_state(self, atoms: Atoms, tol: float = 1e-15) -> list[str]:
+        """Only positions (and the atom count) matter to this calculator.
+
+        ASE's generic comparison of every Atoms property costs ~0.7 ms at 10k atoms;
+        this exact positions compare costs ~10 us.  Cell and pbc are ignored: the
+        sheet is never periodic.
+        """
+        old = self.atoms
+        if old is None or len(old) != len(atoms):
+            return list(all_changes)
+        if not np.array_equal(old.positions, atoms.positions):
+            return ["positions"]
+        return []
+
+    # ----------------------------------------------------------------- evaluation
+    def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
+        # ASE's get_property has just stored atoms.copy() in self.atoms; copy again
+        # (as Calculator.calculate would) only when called directly with other atoms.
+        if atoms is not None and (self.atoms is None or self.check_state(atoms)):
+            self.atoms = atoms.copy()
+        atoms = self.atoms
+        self._bind(atoms)
+        pos = _checked_positions(atoms)
+        want = "energies" in properties
+        n = len(atoms)
+        forces = np.zeros((n, 3))
+        if want:
+            e_s, e_b, e_p = np.zeros(n), np.zeros(n), np.zeros(n)
+        else:
+            e_s = e_b = e_p = _EMPTY
+        es, eb, ep, net = self.evaluate(pos, forces, e_s, e_b, e_p, want)
+        energy = es + eb + ep
+        if not np.isfinite(energy):
+            raise FloatingPointError(f"energy is not finite ({energy}); the state is degenerate")
+        self.results["energy"] = energy
+        self.results["free_energy"] = energy
+        self.results["forces"] = forces
+        self.results["energy_split"] = {"stretching": es, "bending": eb, "potential": ep}
+        self.results["term_forces"] = net
+        if want:
+            self.results["energies"] = e_s + e_b + e_p
+            self.results["node_energies"] = {"stretching": e_s, "bending": e_b, "potential": e_p}
+
+    def evaluate(self, pos, forces, e_s, e_b, e_p, want: bool):
+        """Run the kernels on raw arrays (the hot path, no ASE): adds into ``forces``
+        (N, 3) and, if ``want``, per-node parts into ``e_s, e_b, e_p`` (N,).
+
+        Returns (stretching, bending, potential, term net forces (n_terms, 3)).
+        Call after the calculator has seen the sheet once.
+        """
+        topo = self._topo
+        if self._scratch is None:
+            nt = len(topo.triangles)
+            self._scratch = (np.empty((nt, 4)), np.empty((nt, 3)))
+        normals, gsum = self._scratch
+        es = spring_energy_forces(pos, topo.bonds, self._k, self._rest(topo), forces, e_s, want)
+        eb = hinge_energy_forces(
+            pos,
+            topo.triangles,
+            topo.hinges,
+            topo.hinge_triangles,
+            self._J,
+            normals,
+            gsum,
+            forces,
+            e_b,
+            want,
+        )
+        ep = 0.0
+        net = np.zeros((len(self.terms), 3))
+        for t, term in enumerate(self.terms):
+            ep += term.energy_forces(pos, forces, e_p if want else None)
+            net[t] = term.net_force
+        return es, eb, ep, net
+
+    def _ensure(self, atoms: Atoms | None, prop: str, key: str):
+        if atoms is None:
+            atoms = self.atoms
+            if atoms is None:
+                raise ValueError("no atoms: pass the sheet")
+        self.get_property(prop, atoms)
+        return self.results[key]
+
+    def get_energy_split(self, atoms: Atoms | None = None) -> dict[str, float]:
+        """Totals {'stretching', 'bending', 'potential'} (energy units)."""
+        return dict(self._ensure(atoms, "energy", "energy_split"))
+
+    def get_node_energies(self, atoms: Atoms | None = None) -> dict[str, np.ndarray]:
+        """Per-node {'stretching', 'bending', 'potential'} energies, each (N,).
+
+        Stretching: half of each spring to each end (the paper's stretching map).
+        """
+        return {k: v.copy() for k, v in self._ensure(atoms, "energies", "node_energies").items()}
+
+    def get_stretching_energies(self, atoms: Atoms | None = None) -> np.ndarray:
+        """Per-node stretching energy (N,): half of each spring to each end."""
+        return self.get_node_energies(atoms)["stretching"]
+
+    def get_term_forces(self, atoms: Atoms | None = None) -> np.ndarray:
+        """(n_terms, 3) total force each external term exerts on the sheet."""
+        return self._ensure(atoms, "forces", "term_forces").copy()
+
+    # ----------------------------------------------------------------- second order
+    def get_hessian(self, atoms: Atoms | None = None):
+        """Exact Hessian d2E/dr dr as ``scipy.sparse.csr_matrix`` (3N, 3N), symmetric.
+
+        Row/column 3i + c is node i, Cartesian component c.
+        """
+        if atoms is None:
+            atoms = self.atoms
+        if atoms is None:
+            raise ValueError("no atoms: pass the sheet")
+        if self.check_state(atoms):
+            self.reset()
+            self.atoms = atoms.copy()
+        cached = self.results.get("hessian")
+        if cached is not None:
+            return cached
+        topo = self._bind(atoms)
+        pos = _checked_positions(atoms)
+        if self._pattern is None:
+            self._pattern = build_pattern(topo)
+        pat = self._pattern
+        data = np.zeros(pat.nnz)
+        spring_hessian(pos, topo.bonds, self._k, self._rest(topo), pat.bond_slots, data)
+        hinge_hessian(pos, topo.hinges, self._J, pat.hinge_slots, data)
+        if self.terms:
+            blocks = np.zeros((len(atoms), 3, 3))
+            for term in self.terms:
+                term.hessian_blocks(pos, blocks)
+            data[pat.node_slots.ravel()] += blocks.ravel()
+        hess = pat.matrix(data)
+        self.results["hessian"] = hess
+        return hess
+
+    def hessian_vector_product(self, v: np.ndarray, atoms: Atoms | None = None) -> np.ndarray:
+        """H v for v of shape (3N,) or (N, 3); same shape out.  Uses the cached Hessian."""
+        v = np.asarray(v, dtype=float)
+        return (self.get_hessian(atoms) @ v.ravel()).reshape(v.shape)
+
+
+def _same(desc: dict | None, ref: dict) -> bool:
+    if desc is None:
+        return False
+    if desc is ref:
+        return True
+    if desc.get("lattice") != ref.get("lattice"):
+        return False
+    if desc.get("lattice") == "hexagonal":
+        return desc["side"] == ref["side"] and desc["spacing"] == ref["spacing"]
+    return np.array_equal(desc["triangles"], ref["triangles"])
+
+
+def _checked_positions(atoms: Atoms) -> np.ndarray:
+    pos = np.ascontiguousarray(atoms.positions, dtype=float)
+    ok = np.isfinite(pos)
+    if not ok.all():
+        bad = np.flatnonzero(~ok.all(axis=1))
+        raise ValueError(f"positions are NaN or inf at nodes {bad[:10].tolist()}")
+    return pos

@@ -1,0 +1,72 @@
+"""Sparsity pattern of the sheet Hessian, built once per topology.
+
+Kernels add 3x3 blocks straight into the ``data`` array of a fixed CSR matrix; the
+``slots`` arrays map (block, entry) to the position in ``data``.  Building the pattern
+costs one sort of all block entries (about 0.5 s at side 60); every Hessian after that
+is a kernel call with no sorting and no COO-to-CSR conversion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .lattice import Topology
+
+
+@dataclass(frozen=True, eq=False)
+class HessianPattern:
+    """CSR structure (3N x 3N) and slot maps: bonds (4B, 9), hinges (16H, 9), nodes (N, 9)."""
+
+    shape: tuple[int, int]
+    indptr: np.ndarray
+    indices: np.ndarray
+    bond_slots: np.ndarray
+    hinge_slots: np.ndarray
+    node_slots: np.ndarray
+
+    @property
+    def nnz(self) -> int:
+        return len(self.indices)
+
+    def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)
+
+
+def _block_keys(p: np.ndarray, q: np.ndarray, n3: int) -> np.ndarray:
+    """Row-major CSR keys (row * 3N + col) of the 9 entries of blocks (p, q): (nblk, 9)."""
+    r = np.arange(3)
+    rows = 3 * p[:, None, None] + r[None, :, None]
+    cols = 3 * q[:, None, None] + r[None, None, :]
+    return (rows * n3 + cols).reshape(len(p), 9)
+
+
+def build_pattern(topo: Topology) -> HessianPattern:
+    n3 = 3 * topo.n_nodes
+    b = topo.bonds
+    bp = np.stack([b[:, 0], b[:, 0], b[:, 1], b[:, 1]], axis=1).ravel()
+    bq = np.stack([b[:, 0], b[:, 1], b[:, 0], b[:, 1]], axis=1).ravel()
+    h = topo.hinges
+    hp = np.repeat(h, 4, axis=1).ravel()
+    hq = np.tile(h, (1, 4)).ravel()
+    nodes = np.arange(topo.n_nodes)
+    keys = [_block_keys(bp, bq, n3), _block_keys(hp, hq, n3), _block_keys(nodes, nodes, n3)]
+    sizes = [k.size for k in keys]
+    uniq, inv = np.unique(np.concatenate([k.ravel() for k in keys]), return_inverse=True)
+    inv = inv.astype(np.int64)
+    rows = uniq // n3
+    indptr = np.zeros(n3 + 1, dtype=np.int64)
+    np.add.at(indptr, rows + 1, 1)
+    np.cumsum(indptr, out=indptr)
+    cut = np.cumsum(sizes)[:-1]
+    bs, hs, ns = np.split(inv, cut)
+    return HessianPattern(
+        shape=(n3, n3),
+        indptr=indptr,
+        indices=(uniq % n3).astype(np.int32 if n3 < 2**31 else np.int64),
+        bond_slots=bs.reshape(-1, 9),
+        hinge_slots=hs.reshape(-1, 9),
+        node_slots=ns.reshape(-1, 9),
+    )

@@ -1,0 +1,17 @@
+"""Numba kernels: plain arrays in, plain arrays out, no ASE.
+
+Every kernel is compiled with ``cache=True`` and allocates only scratch space outside
+its loop.  Force kernels *add* into a caller-owned ``forces`` (N, 3) array; Hessian
+kernels *add* 3x3 blocks into a CSR ``data`` array through a precomputed ``slots``
+map (see :mod:`ase_sheet.hessian`).
+"""
+
+# Compile options shared by every kernel.  ``error_model="numpy"`` drops the
+# per-division ZeroDivisionError checks; the fastmath subset lets LLVM reassociate
+# sums and fuse multiply-adds (about 1.5x at side 60) but keeps IEEE NaN/inf
+# semantics, so a degenerate state still shows up as a non-finite energy.
+JIT = {
+    "cache": True,
+    "error_model": "numpy",
+    "fastmath": {"reassoc", "contract", "arcp", "nsz"},
+}

@@ -1,0 +1,232 @@
+"""Dihedral bending E = J (1 - n1.n2) on every hinge (Seung & Nelson 1988; paper Sec. III).
+
+A hinge (i, j, k, l) joins triangles (i, j, k) and (j, i, l).  With A = r_j - r_i,
+B = r_k - r_i, C = r_i - r_j, D = r_l - r_j the (unnormalised) normals are
+n1 = A x B and n2 = C x D; u = n1/|n1|, v = n2/|n2| and f = u.v.  Then
+
+    df/dn1 = g1 = (v - f u)/|n1|,   df/dn2 = g2 = (u - f v)/|n2|
+
+and, as n1, n2 are bilinear in positions, the Hessian of f is M^T H_f M (M = dn/dr)
+plus the constant second derivatives of the cross products contracted with g1, g2.
+"""
+
+import numpy as np
+from numba import njit
+
+from . import JIT
+
+
+@njit(**JIT)
+def hinge_energy_forces(
+    pos, triangles, hinges, hinge_tris, J, normals, gsum, forces, node_e, want_node
+):
+    """Total bending energy; adds -dE/dr into ``forces``.  ``J`` has length 1 or H.
+
+    Three passes: unit normals of every triangle (``normals`` (T, 4) scratch: u and
+    1/|n|), the hinges accumulate J df/dn per triangle (``gsum`` (T, 3) scratch), and
+    each triangle turns its accumulated df/dn into vertex forces.  Each normal and its
+    derivative is thus formed once per triangle instead of once per hinge side.
+    If ``want_node``, a quarter of each hinge's energy goes to each of its 4 nodes.
+    """
+    for t in range(triangles.shape[0]):
+        a = triangles[t, 0]
+        b = triangles[t, 1]
+        c = triangles[t, 2]
+        ax = pos[b, 0] - pos[a, 0]
+        ay = pos[b, 1] - pos[a, 1]
+        az = pos[b, 2] - pos[a, 2]
+        bx = pos[c, 0] - pos[a, 0]
+        by = pos[c, 1] - pos[a, 1]
+        bz = pos[c, 2] - pos[a, 2]
+        nx = ay * bz - az * by
+        ny = az * bx - ax * bz
+        nz = ax * by - ay * bx
+        inv = 1.0 / np.sqrt(nx * nx + ny * ny + nz * nz)
+        normals[t, 0] = nx * inv
+        normals[t, 1] = ny * inv
+        normals[t, 2] = nz * inv
+        normals[t, 3] = inv
+        gsum[t, 0] = 0.0
+        gsum[t, 1] = 0.0
+        gsum[t, 2] = 0.0
+    jstride = 1 if J.shape[0] > 1 else 0
+    energy = 0.0
+    for h in range(hinge_tris.shape[0]):
+        t1 = hinge_tris[h, 0]
+        t2 = hinge_tris[h, 1]
+        ux = normals[t1, 0]
+        uy = normals[t1, 1]
+        uz = normals[t1, 2]
+        vx = normals[t2, 0]
+        vy = normals[t2, 1]
+        vz = normals[t2, 2]
+        f = ux * vx + uy * vy + uz * vz
+        jh = J[h * jstride]
+        e = jh * (1.0 - f)
+        energy += e
+        c1 = jh * normals[t1, 3]
+        c2 = jh * normals[t2, 3]
+        gsum[t1, 0] += c1 * (vx - f * ux)
+        gsum[t1, 1] += c1 * (vy - f * uy)
+        gsum[t1, 2] += c1 * (vz - f * uz)
+        gsum[t2, 0] += c2 * (ux - f * vx)
+        gsum[t2, 1] += c2 * (uy - f * vy)
+        gsum[t2, 2] += c2 * (uz - f * vz)
+        if want_node:
+            q = 0.25 * e
+            node_e[hinges[h, 0]] += q
+            node_e[hinges[h, 1]] += q
+            node_e[hinges[h, 2]] += q
+            node_e[hinges[h, 3]] += q
+    # n = (r_b - r_a) x (r_c - r_a): force on b is (r_c - r_a) x g, on c is g x (r_b - r_a)
+    for t in range(triangles.shape[0]):
+        a = triangles[t, 0]
+        b = triangles[t, 1]
+        c = triangles[t, 2]
+        gx = gsum[t, 0]
+        gy = gsum[t, 1]
+        gz = gsum[t, 2]
+        ax = pos[b, 0] - pos[a, 0]
+        ay = pos[b, 1] - pos[a, 1]
+        az = pos[b, 2] - pos[a, 2]
+        bx = pos[c, 0] - pos[a, 0]
+        by = pos[c, 1] - pos[a, 1]
+        bz = pos[c, 2] - pos[a, 2]
+        fbx = by * gz - bz * gy
+        fby = bz * gx - bx * gz
+        fbz = bx * gy - by * gx
+        fcx = gy * az - gz * ay
+        fcy = gz * ax - gx * az
+        fcz = gx * ay - gy * ax
+        forces[b, 0] += fbx
+        forces[b, 1] += fby
+        forces[b, 2] += fbz
+        forces[c, 0] += fcx
+        forces[c, 1] += fcy
+        forces[c, 2] += fcz
+        forces[a, 0] -= fbx + fcx
+        forces[a, 1] -= fby + fcy
+        forces[a, 2] -= fbz + fcz
+    return energy
+
+
+@njit(**JIT)
+def _skew_into(m, r0, c0, w, sign):
+    # m[r0:r0+3, c0:c0+3] += sign * [w]x, where [w]x y = w x y
+    m[r0 + 0, c0 + 1] -= sign * w[2]
+    m[r0 + 0, c0 + 2] += sign * w[1]
+    m[r0 + 1, c0 + 0] += sign * w[2]
+    m[r0 + 1, c0 + 2] -= sign * w[0]
+    m[r0 + 2, c0 + 0] -= sign * w[1]
+    m[r0 + 2, c0 + 1] += sign * w[0]
+
+
+@njit(**JIT)
+def hinge_hessian(pos, hinges, J, slots, data):
+    """Add the exact bending Hessian into CSR ``data``; ``slots`` is (16H, 9), blocks
+    (p, q) of hinge nodes ordered 4p + q."""
+    jstride = 1 if J.shape[0] > 1 else 0
+    A = np.empty(3)
+    B = np.empty(3)
+    C = np.empty(3)
+    D = np.empty(3)
+    n1 = np.empty(3)
+    n2 = np.empty(3)
+    u = np.empty(3)
+    v = np.empty(3)
+    g1 = np.empty(3)
+    g2 = np.empty(3)
+    M = np.empty((6, 12))
+    Hf = np.empty((6, 6))
+    P1 = np.empty((3, 3))
+    P2 = np.empty((3, 3))
+    T = np.empty((6, 12))
+    Hl = np.empty((12, 12))
+    K1 = np.empty((3, 3))
+    K2 = np.empty((3, 3))
+    ca = np.array([-1.0, 1.0, 0.0, 0.0])  # A = r1 - r0
+    cb = np.array([-1.0, 0.0, 1.0, 0.0])  # B = r2 - r0
+    cc = np.array([1.0, -1.0, 0.0, 0.0])  # C = r0 - r1
+    cd = np.array([0.0, -1.0, 0.0, 1.0])  # D = r3 - r1
+    for h in range(hinges.shape[0]):
+        i0 = hinges[h, 0]
+        i1 = hinges[h, 1]
+        i2 = hinges[h, 2]
+        i3 = hinges[h, 3]
+        for m in range(3):
+            A[m] = pos[i1, m] - pos[i0, m]
+            B[m] = pos[i2, m] - pos[i0, m]
+            C[m] = -A[m]
+            D[m] = pos[i3, m] - pos[i1, m]
+        n1[0] = A[1] * B[2] - A[2] * B[1]
+        n1[1] = A[2] * B[0] - A[0] * B[2]
+        n1[2] = A[0] * B[1] - A[1] * B[0]
+        n2[0] = C[1] * D[2] - C[2] * D[1]
+        n2[1] = C[2] * D[0] - C[0] * D[2]
+        n2[2] = C[0] * D[1] - C[1] * D[0]
+        l1 = np.sqrt(n1[0] ** 2 + n1[1] ** 2 + n1[2] ** 2)
+        l2 = np.sqrt(n2[0] ** 2 + n2[1] ** 2 + n2[2] ** 2)
+        f = 0.0
+        for m in range(3):
+            u[m] = n1[m] / l1
+            v[m] = n2[m] / l2
+            f += u[m] * v[m]
+        for m in range(3):
+            g1[m] = (v[m] - f * u[m]) / l1
+            g2[m] = (u[m] - f * v[m]) / l2
+        for r in range(3):
+            for c in range(3):
+                dlt = 1.0 if r == c else 0.0
+                P1[r, c] = (dlt - u[r] * u[c]) / l1
+                P2[r, c] = (dlt - v[r] * v[c]) / l2
+        # H_f: d2 f / dn dn
+        for r in range(3):
+            for c in range(3):
+                Hf[r, c] = -(u[r] * g1[c] + g1[r] * u[c] + f * P1[r, c]) / l1
+                Hf[3 + r, 3 + c] = -(v[r] * g2[c] + g2[r] * v[c] + f * P2[r, c]) / l2
+                s = 0.0
+                for m in range(3):
+                    s += P1[r, m] * P2[m, c]
+                Hf[r, 3 + c] = s
+                Hf[3 + c, r] = s
+        # M = dn/dr (6 x 12): dn1 = [A]x dB - [B]x dA ; dn2 = [C]x dD - [D]x dC
+        M[:, :] = 0.0
+        for p in range(4):
+            _skew_into(M, 0, 3 * p, B, -ca[p])
+            _skew_into(M, 0, 3 * p, A, cb[p])
+            _skew_into(M, 3, 3 * p, D, -cc[p])
+            _skew_into(M, 3, 3 * p, C, cd[p])
+        for r in range(6):
+            for c in range(12):
+                s = 0.0
+                for m in range(6):
+                    s += Hf[r, m] * M[m, c]
+                T[r, c] = s
+        for r in range(12):
+            for c in range(12):
+                s = 0.0
+                for m in range(6):
+                    s += M[m, r] * T[m, c]
+                Hl[r, c] = s
+        # second derivatives of n1 = A x B, n2 = C x D: block (p, q) gains
+        # (a_p b_q - b_p a_q) K with K = -[g]x
+        K1[:, :] = 0.0
+        K2[:, :] = 0.0
+        _skew_into(K1, 0, 0, g1, -1.0)
+        _skew_into(K2, 0, 0, g2, -1.0)
+        for p in range(4):
+            for q in range(4):
+                w1 = ca[p] * cb[q] - cb[p] * ca[q]
+                w2 = cc[p] * cd[q] - cd[p] * cc[q]
+                if w1 != 0.0 or w2 != 0.0:
+                    for r in range(3):
+                        for c in range(3):
+                            Hl[3 * p + r, 3 * q + c] += w1 * K1[r, c] + w2 * K2[r, c]
+        jh = -J[h * jstride]  # E = J (1 - f)
+        base = 16 * h
+        for p in range(4):
+            for q in range(4):
+                row = slots[base + 4 * p + q]
+                for r in range(3):
+                    for c in range(3):
+                        data[row[3 * r + c]] += jh * Hl[3 * p + r, 3 * q + c]

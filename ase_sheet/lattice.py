@@ -1,0 +1,311 @@
+"""Sheet topology: nodes, bonds, oriented triangles and hinges as plain integer arrays.
+
+A sheet is an :class:`ase.Atoms` (one atom per lattice node) plus a :class:`Topology`
+derived once from its triangles.  The topology travels with the Atoms as a small,
+JSON-encodable descriptor in ``atoms.info[INFO_KEY]`` so that a sheet read back from a
+``.traj`` (or from ``ase.db`` through :mod:`ase_sheet.io`) in a fresh process can be
+rebuilt with :meth:`Topology.from_atoms`:
+
+* hexagonal sheets store ``{"lattice": "hexagonal", "side": s, "spacing": a}`` (a few
+  bytes per trajectory frame; the arrays are regenerated deterministically);
+* any other triangulation stores its triangles (``T x 3`` int32) and its rest lengths
+  (one number if all bonds are equal, else ``B`` floats) in every frame: the price of
+  an arbitrary mesh.  ASE encodes ``info`` as JSON per frame, so for long runs write
+  frames at an interval (``opt.attach(traj.write, interval=...)``).
+
+Nothing here goes into ``calc.todict()``: ASE writes that into every frame and db row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from ase import Atoms
+
+INFO_KEY = "ase_sheet"
+_SQRT3 = np.sqrt(3.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Topology:
+    """Connectivity of a triangulated sheet (all arrays int64 unless noted).
+
+    Attributes
+    ----------
+    n_nodes : number of lattice nodes N.
+    triangles : (T, 3) node indices, consistently oriented (counter-clockwise seen from
+        +z for a flat sheet built here).
+    bonds : (B, 2) unique edges, ``i < j``.
+    hinges : (H, 4) ``(i, j, k, l)``: shared edge ``(i, j)``, wing ``k`` of triangle
+        ``(i, j, k)`` and wing ``l`` of triangle ``(j, i, l)``; both keep the mesh's
+        orientation, so flat neighbours have parallel normals.
+    hinge_triangles : (H, 2) the two triangle indices of each hinge.
+    rest_lengths : (B,) float, unstretched bond lengths (the flat lengths).
+    descriptor : what is stored in ``atoms.info`` to rebuild this topology.
+    """
+
+    n_nodes: int
+    triangles: np.ndarray
+    bonds: np.ndarray
+    hinges: np.ndarray
+    hinge_triangles: np.ndarray
+    rest_lengths: np.ndarray
+    descriptor: dict = field(repr=False)
+
+    @property
+    def n_bonds(self) -> int:
+        return len(self.bonds)
+
+    @property
+    def n_hinges(self) -> int:
+        return len(self.hinges)
+
+    @classmethod
+    def from_atoms(cls, atoms: Atoms) -> Topology:
+        """Rebuild the topology from the descriptor in ``atoms.info``.
+
+        Raises ``ValueError`` if the Atoms carry no sheet descriptor or it does not
+        match the number of atoms.
+        """
+        desc = atoms.info.get(INFO_KEY)
+        if desc is None:
+            raise ValueError(
+                f"these Atoms carry no sheet topology (atoms.info[{INFO_KEY!r}] is missing); "
+                "build them with ase_sheet.hexagonal_sheet / sheet_from_triangles, or read "
+                "ase.db rows with ase_sheet.io.read_row, which restores it"
+            )
+        topo = topology_from_descriptor(desc)
+        if topo.n_nodes != len(atoms):
+            raise ValueError(
+                f"sheet topology has {topo.n_nodes} nodes but the Atoms have {len(atoms)}"
+            )
+        return topo
+
+
+_CACHE: dict[tuple, Topology] = {}
+
+
+def topology_from_descriptor(desc: dict) -> Topology:
+    """Build (or fetch from a per-process cache) the Topology a descriptor names."""
+    kind = desc.get("lattice")
+    if kind == "hexagonal":
+        key = ("hexagonal", int(desc["side"]), float(desc["spacing"]))
+        topo = _CACHE.get(key)
+        if topo is None:
+            pos, tri = _hexagonal_nodes(key[1], key[2])
+            topo = build_topology(pos, tri, descriptor=dict(desc))
+            _CACHE[key] = topo
+        return topo
+    if kind == "triangles":
+        tri = np.asarray(desc["triangles"], dtype=np.int64)
+        n = int(desc["n_nodes"])
+        rest = desc["rest_lengths"]
+        if np.ndim(rest) == 0:
+            topo = build_topology(None, tri, n_nodes=n, rest_lengths=None, descriptor=dict(desc))
+            object.__setattr__(topo, "rest_lengths", np.full(topo.n_bonds, float(rest)))
+            return topo
+        return build_topology(None, tri, n_nodes=n, rest_lengths=rest, descriptor=dict(desc))
+    raise ValueError(f"unknown sheet lattice descriptor {kind!r}")
+
+
+def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, 3) and triangles (T, 3) of a hexagon on a triangular lattice.
+
+    Node (i, j) sits at i*a1 + j*a2 with a1 = (a, 0), a2 = (a/2, a*sqrt(3)/2) and
+    |i|, |j|, |i + j| <= side; nodes are ordered row by row (j, then i).
+    """
+    s = side
+    ij = [(i, j) for j in range(-s, s + 1) for i in range(-s, s + 1) if abs(i + j) <= s]
+    ij = np.array(ij, dtype=np.int64)
+    index = {(int(i), int(j)): n for n, (i, j) in enumerate(ij)}
+    pos = np.zeros((len(ij), 3))
+    pos[:, 0] = spacing * (ij[:, 0] + 0.5 * ij[:, 1])
+    pos[:, 1] = spacing * (0.5 * _SQRT3) * ij[:, 1]
+    pos[np.abs(pos) < 1e-12 * spacing] = 0.0
+    tris = []
+    for (i, j), n in index.items():
+        r, u, ul = index.get((i + 1, j)), index.get((i, j + 1)), index.get((i - 1, j + 1))
+        if r is not None and u is not None:
+            tris.append((n, r, u))  # "up" triangle, counter-clockwise from +z
+        if u is not None and ul is not None:
+            tris.append((n, u, ul))  # "down" triangle with its lower vertex at n
+    return pos, np.array(tris, dtype=np.int64)
+
+
+def hexagonal_sheet(side: int, spacing: float = 1.0) -> Atoms:
+    """A flat regular hexagon of ``side`` lattice spacings, bonds along x.
+
+    Centre node at the origin, corners at (+-side*a, 0, 0) and
+    (+-side*a/2, +-side*a*sqrt(3)/2, 0); 3*side*(side+1) + 1 nodes, with a row of
+    nodes on y = 0.  Units: lengths in ``spacing`` (lattice units a = 1 by default).
+    """
+    if int(side) != side or side < 1:
+        raise ValueError(f"side must be a positive integer, got {side!r}")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be a positive number, got {spacing!r}")
+    desc = {"lattice": "hexagonal", "side": int(side), "spacing": float(spacing)}
+    topo = topology_from_descriptor(desc)
+    pos, _ = _hexagonal_nodes(int(side), float(spacing))
+    return _make_atoms(pos, topo)
+
+
+def sheet_from_triangles(positions, triangles) -> Atoms:
+    """A sheet from any triangulation: positions (N, 3) and triangles (T, 3) node indices.
+
+    The given positions are the rest state: bond rest lengths are their lengths here.
+    Triangles are re-oriented consistently (the first keeps its order).  Raises
+    ``ValueError`` for missing nodes, degenerate or zero-area triangles, non-finite
+    positions, edges shared by more than two triangles, or a non-orientable mesh.
+    """
+    pos = np.array(positions, dtype=float)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"positions must have shape (N, 3), got {pos.shape}")
+    topo = build_topology(pos, np.asarray(triangles))
+    rest = topo.rest_lengths
+    uniform = np.ptp(rest) <= 1e-12 * rest.mean()
+    desc = {
+        "lattice": "triangles",
+        "n_nodes": topo.n_nodes,
+        "triangles": topo.triangles.astype(np.int32),
+        # a scalar when all bonds are equal: trajectories re-encode info every frame
+        "rest_lengths": float(rest.mean()) if uniform else rest,
+    }
+    object.__setattr__(topo, "descriptor", desc)
+    return _make_atoms(pos, topo)
+
+
+def _make_atoms(pos: np.ndarray, topo: Topology) -> Atoms:
+    # Hydrogen is arbitrary: lattice nodes have unit mass in lattice units.
+    atoms = Atoms(numbers=np.ones(len(pos), dtype=int), positions=pos, pbc=False)
+    atoms.set_masses(np.ones(len(pos)))
+    atoms.info[INFO_KEY] = topo.descriptor
+    return atoms
+
+
+def build_topology(
+    positions: np.ndarray | None,
+    triangles: np.ndarray,
+    *,
+    n_nodes: int | None = None,
+    rest_lengths: np.ndarray | None = None,
+    descriptor: dict | None = None,
+) -> Topology:
+    """Derive bonds, oriented triangles and hinges from triangles (vectorised, once).
+
+    Either ``positions`` (rest state; gives N and the rest lengths) or both ``n_nodes``
+    and ``rest_lengths`` must be given.
+    """
+    tri = np.asarray(triangles)
+    if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
+        raise ValueError(f"triangles must have shape (T, 3) with T >= 1, got {tri.shape}")
+    if not np.issubdtype(tri.dtype, np.integer):
+        if not np.all(np.equal(np.mod(tri, 1), 0)):
+            raise ValueError("triangles must hold integer node indices")
+    tri = tri.astype(np.int64)
+    n = len(positions) if positions is not None else int(n_nodes)
+    bad = np.unique(tri[(tri < 0) | (tri >= n)])
+    if bad.size:
+        raise ValueError(f"triangles name nodes that do not exist (N = {n}): {bad[:10].tolist()}")
+    degenerate = np.flatnonzero(
+        (tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 0] == tri[:, 2])
+    )
+    if degenerate.size:
+        raise ValueError(f"triangles repeat a node: {degenerate[:10].tolist()}")
+    if positions is not None:
+        pos = np.asarray(positions, dtype=float)
+        if not np.all(np.isfinite(pos)):
+            rows = np.flatnonzero(~np.all(np.isfinite(pos), axis=1))
+            raise ValueError(f"positions are not finite at nodes {rows[:10].tolist()}")
+        cross = np.cross(pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]])
+        area2 = np.linalg.norm(cross, axis=1)
+        scale = np.max(np.linalg.norm(pos[tri[:, 1]] - pos[tri[:, 0]], axis=1)) ** 2
+        flat = np.flatnonzero(area2 <= 1e-10 * scale)
+        if flat.size:
+            raise ValueError(f"zero-area triangles: {flat[:10].tolist()}")
+    used = np.zeros(n, dtype=bool)
+    used[tri.ravel()] = True
+    if not used.all():
+        raise ValueError(f"nodes belong to no triangle: {np.flatnonzero(~used)[:10].tolist()}")
+
+    tri = _orient(tri, n)
+    # Directed edges e -> (a, b), one per triangle side; third vertex c.
+    a = tri.ravel()
+    b = np.roll(tri, -1, axis=1).ravel()
+    c = np.roll(tri, -2, axis=1).ravel()
+    t_of = np.repeat(np.arange(len(tri)), 3)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * n + hi
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, len(ks)])
+    bonds = np.stack([lo[order][starts], hi[order][starts]], axis=1)
+    # Interior edges: exactly two directed copies, (i, j) then (j, i) after orientation.
+    s2 = starts[counts == 2]
+    e1, e2 = order[s2], order[s2 + 1]
+    hinges = np.stack([a[e1], b[e1], c[e1], c[e2]], axis=1)
+    hinge_tris = np.stack([t_of[e1], t_of[e2]], axis=1)
+    if rest_lengths is None:
+        if positions is None:
+            rest = np.full(len(bonds), np.nan)  # caller fills them in
+        else:
+            rest = np.linalg.norm(pos[bonds[:, 1]] - pos[bonds[:, 0]], axis=1)
+    else:
+        rest = np.asarray(rest_lengths, dtype=float)
+        if rest.shape != (len(bonds),):
+            raise ValueError(f"rest_lengths must have shape ({len(bonds)},), got {rest.shape}")
+    return Topology(
+        n_nodes=n,
+        triangles=tri,
+        bonds=bonds.astype(np.int64),
+        hinges=hinges.astype(np.int64),
+        hinge_triangles=hinge_tris.astype(np.int64),
+        rest_lengths=rest,
+        descriptor=descriptor if descriptor is not None else {},
+    )
+
+
+def _orient(tri: np.ndarray, n: int) -> np.ndarray:
+    """Return triangles oriented consistently; BFS flips only when the input is not."""
+    a = tri.ravel()
+    b = np.roll(tri, -1, axis=1).ravel()
+    key_u = np.minimum(a, b) * n + np.maximum(a, b)
+    _, inv, counts = np.unique(key_u, return_inverse=True, return_counts=True)
+    if counts.max() > 2:
+        bad = np.flatnonzero(counts[inv] > 2)[:5] // 3
+        raise ValueError(
+            f"edges shared by more than two triangles (non-manifold) at {bad.tolist()}"
+        )
+    directed = a * n + b
+    if np.unique(directed).size == directed.size:
+        return tri  # every interior edge is traversed once each way: consistent
+    # Breadth-first propagation of the first triangle's orientation.
+    tri = tri.copy()
+    edge_tris: dict[int, list[int]] = {}
+    for e, k in enumerate(key_u):
+        edge_tris.setdefault(int(k), []).append(e // 3)
+    seen = np.zeros(len(tri), dtype=bool)
+    for seed in range(len(tri)):
+        if seen[seed]:
+            continue
+        seen[seed] = True
+        queue = [seed]
+        while queue:
+            t = queue.pop()
+            for s in range(3):
+                p, q = int(tri[t, s]), int(tri[t, (s + 1) % 3])
+                for u in edge_tris[min(p, q) * n + max(p, q)]:
+                    if u == t:
+                        continue
+                    row = [int(x) for x in tri[u]]
+                    same = any(row[m] == p and row[(m + 1) % 3] == q for m in range(3))
+                    if seen[u]:
+                        if same:
+                            raise ValueError("the triangulation is not orientable")
+                        continue
+                    if same:
+                        tri[u] = tri[u][::-1]
+                    seen[u] = True
+                    queue.append(u)
+    return tri

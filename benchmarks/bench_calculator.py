@@ -1,0 +1,81 @@
+"""Kernel time per energy+forces against time per ``atoms.get_forces()`` through ASE.
+
+Usage: ``python benchmarks/bench_calculator.py [--sides 60 120] [--repeat 9]``
+
+Runs on one thread (numba kernels are serial).  For each side it times, on the same
+gently curved state with the crescent scene's six potentials:
+  kernel  -- SheetCalculator.evaluate on raw arrays (springs + hinges + potentials),
+  ase     -- atoms.get_forces() after a position change (check_state, copy, kernels,
+             constraint projection with MirrorSymmetry attached),
+and prints best-of-repeat times and the ratio ase/kernel (target: kernel <= 1.0 ms at
+side 60, ASE overhead <= 20 %).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def best_time(fn, repeat: int, number: int) -> float:
+    fn()
+    best = np.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t) / number)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sides", type=int, nargs="+", default=[60, 120])
+    ap.add_argument("--repeat", type=int, default=9)
+    args = ap.parse_args()
+    print(f"{'side':>5} {'nodes':>7} {'kernel ms':>10} {'ase ms':>8} {'ase/kernel':>10}")
+    for side in args.sides:
+        n, tk, ta = measure(side, args.repeat)
+        print(f"{side:5d} {n:7d} {1e3 * tk:10.3f} {1e3 * ta:8.3f} {ta / tk:10.2f}")
+
+
+def measure(side: int, repeat: int) -> tuple[int, float, float]:
+    """(nodes, kernel seconds, ASE get_forces seconds) on a curved, loaded sheet."""
+    from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet
+
+    atoms = hexagonal_sheet(side)
+    x, y = atoms.positions[:, 0], atoms.positions[:, 1]
+    atoms.positions[:, 2] = 0.05 * side * np.sin(x / side) * np.cos(y / side)
+    s = side / 2
+    pots = [
+        RepulsivePotential((sx * s, sy * side * np.sqrt(3) / 4, 0.0), 1e-3 * (2 if sy == 0 else 1))
+        for sx in (-1, 1)
+        for sy in (-1, 0, 1)
+    ]
+    atoms.set_constraint(MirrorSymmetry.from_atoms(atoms))
+    calc = SheetCalculator(thickness=0.102, potentials=pots)
+    atoms.calc = calc
+    atoms.get_forces()
+    pos = np.ascontiguousarray(atoms.positions)
+    forces = np.zeros_like(pos)
+    none = np.zeros(0)
+
+    def kernel():
+        forces.fill(0.0)
+        calc.evaluate(pos, forces, none, none, none, False)
+
+    step = [0]
+
+    def through_ase():
+        step[0] += 1
+        atoms.positions[0, 2] += 1e-12 if step[0] % 2 else -1e-12
+        atoms.get_forces()
+
+    number = max(5, int(200 * (60 / side) ** 2))
+    return len(atoms), best_time(kernel, repeat, number), best_time(through_ase, repeat, number)
+
+
+if __name__ == "__main__":
+    main()
