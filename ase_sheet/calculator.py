@@ -6,11 +6,13 @@ from typing import Any
 
 import numpy as np
 from ase import Atoms
-from ase.calculators.calculator import Calculator, all_changes
+from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
 from .hessian import build_pattern
-from .kernels.hinges import hinge_energy_forces, hinge_hessian
-from .kernels.springs import spring_energy_forces, spring_hessian
+from .kernels.elastic import elastic_energy_forces
+from .kernels.hinges import hinge_hessian
+from .kernels.potentials import add_rows, to_rows
+from .kernels.springs import spring_hessian
 from .lattice import Topology
 from .material import J_from_thickness
 from .terms import ExternalTerm, term_from_dict
@@ -68,6 +70,9 @@ class SheetCalculator(Calculator):
         rest_lengths: np.ndarray | None = None,
         **kwargs,
     ):
+        self._atoms: Atoms | None = None
+        self._positions: np.ndarray | None = None
+        self._template: Atoms | None = None
         self._topo: Topology | None = None
         self._pattern = None
         self._scratch = None
@@ -167,29 +172,77 @@ class SheetCalculator(Calculator):
         return topo.rest_lengths if rl is None else np.asarray(rl, dtype=float)
 
     # ----------------------------------------------------------------- caching
-    def check_state(self, atoms: Atoms, tol: float = 1e-15) -> list[str]:
-        """Only positions (and the atom count) matter to this calculator.
+    # ASE keeps ``calc.atoms``, a full copy of the Atoms of the last calculation, and
+    # compares every property of it on each call (~0.8 ms at 10k atoms with copy and
+    # compare).  Only positions (and the atom count) matter here, so the calculator
+    # keeps a copy of the positions and a template of the rest, and builds
+    # ``calc.atoms`` only when someone asks for it.
+    @property
+    def atoms(self) -> Atoms | None:
+        if self._atoms is None and self._positions is not None:
+            atoms = self._template.copy()
+            atoms.positions = self._positions
+            self._atoms = atoms
+        return self._atoms
 
-        ASE's generic comparison of every Atoms property costs ~0.7 ms at 10k atoms;
-        this exact positions compare costs ~10 us.  Cell and pbc are ignored: the
-        sheet is never periodic.
+    @atoms.setter
+    def atoms(self, value: Atoms | None) -> None:
+        self._atoms = value
+        self._positions = None if value is None else value.positions.copy()
+        if value is not None:
+            self._template = value
+
+    def _remember(self, atoms: Atoms) -> None:
+        self._atoms = None
+        self._positions = atoms.positions.copy()
+        tpl = getattr(self, "_template", None)
+        if (
+            tpl is None
+            or len(tpl) != len(atoms)
+            or tpl.info.get("ase_sheet") is not atoms.info.get("ase_sheet")
+        ):
+            self._template = atoms.copy()
+
+    def check_state(self, atoms: Atoms, tol: float = 1e-15) -> list[str]:
+        """Only positions (and the atom count) matter to this calculator; exact compare.
+
+        Cell and pbc are ignored: the sheet is never periodic.
         """
-        old = self.atoms
+        old = self._positions
         if old is None or len(old) != len(atoms):
             return list(all_changes)
-        if not np.array_equal(old.positions, atoms.positions):
+        if not np.array_equal(old, atoms.positions):
             return ["positions"]
         return []
 
+    def get_property(self, name, atoms=None, allow_calculation=True):
+        """As :meth:`ase.calculators.calculator.Calculator.get_property`, without the
+        full ``atoms.copy()`` per call."""
+        if name not in self.implemented_properties:
+            raise PropertyNotImplementedError(f"{name} property not implemented")
+        if atoms is None:
+            atoms = self.atoms
+            if atoms is None:
+                raise ValueError("no atoms: pass the sheet")
+        elif self.check_state(atoms):
+            self.results = {}
+        if name not in self.results:
+            if not allow_calculation:
+                return None
+            self.calculate(atoms, [name], [])
+        result = self.results[name]
+        return result.copy() if isinstance(result, np.ndarray) else result
+
     # ----------------------------------------------------------------- evaluation
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
-        # ASE's get_property has just stored atoms.copy() in self.atoms; copy again
-        # (as Calculator.calculate would) only when called directly with other atoms.
-        if atoms is not None and (self.atoms is None or self.check_state(atoms)):
-            self.atoms = atoms.copy()
-        atoms = self.atoms
+        if atoms is None:
+            atoms = self.atoms
+            if atoms is None:
+                raise ValueError("no atoms: pass the sheet")
         self._bind(atoms)
-        pos = _checked_positions(atoms)
+        self.results = {}
+        self._remember(atoms)
+        pos = self._positions
         want = "energies" in properties
         n = len(atoms)
         forces = np.zeros((n, 3))
@@ -200,6 +253,10 @@ class SheetCalculator(Calculator):
         es, eb, ep, net = self.evaluate(pos, forces, e_s, e_b, e_p, want)
         energy = es + eb + ep
         if not np.isfinite(energy):
+            # NaN/inf positions always poison the energy; name them if that is the cause
+            self.results = {}
+            self._positions = None
+            _checked_positions(atoms)
             raise FloatingPointError(f"energy is not finite ({energy}); the state is degenerate")
         self.results["energy"] = energy
         self.results["free_energy"] = energy
@@ -219,27 +276,35 @@ class SheetCalculator(Calculator):
         """
         topo = self._topo
         if self._scratch is None:
-            nt = len(topo.triangles)
-            self._scratch = (np.empty((nt, 4)), np.empty((nt, 3)))
-        normals, gsum = self._scratch
-        es = spring_energy_forces(pos, topo.bonds, self._k, self._rest(topo), forces, e_s, want)
-        eb = hinge_energy_forces(
+            nt, n = len(topo.triangles), topo.n_nodes
+            self._scratch = (np.empty((nt, 4)), np.empty((nt, 3)), np.empty((2, 3, n)))
+        normals, gsum, rows = self._scratch
+        es, eb = elastic_energy_forces(
             pos,
             topo.triangles,
+            topo.triangle_bonds,
+            self._k,
+            self._rest(topo),
             topo.hinges,
             topo.hinge_triangles,
             self._J,
             normals,
             gsum,
             forces,
+            e_s,
             e_b,
             want,
         )
         ep = 0.0
         net = np.zeros((len(self.terms), 3))
-        for t, term in enumerate(self.terms):
-            ep += term.energy_forces(pos, forces, e_p if want else None)
-            net[t] = term.net_force
+        if self.terms:
+            pos_t, forces_t = rows
+            to_rows(pos, pos_t)
+            forces_t.fill(0.0)
+            for t, term in enumerate(self.terms):
+                ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
+                net[t] = term.net_force
+            add_rows(forces, forces_t)
         return es, eb, ep, net
 
     def _ensure(self, atoms: Atoms | None, prop: str, key: str):
@@ -280,13 +345,12 @@ class SheetCalculator(Calculator):
         if atoms is None:
             raise ValueError("no atoms: pass the sheet")
         if self.check_state(atoms):
-            self.reset()
-            self.atoms = atoms.copy()
+            self.calculate(atoms, ["forces"])
         cached = self.results.get("hessian")
         if cached is not None:
             return cached
         topo = self._bind(atoms)
-        pos = _checked_positions(atoms)
+        pos = self._positions
         if self._pattern is None:
             self._pattern = build_pattern(topo)
         pat = self._pattern

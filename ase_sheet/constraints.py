@@ -62,6 +62,8 @@ class MirrorSymmetry(FixConstraint):
             pin = int(pin)
             if pin not in set(plane.tolist()):
                 raise ValueError(f"the pinned node {pin} must lie on the mirror plane y = 0")
+        pairs.flags.writeable = False
+        plane.flags.writeable = False
         self.pairs = pairs
         self.plane = plane
         self.pin = pin
@@ -178,6 +180,8 @@ class MirrorSymmetry(FixConstraint):
             raise ValueError("this selection removes the pinned node; remove the constraint first")
         self.pairs = np.ascontiguousarray(p[kept])
         self.plane = np.ascontiguousarray(new_of[self.plane][new_of[self.plane] >= 0])
+        self.pairs.flags.writeable = False
+        self.plane.flags.writeable = False
         self.pin = None if self.pin is None else int(new_of[self.pin])
         self.natoms = len(ind)
 
@@ -193,7 +197,14 @@ class MirrorSymmetry(FixConstraint):
         }
 
     def copy(self) -> MirrorSymmetry:
-        return MirrorSymmetry(self.pairs.copy(), self.plane.copy(), self.pin, self.natoms)
+        return self.__deepcopy__({})
+
+    def __deepcopy__(self, memo) -> MirrorSymmetry:
+        # The index arrays are read-only and only ever replaced, never edited, so
+        # copies share them: ASE deep-copies constraints on every calculator call.
+        new = object.__new__(MirrorSymmetry)
+        new.__dict__.update(self.__dict__)
+        return new
 
     # ----------------------------------------------------------------- helpers
     @property

@@ -41,6 +41,8 @@ class Topology:
         ``(i, j, k)`` and wing ``l`` of triangle ``(j, i, l)``; both keep the mesh's
         orientation, so flat neighbours have parallel normals.
     hinge_triangles : (H, 2) the two triangle indices of each hinge.
+    triangle_bonds : (T, 3) bond index of sides (ab, ac, bc) of triangle (a, b, c) if the
+        triangle owns that bond (each bond has exactly one owner), else -1.
     rest_lengths : (B,) float, unstretched bond lengths (the flat lengths).
     descriptor : what is stored in ``atoms.info`` to rebuild this topology.
     """
@@ -50,6 +52,7 @@ class Topology:
     bonds: np.ndarray
     hinges: np.ndarray
     hinge_triangles: np.ndarray
+    triangle_bonds: np.ndarray
     rest_lengths: np.ndarray
     descriptor: dict = field(repr=False)
 
@@ -246,6 +249,15 @@ def build_topology(
     e1, e2 = order[s2], order[s2 + 1]
     hinges = np.stack([a[e1], b[e1], c[e1], c[e2]], axis=1)
     hinge_tris = np.stack([t_of[e1], t_of[e2]], axis=1)
+    # Each bond is owned by the first triangle that has it (stable sort: lowest t);
+    # the elastic kernel evaluates a spring inside its owner's loop iteration.
+    bond_of = np.empty(len(key), dtype=np.int64)
+    bond_of[order] = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
+    owner = np.zeros(len(key), dtype=bool)
+    owner[order[starts]] = True
+    side_bond = np.where(owner, bond_of, -1).reshape(-1, 3)
+    # sides in roll order are (ab, bc, ca); the kernel wants (ab, ac, bc)
+    tri_bonds = np.ascontiguousarray(side_bond[:, [0, 2, 1]])
     if rest_lengths is None:
         if positions is None:
             rest = np.full(len(bonds), np.nan)  # caller fills them in
@@ -261,6 +273,7 @@ def build_topology(
         bonds=bonds.astype(np.int64),
         hinges=hinges.astype(np.int64),
         hinge_triangles=hinge_tris.astype(np.int64),
+        triangle_bonds=tri_bonds,
         rest_lengths=rest,
         descriptor=descriptor if descriptor is not None else {},
     )

@@ -37,10 +37,14 @@ class ExternalTerm:
     """Base class of one-body external fields (energy per node, 3x3 Hessian per node)."""
 
     def energy_forces(
-        self, positions: np.ndarray, forces: np.ndarray, node_energies: np.ndarray | None
+        self, pos_t: np.ndarray, forces_t: np.ndarray, node_energies: np.ndarray | None
     ) -> float:
-        """Return the energy; add forces into ``forces`` (N, 3) and, if given, per-node
-        energies into ``node_energies`` (N,)."""
+        """Return the energy; add forces into ``forces_t`` and, if given, per-node
+        energies into ``node_energies`` (N,).
+
+        One-body fields get coordinates as rows, ``pos_t`` (3, N) (x, y, z), and add
+        into rows ``forces_t`` (3, N): contiguous rows vectorise.
+        """
         raise NotImplementedError
 
     def hessian_blocks(self, positions: np.ndarray, blocks: np.ndarray) -> None:
@@ -80,11 +84,11 @@ class RepulsivePotential(ExternalTerm):
     amplitude = property(lambda self: self._amplitude, doc="A, energy * length^8")
     xi = property(lambda self: self._xi, doc="range xi, length units")
 
-    def energy_forces(self, positions, forces, node_energies):
+    def energy_forces(self, pos_t, forces_t, node_energies):
         want = node_energies is not None
         ne = node_energies if want else _EMPTY
         return repulsive_energy_forces(
-            positions, self.center, self.amplitude, self.xi, forces, ne, want, self.net_force
+            pos_t, self._center, self._amplitude, self._xi, forces_t, ne, want, self.net_force
         )
 
     def hessian_blocks(self, positions, blocks):

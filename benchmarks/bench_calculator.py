@@ -33,7 +33,7 @@ def best_time(fn, repeat: int, number: int) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sides", type=int, nargs="+", default=[60, 120])
-    ap.add_argument("--repeat", type=int, default=9)
+    ap.add_argument("--repeat", type=int, default=30)
     args = ap.parse_args()
     print(f"{'side':>5} {'nodes':>7} {'kernel ms':>10} {'ase ms':>8} {'ase/kernel':>10}")
     for side in args.sides:

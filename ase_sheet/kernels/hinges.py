@@ -1,4 +1,4 @@
-"""Dihedral bending E = J (1 - n1.n2) on every hinge (Seung & Nelson 1988; paper Sec. III).
+"""Hessian of the dihedral bending E = J (1 - n1.n2) (forces: :mod:`.elastic`).
 
 A hinge (i, j, k, l) joins triangles (i, j, k) and (j, i, l).  With A = r_j - r_i,
 B = r_k - r_i, C = r_i - r_j, D = r_l - r_j the (unnormalised) normals are
@@ -14,100 +14,6 @@ import numpy as np
 from numba import njit
 
 from . import JIT
-
-
-@njit(**JIT)
-def hinge_energy_forces(
-    pos, triangles, hinges, hinge_tris, J, normals, gsum, forces, node_e, want_node
-):
-    """Total bending energy; adds -dE/dr into ``forces``.  ``J`` has length 1 or H.
-
-    Three passes: unit normals of every triangle (``normals`` (T, 4) scratch: u and
-    1/|n|), the hinges accumulate J df/dn per triangle (``gsum`` (T, 3) scratch), and
-    each triangle turns its accumulated df/dn into vertex forces.  Each normal and its
-    derivative is thus formed once per triangle instead of once per hinge side.
-    If ``want_node``, a quarter of each hinge's energy goes to each of its 4 nodes.
-    """
-    for t in range(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        c = triangles[t, 2]
-        ax = pos[b, 0] - pos[a, 0]
-        ay = pos[b, 1] - pos[a, 1]
-        az = pos[b, 2] - pos[a, 2]
-        bx = pos[c, 0] - pos[a, 0]
-        by = pos[c, 1] - pos[a, 1]
-        bz = pos[c, 2] - pos[a, 2]
-        nx = ay * bz - az * by
-        ny = az * bx - ax * bz
-        nz = ax * by - ay * bx
-        inv = 1.0 / np.sqrt(nx * nx + ny * ny + nz * nz)
-        normals[t, 0] = nx * inv
-        normals[t, 1] = ny * inv
-        normals[t, 2] = nz * inv
-        normals[t, 3] = inv
-        gsum[t, 0] = 0.0
-        gsum[t, 1] = 0.0
-        gsum[t, 2] = 0.0
-    jstride = 1 if J.shape[0] > 1 else 0
-    energy = 0.0
-    for h in range(hinge_tris.shape[0]):
-        t1 = hinge_tris[h, 0]
-        t2 = hinge_tris[h, 1]
-        ux = normals[t1, 0]
-        uy = normals[t1, 1]
-        uz = normals[t1, 2]
-        vx = normals[t2, 0]
-        vy = normals[t2, 1]
-        vz = normals[t2, 2]
-        f = ux * vx + uy * vy + uz * vz
-        jh = J[h * jstride]
-        e = jh * (1.0 - f)
-        energy += e
-        c1 = jh * normals[t1, 3]
-        c2 = jh * normals[t2, 3]
-        gsum[t1, 0] += c1 * (vx - f * ux)
-        gsum[t1, 1] += c1 * (vy - f * uy)
-        gsum[t1, 2] += c1 * (vz - f * uz)
-        gsum[t2, 0] += c2 * (ux - f * vx)
-        gsum[t2, 1] += c2 * (uy - f * vy)
-        gsum[t2, 2] += c2 * (uz - f * vz)
-        if want_node:
-            q = 0.25 * e
-            node_e[hinges[h, 0]] += q
-            node_e[hinges[h, 1]] += q
-            node_e[hinges[h, 2]] += q
-            node_e[hinges[h, 3]] += q
-    # n = (r_b - r_a) x (r_c - r_a): force on b is (r_c - r_a) x g, on c is g x (r_b - r_a)
-    for t in range(triangles.shape[0]):
-        a = triangles[t, 0]
-        b = triangles[t, 1]
-        c = triangles[t, 2]
-        gx = gsum[t, 0]
-        gy = gsum[t, 1]
-        gz = gsum[t, 2]
-        ax = pos[b, 0] - pos[a, 0]
-        ay = pos[b, 1] - pos[a, 1]
-        az = pos[b, 2] - pos[a, 2]
-        bx = pos[c, 0] - pos[a, 0]
-        by = pos[c, 1] - pos[a, 1]
-        bz = pos[c, 2] - pos[a, 2]
-        fbx = by * gz - bz * gy
-        fby = bz * gx - bx * gz
-        fbz = bx * gy - by * gx
-        fcx = gy * az - gz * ay
-        fcy = gz * ax - gx * az
-        fcz = gx * ay - gy * ax
-        forces[b, 0] += fbx
-        forces[b, 1] += fby
-        forces[b, 2] += fbz
-        forces[c, 0] += fcx
-        forces[c, 1] += fcy
-        forces[c, 2] += fcz
-        forces[a, 0] -= fbx + fcx
-        forces[a, 1] -= fby + fcy
-        forces[a, 2] -= fbz + fcz
-    return energy
 
 
 @njit(**JIT)

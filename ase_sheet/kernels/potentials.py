@@ -7,36 +7,44 @@ from . import JIT
 
 
 @njit(**JIT)
-def repulsive_energy_forces(pos, center, amplitude, xi, forces, node_e, want_node, net):
-    """Energy of one potential; adds its forces into ``forces`` and their sum into ``net`` (3,)."""
-    xi8 = xi**8
-    energy = 0.0
+def repulsive_energy_forces(pos_t, center, amplitude, xi, forces_t, node_e, want_node, net):
+    """Energy of one potential on coordinates in rows ``pos_t`` (3, N).
+
+    Adds its forces into rows ``forces_t`` (3, N) and their sum into ``net`` (3,).
+    Rows rather than (N, 3) let LLVM vectorise the node loop (~2x at side 60).
+    """
+    xi2 = xi * xi
+    xi8 = xi2 * xi2 * xi2 * xi2
     cx, cy, cz = center[0], center[1], center[2]
+    x, y, z = pos_t[0], pos_t[1], pos_t[2]
+    fx, fy, fz = forces_t[0], forces_t[1], forces_t[2]
+    energy = 0.0
     sx = 0.0
     sy = 0.0
     sz = 0.0
-    for i in range(pos.shape[0]):
-        dx = pos[i, 0] - cx
-        dy = pos[i, 1] - cy
-        dz = pos[i, 2] - cz
+    for i in range(x.shape[0]):
+        dx = x[i] - cx
+        dy = y[i] - cy
+        dz = z[i] - cz
         s = dx * dx + dy * dy + dz * dz
         s3 = s * s * s
-        q = s3 * s + xi8
-        u = amplitude / q
+        iq = 1.0 / (s3 * s + xi8)
+        u = amplitude * iq
         energy += u
-        # F = -grad U = A * 8 s^3 d / q^2
-        c = 8.0 * u * s3 / q
-        fx = c * dx
-        fy = c * dy
-        fz = c * dz
-        forces[i, 0] += fx
-        forces[i, 1] += fy
-        forces[i, 2] += fz
-        sx += fx
-        sy += fy
-        sz += fz
-        if want_node:
-            node_e[i] += u
+        c = 8.0 * u * s3 * iq  # F = -grad U = A * 8 s^3 d / q^2
+        fx[i] += c * dx
+        fy[i] += c * dy
+        fz[i] += c * dz
+        sx += c * dx
+        sy += c * dy
+        sz += c * dz
+    if want_node:
+        for i in range(x.shape[0]):
+            dx = x[i] - cx
+            dy = y[i] - cy
+            dz = z[i] - cz
+            s = dx * dx + dy * dy + dz * dz
+            node_e[i] += amplitude / (s * s * s * s + xi8)
     net[0] = sx
     net[1] = sy
     net[2] = sz
@@ -67,3 +75,21 @@ def repulsive_hessian_blocks(pos, center, amplitude, xi, blocks):
                 if r == c:
                     val -= a_q2 * g
                 blocks[i, r, c] += val
+
+
+@njit(**JIT)
+def to_rows(pos, rows):
+    """rows[c, i] = pos[i, c]: (N, 3) -> (3, N) for the one-body kernels."""
+    for i in range(pos.shape[0]):
+        rows[0, i] = pos[i, 0]
+        rows[1, i] = pos[i, 1]
+        rows[2, i] = pos[i, 2]
+
+
+@njit(**JIT)
+def add_rows(forces, rows):
+    """forces[i, c] += rows[c, i]."""
+    for i in range(forces.shape[0]):
+        forces[i, 0] += rows[0, i]
+        forces[i, 1] += rows[1, i]
+        forces[i, 2] += rows[2, i]

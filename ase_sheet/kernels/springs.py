@@ -1,4 +1,4 @@
-"""Harmonic springs E = (k/2)(|r_ij| - l_ij)^2 on every bond.
+"""Hessian of the harmonic springs E = (k/2)(|r_ij| - l_ij)^2 (forces: :mod:`.elastic`).
 
 Seung & Nelson, Phys. Rev. A 38, 1005 (1988); paper Sec. III.
 """
@@ -7,39 +7,6 @@ import numpy as np
 from numba import njit
 
 from . import JIT
-
-
-@njit(**JIT)
-def spring_energy_forces(pos, bonds, k, rest, forces, node_e, want_node):
-    """Total spring energy; adds -dE/dr into ``forces`` (N, 3).
-
-    ``k`` has length 1 (uniform) or B (per bond).  If ``want_node``, half of each
-    spring's energy is added to each end in ``node_e`` (N,).
-    """
-    kstride = 1 if k.shape[0] > 1 else 0
-    energy = 0.0
-    for b in range(bonds.shape[0]):
-        i = bonds[b, 0]
-        j = bonds[b, 1]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        length = np.sqrt(dx * dx + dy * dy + dz * dz)
-        stretch = length - rest[b]
-        kb = k[b * kstride]
-        e = 0.5 * kb * stretch * stretch
-        energy += e
-        c = kb * stretch / length
-        forces[i, 0] += c * dx
-        forces[i, 1] += c * dy
-        forces[i, 2] += c * dz
-        forces[j, 0] -= c * dx
-        forces[j, 1] -= c * dy
-        forces[j, 2] -= c * dz
-        if want_node:
-            node_e[i] += 0.5 * e
-            node_e[j] += 0.5 * e
-    return energy
 
 
 @njit(**JIT)
