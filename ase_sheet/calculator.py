@@ -70,6 +70,7 @@ class SheetCalculator(Calculator):
         rest_lengths: np.ndarray | None = None,
         **kwargs,
     ):
+        self.n_evaluations = 0  # energy+force evaluations, for benchmarks
         self._atoms: Atoms | None = None
         self._positions: np.ndarray | None = None
         self._template: Atoms | None = None
@@ -242,6 +243,7 @@ class SheetCalculator(Calculator):
         self._bind(atoms)
         self.results = {}
         self._remember(atoms)
+        self.n_evaluations += 1
         pos = self._positions
         want = "energies" in properties
         n = len(atoms)

@@ -112,6 +112,21 @@ def topology_from_descriptor(desc: dict) -> Topology:
     raise ValueError(f"unknown sheet lattice descriptor {kind!r}")
 
 
+def rest_positions(desc: dict) -> np.ndarray:
+    """Flat rest-state positions (N, 3) of a hexagonal sheet descriptor (cached)."""
+    if desc.get("lattice") != "hexagonal":
+        raise ValueError("rest positions are kept for hexagonal sheets only")
+    key = ("flat", int(desc["side"]), float(desc["spacing"]))
+    if key not in _FLAT:
+        pos, _ = _hexagonal_nodes(key[1], key[2])
+        pos.flags.writeable = False
+        _FLAT[key] = pos
+    return _FLAT[key]
+
+
+_FLAT: dict[tuple, np.ndarray] = {}
+
+
 def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """Positions (N, 3) and triangles (T, 3) of a hexagon on a triangular lattice.
 
@@ -149,8 +164,7 @@ def hexagonal_sheet(side: int, spacing: float = 1.0) -> Atoms:
         raise ValueError(f"spacing must be a positive number, got {spacing!r}")
     desc = {"lattice": "hexagonal", "side": int(side), "spacing": float(spacing)}
     topo = topology_from_descriptor(desc)
-    pos, _ = _hexagonal_nodes(int(side), float(spacing))
-    return _make_atoms(pos, topo)
+    return _make_atoms(rest_positions(desc).copy(), topo)
 
 
 def sheet_from_triangles(positions, triangles) -> Atoms:

@@ -1,0 +1,251 @@
+"""A second-order optimiser for sheets: trust-region Newton on the exact sparse Hessian.
+
+Works in the reduced coordinates q that the constraints leave free (x = x0 + P q):
+MirrorSymmetry (masters only, plane nodes without y, the pin without x) and FixAtoms.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from ase import Atoms
+from ase.constraints import FixAtoms
+from ase.optimize.optimize import Optimizer
+
+from .constraints import MirrorSymmetry
+
+
+def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
+    """P (3N, n): symmetric, constraint-respecting displacements dx = P dq.
+
+    Supports MirrorSymmetry (with its pin) and FixAtoms; any other constraint raises
+    ``NotImplementedError`` rather than being ignored.
+    """
+    n = len(atoms)
+    free = np.ones((n, 3), dtype=bool)
+    image_of = {}
+    for c in atoms.constraints:
+        if isinstance(c, MirrorSymmetry):
+            for m, s in c.pairs:
+                image_of[int(m)] = int(s)
+            free[c.pairs[:, 1]] = False
+            free[c.plane, 1] = False
+            if c.pin is not None:
+                free[c.pin, 0] = False
+        elif isinstance(c, FixAtoms):
+            free[c.index] = False
+        else:
+            raise NotImplementedError(
+                f"SheetNewton handles MirrorSymmetry and FixAtoms, not {type(c).__name__}"
+            )
+    rows, cols, vals = [], [], []
+    col = 0
+    sign = (1.0, -1.0, 1.0)
+    for i in range(n):
+        for c in range(3):
+            if not free[i, c]:
+                continue
+            rows.append(3 * i + c)
+            cols.append(col)
+            vals.append(1.0)
+            s = image_of.get(i)
+            if s is not None:
+                rows.append(3 * s + c)
+                cols.append(col)
+                vals.append(sign[c])
+            col += 1
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, col))
+
+
+class SheetNewton(Optimizer):
+    """Trust-region Newton with the exact sparse Hessian, as an ASE Optimizer.
+
+    Each step solves the trust-region subproblem min g.p + p.H.p/2, |p|_M <= Delta
+    by Steihaug's truncated conjugate gradients (Nocedal & Wright, Alg. 7.2) in the
+    reduced coordinates, preconditioned by a sparse LU of M = H_ref + sigma I taken at
+    an earlier step.  The factorisation (~0.5 s at side 60) is reused while it keeps
+    CG short and refreshed otherwise; a sparse matrix-vector product and a triangular
+    solve (~15 ms) are all a CG iteration costs.  Negative curvature (away from the
+    minimum) ends CG at the trust boundary; sigma is raised until M is positive
+    definite, which the LU pivot signs show.  Near the minimum M = H, CG takes one
+    iteration and the method is plain Newton (quadratic convergence).
+
+    Needs a calculator with ``get_hessian(atoms)`` (:class:`~ase_sheet.SheetCalculator`).
+    ``maxstep`` caps the largest node displacement of a step (length units);
+    ``net_tol`` (default: fmax) is the extra criterion on the net external force
+    (term forces plus the pin reaction).  Counters after a run: ``force_calls``,
+    ``factorizations``, ``cg_iterations``, ``rejected``; ``radius`` is Delta.
+    """
+
+    defaults = {**Optimizer.defaults, "maxstep": 2.0}
+
+    def __init__(
+        self,
+        atoms: Atoms,
+        restart=None,
+        logfile="-",
+        trajectory=None,
+        maxstep: float | None = None,
+        net_tol: float | None = None,
+        max_cg: int = 40,
+        **kwargs,
+    ):
+        self.maxstep = self.defaults["maxstep"] if maxstep is None else float(maxstep)
+        self.net_tol = net_tol
+        self.max_cg = int(max_cg)
+        super().__init__(atoms, restart, logfile, trajectory, **kwargs)
+        self.P = reduction_matrix(atoms)
+        self.PT = self.P.T.tocsr()
+        self.radius = None
+        self.sigma = 0.0
+        self._lu = None
+        self._M = None
+        self.force_calls = 0
+        self.factorizations = 0
+        self.cg_iterations = 0
+        self.rejected = 0
+        self.t_hessian = 0.0
+        self.t_factor = 0.0
+
+    def initialize(self):
+        pass
+
+    def read(self):
+        raise NotImplementedError("SheetNewton has no restart file; restart from the atoms")
+
+    def todict(self):
+        d = super().todict()
+        d["net_tol"] = self.net_tol
+        return d
+
+    # ------------------------------------------------------------- convergence
+    def net_external_force(self) -> np.ndarray:
+        """Sum of the external terms' forces plus the pin reaction (3,)."""
+        return net_external_force(self.atoms)
+
+    def gradient_converged(self, gradient) -> bool:
+        if not super().gradient_converged(gradient):
+            return False
+        tol = self.fmax if self.net_tol is None else self.net_tol
+        return bool(np.abs(self.net_external_force()).max() <= tol)
+
+    # ------------------------------------------------------------- linear algebra
+    def _refactor(self, H: sp.csr_matrix) -> None:
+        from scipy.sparse.linalg import splu
+
+        t = time.perf_counter()
+        scale = float(np.abs(H.diagonal()).max()) or 1.0
+        sigma = self.sigma
+        eye = sp.identity(H.shape[0], format="csr")
+        for _ in range(40):
+            M = (H + sigma * eye).tocsc() if sigma else H.tocsc()
+            self.factorizations += 1
+            lu = splu(
+                M,
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )
+            # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia
+            if np.array_equal(lu.perm_r, lu.perm_c) and np.all(lu.U.diagonal() > 0):
+                break
+            sigma = max(10.0 * sigma, 1e-9 * scale)
+        else:
+            raise RuntimeError("SheetNewton: could not make the preconditioner positive definite")
+        self._lu, self._M = lu, M.tocsr()
+        self.sigma = sigma / 10.0 if sigma > 1e-12 * scale else 0.0
+        self.t_factor += time.perf_counter() - t
+
+    def _steihaug(self, H, g: np.ndarray, radius: float) -> tuple[np.ndarray, int, bool]:
+        """Truncated PCG for the trust-region step: (p, iterations, hit boundary)."""
+        M, solve = self._M, self._lu.solve
+        gnorm = float(np.linalg.norm(g))
+        tol = min(0.5, np.sqrt(gnorm)) * gnorm
+        z = np.zeros_like(g)
+        r = g.copy()
+        y = solve(r)
+        d = -y
+        ry = float(r @ y)
+
+        def to_boundary(z, d):
+            # tau >= 0 with |z + tau d|_M = radius
+            Md, Mz = M @ d, M @ z
+            a, b, c = d @ Md, 2 * (z @ Md), z @ Mz - radius**2
+            return (-b + np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
+
+        for it in range(1, self.max_cg + 1):
+            Hd = H @ d
+            dHd = float(d @ Hd)
+            if dHd <= 0:
+                return z + to_boundary(z, d) * d, it, True
+            alpha = ry / dHd
+            z_new = z + alpha * d
+            if float(z_new @ (M @ z_new)) >= radius**2:
+                return z + to_boundary(z, d) * d, it, True
+            r = r + alpha * Hd
+            if float(np.linalg.norm(r)) <= tol:
+                return z_new, it, False
+            y = solve(r)
+            ry_new = float(r @ y)
+            d = -y + (ry_new / ry) * d
+            ry = ry_new
+            z = z_new
+        return z, self.max_cg, False
+
+    # ------------------------------------------------------------- the step
+    def step(self):
+        atoms = self.atoms
+        x0 = atoms.get_positions().ravel()
+        e0 = atoms.get_potential_energy()
+        g = -(self.PT @ atoms.get_forces(apply_constraint=False).ravel())
+        t = time.perf_counter()
+        H = (self.PT @ atoms.calc.get_hessian(atoms) @ self.P).tocsr()
+        self.t_hessian += time.perf_counter() - t
+        if self._lu is None:
+            self._refactor(H)
+        if self.radius is None:
+            self.radius = max(np.sqrt(2.0 * abs(e0)), 1e-6)
+        for _ in range(50):
+            p, its, boundary = self._steihaug(H, g, self.radius)
+            self.cg_iterations += its
+            dx = self.P @ p
+            big = float(np.abs(dx).max())
+            if big > self.maxstep:
+                p *= self.maxstep / big
+                dx *= self.maxstep / big
+            pred = float(g @ p + 0.5 * p @ (H @ p))
+            atoms.set_positions((x0 + dx).reshape(-1, 3))
+            self.force_calls += 1
+            e1 = atoms.get_potential_energy()
+            if e1 <= e0 + 1e-13 * max(abs(e0), 1e-300) and pred < 0:
+                rho = (e1 - e0) / pred
+                if rho > 0.75 and boundary:
+                    self.radius *= 2.0
+                elif rho < 0.25:
+                    self.radius *= 0.25
+                if its >= self.max_cg // 2 or rho < 0.25:
+                    self._lu = None  # CG struggled: refactor at the next point
+                return
+            self.rejected += 1
+            atoms.set_positions(x0.reshape(-1, 3))
+            self.radius *= 0.25
+            if its > 1:
+                self._refactor(H)
+        raise RuntimeError("SheetNewton: no acceptable step after 50 trust-radius reductions")
+
+
+def net_external_force(atoms: Atoms) -> np.ndarray:
+    """Net force of the external terms on the sheet plus the pin's reaction, (3,).
+
+    The elastic forces sum to zero exactly, so at equilibrium this vanishes too; away
+    from it, it measures how far the applied forces are from balance.  The pin's
+    reaction is the x force it must supply to hold its node: minus the node's force.
+    """
+    net = atoms.calc.get_term_forces(atoms).sum(axis=0)
+    for c in atoms.constraints:
+        if isinstance(c, MirrorSymmetry) and c.pin is not None:
+            raw = atoms.get_forces(apply_constraint=False)
+            net[0] -= raw[c.pin, 0]
+    return net

@@ -1,0 +1,226 @@
+"""relax(): one call for every relaxation method, with honest convergence reporting.
+
+Methods (lattice units: forces in k a, lengths in a):
+
+* ``"newton"`` (default): :class:`~ase_sheet.newton.SheetNewton`, the damped Newton
+  method on the exact Hessian.  Far from the minimum a Newton step at side 60 costs
+  a sparse factorisation (~0.5 s), while an L-BFGS step costs ~5 ms, so by default
+  an L-BFGS prelude runs until ``prelude_fmax``; ``prelude=None`` gives pure Newton.
+* ``"cg"``: ``ase.optimize.sciopt.SciPyFminCG``, the paper's method.
+* ``"lbfgs"``: ASE ``LBFGS`` with ``alpha=1`` (initial Hessian k, not ASE's 70 eV/A^2),
+  ``maxstep=0.5`` a.
+* ``"fire"``: ASE ``FIRE`` with ``dt=0.2``, ``maxstep=0.5`` a.
+
+Convergence is declared only when the largest constrained force is <= ``fmax`` AND
+the external forces balance: |sum of term forces + pin reaction| <= ``net_tol``
+(default ``fmax``).  Anything else is a returned status plus a warning.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from ase import Atoms
+
+from .newton import SheetNewton, net_external_force
+
+METHODS = ("newton", "cg", "lbfgs", "fire")
+
+
+class ConvergenceWarning(UserWarning):
+    """A relaxation stopped before its convergence criteria held."""
+
+
+@dataclass
+class RelaxResult:
+    """What a relaxation reached (lattice units) and which criteria held."""
+
+    method: str
+    converged: bool
+    fmax_ok: bool
+    net_ok: bool
+    fmax: float
+    net_force: list
+    energy: float
+    steps: int
+    force_calls: int
+    wall_time: float
+    target_fmax: float
+    target_net: float
+    message: str = ""
+    stages: list = field(default_factory=list)
+
+    def todict(self) -> dict:
+        return asdict(self)
+
+
+class _Progress:
+    """Prints a line at most every ``every`` seconds (and at the end)."""
+
+    def __init__(self, atoms: Atoms, label: str, stream, every: float, t0: float):
+        self.atoms, self.label, self.stream, self.every = atoms, label, stream, every
+        self.t0 = t0
+        self.last = -np.inf
+        self.step = 0
+
+    def __call__(self, force: bool = False) -> None:
+        self.step += 1
+        now = time.perf_counter()
+        if self.stream is None or (not force and now - self.last < self.every):
+            return
+        self.last = now
+        f = np.abs(self.atoms.get_forces()).max()
+        e = self.atoms.get_potential_energy()
+        self.stream.write(
+            f"{self.label:>7s} step {self.step:7d}  E {e:.12e}  fmax {f:.3e}  "
+            f"t {now - self.t0:7.1f} s\n"
+        )
+        self.stream.flush()
+
+
+def _evaluations(atoms: Atoms) -> int:
+    return int(getattr(atoms.calc, "n_evaluations", 0))
+
+
+def _optimizer(method: str, atoms: Atoms, **kw):
+    from ase.optimize import FIRE, LBFGS
+    from ase.optimize.sciopt import SciPyFminCG
+
+    if method == "lbfgs":
+        return LBFGS(atoms, logfile=None, maxstep=kw.get("maxstep", 0.5), alpha=1.0, memory=20)
+    if method == "fire":
+        return FIRE(atoms, logfile=None, dt=kw.get("dt", 0.2), maxstep=kw.get("maxstep", 0.5))
+    if method == "cg":
+        return SciPyFminCG(atoms, logfile=None, alpha=1.0)
+    if method == "newton":
+        return SheetNewton(
+            atoms, logfile=None, maxstep=kw.get("maxstep", 1.0), net_tol=kw.get("net_tol")
+        )
+    raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+
+
+def _run(opt, fmax: float, steps: int) -> str:
+    """Run an optimiser; return '' or why it stopped early."""
+    from ase.optimize.sciopt import OptimizerConvergenceError
+
+    try:
+        opt.run(fmax=fmax, steps=steps)
+    except OptimizerConvergenceError as exc:
+        return f"SciPy CG stopped: line search failed ({exc})"
+    except RuntimeError as exc:
+        return str(exc)
+    return ""
+
+
+def relax(
+    atoms: Atoms,
+    method: str = "newton",
+    fmax: float = 1e-9,
+    net_tol: float | None = None,
+    steps: int | None = None,
+    trajectory: str | None = None,
+    traj_interval: int | None = None,
+    prelude: str | None = "lbfgs",
+    prelude_fmax: float = 1e-3,
+    log=sys.stdout,
+    log_every: float = 5.0,
+    quiet: bool = False,
+    **options,
+) -> RelaxResult:
+    """Relax ``atoms`` in place and report what was reached.
+
+    ``fmax`` (k a) bounds the largest constrained force, ``net_tol`` (default fmax)
+    the net external force.  ``steps``: iteration cap (default 200 for Newton, 10^6
+    for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
+    ``traj_interval`` steps (default: every Newton step, every 100 otherwise) plus the
+    final state with per-node energies.  Progress goes to ``log`` every ``log_every``
+    seconds unless ``quiet``.  Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if not (fmax > 0):
+        raise ValueError(f"fmax must be > 0, got {fmax!r}")
+    net_tol = fmax if net_tol is None else float(net_tol)
+    stream = None if quiet else log
+    t0 = time.perf_counter()
+    calls0 = _evaluations(atoms)
+    stages = []
+    message = ""
+    traj = None
+    if trajectory is not None:
+        from ase.io.trajectory import Trajectory
+
+        traj = Trajectory(trajectory, "w", atoms)
+        traj.write()
+    try:
+        plan = [(method, fmax, steps)]
+        if method == "newton" and prelude is not None and prelude_fmax > fmax:
+            plan.insert(0, (prelude, prelude_fmax, None))
+        for stage_method, stage_fmax, stage_steps in plan:
+            if stage_steps is None:
+                stage_steps = 200 if stage_method == "newton" else 1_000_000
+            opts = options if stage_method == method else {}
+            opt = _optimizer(stage_method, atoms, net_tol=net_tol, **opts)
+            progress = _Progress(atoms, stage_method, stream, log_every, t0)
+            opt.attach(progress)
+            if traj is not None:
+                interval = traj_interval or (1 if stage_method == "newton" else 100)
+                opt.attach(traj.write, interval=interval)
+            ts = time.perf_counter()
+            why = _run(opt, stage_fmax, stage_steps)
+            progress(force=True)
+            stages.append(
+                {
+                    "method": stage_method,
+                    "steps": int(opt.nsteps),
+                    "fmax_target": stage_fmax,
+                    "wall_time": time.perf_counter() - ts,
+                    "stopped": why,
+                }
+            )
+            if why:
+                message = why
+                break
+        forces = atoms.get_forces()
+        f = float(np.abs(forces).max())
+        net = net_external_force(atoms)
+        fmax_ok = f <= fmax
+        net_ok = float(np.abs(net).max()) <= net_tol
+        if traj is not None:
+            atoms.get_potential_energies()  # so the last frame carries per-node energies
+            traj.write()
+    finally:
+        if traj is not None:
+            traj.close()
+    converged = fmax_ok and net_ok
+    if not converged and not message:
+        message = "step limit reached" if stages and stages[-1]["steps"] else "not converged"
+    result = RelaxResult(
+        method=method if len(stages) < 2 else f"{stages[0]['method']}+{method}",
+        converged=converged,
+        fmax_ok=fmax_ok,
+        net_ok=net_ok,
+        fmax=f,
+        net_force=[float(v) for v in net],
+        energy=float(atoms.get_potential_energy()),
+        steps=sum(s["steps"] for s in stages),
+        force_calls=_evaluations(atoms) - calls0,
+        wall_time=time.perf_counter() - t0,
+        target_fmax=fmax,
+        target_net=net_tol,
+        message=message,
+        stages=stages,
+    )
+    if not converged:
+        warnings.warn(
+            f"relaxation ({result.method}) did not converge: fmax {f:.2e} "
+            f"(target {fmax:.1e}), net force {np.abs(net).max():.2e} (target {net_tol:.1e})"
+            + (f"; {message}" if message else ""),
+            ConvergenceWarning,
+            stacklevel=2,
+        )
+    return result

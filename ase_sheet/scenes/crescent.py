@@ -1,0 +1,270 @@
+"""The isolated crescent of Liang (paper Sec. III): a hexagon held by six potentials.
+
+Centres at (+-S, 0, 0) (amplitude 2A) and (+-S, +-side*sqrt(3)/4, 0) (amplitude A),
+xi = 1.  The paper numbers them 1 = (S, +y), 2 = (S, 0), 3 = (S, -y), 4 = (-S, +y),
+5 = (-S, 0), 6 = (-S, -y); forces 2, 4, 6 push +z and 1, 3, 5 push -z.  A repulsive
+potential pushes the sheet away from its centre, so "pushes +z" means the sheet
+starts above that centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from ase import Atoms
+
+from ..constraints import MirrorSymmetry
+from ..lattice import hexagonal_sheet
+from ..material import J_from_thickness
+
+#: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6.
+PUSH = (-1, +1, -1, +1, -1, +1)
+
+#: Amplitude giving beta ~ 2.74 rad in the standard scene (side 60, h = 0.102 a,
+#: S = 30 a); measured with ``find_amplitude`` (see benchmarks/bench_relax.py).
+REFERENCE = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
+
+
+@dataclass(frozen=True)
+class CrescentScene:
+    """Parameters of a crescent scene (lattice units: a = 1, k = 1)."""
+
+    side: int = 60
+    thickness: float = 0.102
+    separation: float = 30.0
+    amplitude: float = 1.0
+    xi: float = 1.0
+    k: float = 1.0
+
+    @property
+    def J(self) -> float:
+        return J_from_thickness(self.thickness, k=self.k)
+
+    def centers(self) -> np.ndarray:
+        """(6, 3) potential centres in the paper's order."""
+        s, y = self.separation, self.side * math.sqrt(3.0) / 4.0
+        return np.array(
+            [(s, y, 0), (s, 0, 0), (s, -y, 0), (-s, y, 0), (-s, 0, 0), (-s, -y, 0)], float
+        )
+
+    def amplitudes(self) -> np.ndarray:
+        a = self.amplitude
+        return np.array([a, 2 * a, a, a, 2 * a, a])
+
+    def todict(self) -> dict:
+        return {**asdict(self), "J": self.J}
+
+
+def scaled_amplitude(thickness: float, separation: float, reference: dict | None = None) -> float:
+    """The paper's rules for sweeps: A ~ h^2 at fixed S (fixed deformation while the
+    bending modulus ~ h^2 changes) and A ~ 1/S at fixed h (fixed torque); Sec. IV.B-C."""
+    ref = REFERENCE if reference is None else reference
+    return ref["amplitude"] * (thickness / ref["thickness"]) ** 2 * (ref["separation"] / separation)
+
+
+def cone_guess(
+    positions: np.ndarray,
+    scene: CrescentScene,
+    slope: float = 0.15,
+    core: float = 3.0,
+    dent: float = 0.5,
+    width: float = 4.0,
+) -> np.ndarray:
+    """z of a developable-cone start with its apex at the origin, plus local dents.
+
+    z = rho(r) [f0 + f1 cos(theta) + f3 cos(3 theta)], rho = sqrt(r^2 + core^2) - core,
+    with f0 = -2 f3 (2 f0^2 = 8 f3^2: the curve on the unit sphere keeps length 2 pi to
+    second order, so the cone is developable) and f1 = 0.  f0 != 0 breaks the
+    (x, y, z) -> (-x, y, -z) symmetry of the forcing that a start of dents alone has
+    (and every gradient method keeps); the dents, Gaussian bumps of ``width`` (a), put
+    each centre at ``dent`` (a) on the side its force needs.  Lengths in lattice units.
+    """
+    x, y = positions[:, 0], positions[:, 1]
+    r = np.hypot(x, y)
+    th = np.arctan2(y, x)
+    f3 = slope / 3.0
+    rho = np.sqrt(r * r + core * core) - core
+    cone = rho * (-2.0 * f3 + f3 * np.cos(3 * th))
+    z = cone.copy()
+    for c, push in zip(scene.centers(), PUSH, strict=True):
+        d2 = (x - c[0]) ** 2 + (y - c[1]) ** 2
+        near = np.exp(-d2 / (2.0 * width**2))
+        zc = cone[np.argmin(d2)]
+        z += near * (push * dent - zc)
+    return z
+
+
+def prolong(coarse_positions: np.ndarray, coarse_side: int) -> np.ndarray:
+    """Positions on a hexagonal sheet of side 2*coarse_side from one of coarse_side.
+
+    The fine lattice has half the spacing: a fine node is a coarse node or the
+    midpoint of a coarse edge, and takes that node's (or the edge's mean) position,
+    doubled so that lengths stay in the fine lattice's units.
+    """
+    sc, sf = int(coarse_side), 2 * int(coarse_side)
+    cidx = -np.ones((2 * sc + 1, 2 * sc + 1), dtype=np.int64)
+    n = 0
+    for J in range(-sc, sc + 1):
+        for I in range(-sc, sc + 1):
+            if abs(I + J) <= sc:
+                cidx[I + sc, J + sc] = n
+                n += 1
+    if n != len(coarse_positions):
+        raise ValueError(f"{len(coarse_positions)} positions do not form a sheet of side {sc}")
+    fine = []
+    for j in range(-sf, sf + 1):
+        for i in range(-sf, sf + 1):
+            if abs(i + j) > sf:
+                continue
+            if i % 2 == 0 and j % 2 == 0:
+                a = b = cidx[i // 2 + sc, j // 2 + sc]
+            elif j % 2 == 0:  # along a1
+                a, b = cidx[(i - 1) // 2 + sc, j // 2 + sc], cidx[(i + 1) // 2 + sc, j // 2 + sc]
+            elif i % 2 == 0:  # along a2
+                a, b = cidx[i // 2 + sc, (j - 1) // 2 + sc], cidx[i // 2 + sc, (j + 1) // 2 + sc]
+            else:  # along a2 - a1
+                a = cidx[(i + 1) // 2 + sc, (j - 1) // 2 + sc]
+                b = cidx[(i - 1) // 2 + sc, (j + 1) // 2 + sc]
+            fine.append((a, b))
+    ab = np.array(fine)
+    return coarse_positions[ab[:, 0]] + coarse_positions[ab[:, 1]]  # 2 * mean
+
+
+def coarse_scene(scene: CrescentScene) -> CrescentScene:
+    """The same scene on a lattice of twice the spacing, in its own lattice units:
+    side/2, h/2, S/2 and, by the paper's rules (A ~ h^2 / S), A/2."""
+    return CrescentScene(
+        scene.side // 2,
+        scene.thickness / 2,
+        scene.separation / 2,
+        scene.amplitude / 2,
+        scene.xi,
+        scene.k,
+    )
+
+
+def crescent(
+    side: int = 60,
+    thickness: float = 0.102,
+    separation: float = 30.0,
+    amplitude: float | None = None,
+    *,
+    xi: float = 1.0,
+    k: float = 1.0,
+    start: str = "cone",
+    pin: bool = True,
+    min_side: int = 16,
+    quiet: bool = True,
+) -> Atoms:
+    """The crescent scene, ready to relax (lattice units).
+
+    ``amplitude`` None uses :func:`scaled_amplitude` (the reference amplitude scaled by
+    the paper's rules).  ``start``: ``"cone"`` (symmetry-breaking developable cone,
+    the default), ``"coarse"`` (the cone start relaxed on a lattice of twice the
+    spacing, recursively down to ``min_side``, and interpolated: a much closer start
+    for an expensive scene; needs an even side) or ``"dents"`` (the paper's start:
+    only the nodes near the centres moved; it relaxes to the symmetric, crescent-free
+    state, kept for tests).
+    ``pin`` fixes x of the centre node (the soft rigid x-translation).
+    Scene parameters are in ``atoms.info["crescent"]``.
+    """
+    from ..calculator import SheetCalculator
+    from ..terms import RepulsivePotential
+
+    if amplitude is None:
+        amplitude = scaled_amplitude(thickness, separation)
+    if not (np.isfinite(amplitude) and amplitude > 0):
+        raise ValueError(f"amplitude must be > 0, got {amplitude!r}")
+    if not (0 < separation < side):
+        raise ValueError(f"separation must lie inside the sheet (0 < S < side = {side})")
+    scene = CrescentScene(side, thickness, separation, float(amplitude), xi, k)
+    atoms = hexagonal_sheet(side)
+    pos = atoms.positions
+    if start == "cone" or (start == "coarse" and (side % 2 or side // 2 < min_side)):
+        pos[:, 2] = cone_guess(pos, scene)
+    elif start == "coarse":
+        from ..relaxation import relax
+
+        c = coarse_scene(scene)
+        coarse = crescent(
+            c.side,
+            c.thickness,
+            c.separation,
+            c.amplitude,
+            xi=xi,
+            k=k,
+            start="coarse",
+            pin=pin,
+            min_side=min_side,
+            quiet=quiet,
+        )
+        relax(coarse, fmax=1e-7, quiet=quiet)
+        pos = prolong(coarse.positions, c.side)
+    elif start == "dents":
+        for c, push in zip(scene.centers(), PUSH, strict=True):
+            near = np.hypot(pos[:, 0] - c[0], pos[:, 1] - c[1]) < 2.5
+            pos[near, 2] = push * 1.0
+    else:
+        raise ValueError(f"start must be 'cone' or 'dents', got {start!r}")
+    atoms.positions = pos
+    atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
+    pots = [
+        RepulsivePotential(c, a, xi=xi)
+        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
+    ]
+    atoms.calc = SheetCalculator(k=k, thickness=thickness, potentials=pots)
+    atoms.info["crescent"] = scene.todict()
+    return atoms
+
+
+@dataclass
+class CrescentCheck:
+    """Did a relaxed scene form a crescent?  (see :func:`check_crescent`)"""
+
+    found: bool
+    asymmetry: float
+    forces_ok: bool
+    force_z: list
+    message: str
+
+    def todict(self) -> dict:
+        return asdict(self)
+
+
+def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
+    """Classify a (relaxed) crescent scene.
+
+    ``asymmetry`` = max |z(x, y) + z(-x, y)| / max |z| over nodes paired through the
+    flat lattice.  The forcing is invariant under (x, y, z) -> (-x, y, -z); a state
+    with that symmetry (asymmetry < ``tol``) has no crescent, which is what the
+    paper's dents-only start relaxes to.  ``forces_ok``: every potential pushes in
+    its intended direction (signs ``PUSH``) with a non-zero force; otherwise the sheet
+    has flipped or escaped the potentials.
+    """
+    from ..lattice import rest_positions
+
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    key = {(round(x * 2), round(y * 4 / math.sqrt(3))): i for i, (x, y, _) in enumerate(flat)}
+    image = np.array([key[(round(-x * 2), round(y * 4 / math.sqrt(3)))] for x, y, _ in flat])
+    z = atoms.positions[:, 2]
+    scale = float(np.abs(z).max()) or 1.0
+    asym = float(np.abs(z + z[image]).max() / scale)
+    fz = atoms.calc.get_term_forces(atoms)[:, 2]
+    forces_ok = bool(np.all(np.sign(fz) == np.array(PUSH)) and np.abs(fz).min() > 1e-14)
+    found = asym >= tol and forces_ok
+    if not forces_ok:
+        wrong = [i + 1 for i, (f, s) in enumerate(zip(fz, PUSH, strict=True)) if np.sign(f) != s]
+        msg = (
+            f"forces {wrong} do not push in their intended direction: the sheet flipped or escaped"
+        )
+    elif asym < tol:
+        msg = (
+            f"no crescent: the state has the forcing's (x, y, z) -> (-x, y, -z) symmetry "
+            f"(asymmetry {asym:.1e}); start from a symmetry-breaking state (start='cone')"
+        )
+    else:
+        msg = "crescent found"
+    return CrescentCheck(found, asym, forces_ok, [float(f) for f in fz], msg)
