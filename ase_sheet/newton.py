@@ -237,15 +237,12 @@ class SheetNewton(Optimizer):
 
 
 def net_external_force(atoms: Atoms) -> np.ndarray:
-    """Net force of the external terms on the sheet plus the pin's reaction, (3,).
+    """Net external force on the sheet: term forces plus support reactions, (3,).
 
-    The elastic forces sum to zero exactly, so at equilibrium this vanishes too; away
-    from it, it measures how far the applied forces are from balance.  The pin's
-    reaction is the x force it must supply to hold its node: minus the node's force.
+    Elastic forces sum to zero, and each support (the mirror pin, FixAtoms) supplies
+    minus the force on the coordinates it holds, so this equals the sum of the
+    constrained forces over all nodes.  It vanishes at equilibrium; a state whose
+    every node is below ``fmax`` can still have it large (a collective soft-mode
+    residual), which is why relax() checks both.
     """
-    net = atoms.calc.get_term_forces(atoms).sum(axis=0)
-    for c in atoms.constraints:
-        if isinstance(c, MirrorSymmetry) and c.pin is not None:
-            raw = atoms.get_forces(apply_constraint=False)
-            net[0] -= raw[c.pin, 0]
-    return net
+    return atoms.get_forces().sum(axis=0)

@@ -172,6 +172,8 @@ def relax(
                 opt.attach(traj.write, interval=interval)
             ts = time.perf_counter()
             why = _run(opt, stage_fmax, stage_steps)
+            if not why and opt.nsteps >= stage_steps:
+                why = f"step limit ({stage_steps}) reached"
             progress(force=True)
             stages.append(
                 {
@@ -183,7 +185,7 @@ def relax(
                 }
             )
             if why:
-                message = why
+                message = f"{stage_method}: {why}"
                 break
         forces = atoms.get_forces()
         f = float(np.abs(forces).max())
@@ -198,7 +200,11 @@ def relax(
             traj.close()
     converged = fmax_ok and net_ok
     if not converged and not message:
-        message = "step limit reached" if stages and stages[-1]["steps"] else "not converged"
+        message = (
+            f"the optimiser stopped with fmax {f:.1e} but the external forces do not balance"
+            if fmax_ok
+            else "the optimiser stopped before fmax was reached"
+        )
     result = RelaxResult(
         method=method if len(stages) < 2 else f"{stages[0]['method']}+{method}",
         converged=converged,

@@ -59,15 +59,16 @@ def deformation_angle(
     separation: float | None = None,
     tip_margin: float = 4.0,
     dent_margin: float = 4.0,
+    edge_margin: float = 2.0,
     tip_x: float | None = None,
 ) -> DeformationAngle:
     """beta from straight-line fits to the symmetry line on each side of the tip.
 
-    Each fit uses the nodes between the tip and the nearer potential centre on that
-    side (at x = -S and +S), leaving out ``tip_margin`` around the tip and
-    ``dent_margin`` around each centre (lattice units).  The tip starts at the node of
-    largest turning of the line (or ``tip_x``) and moves to the intersection of the
-    two fitted lines (three passes).  ``separation`` defaults to the crescent scene's.
+    Each fit uses the nodes on its side of the tip, leaving out ``tip_margin`` around
+    the tip, ``dent_margin`` around the potential centres at x = -S and +S and
+    ``edge_margin`` at the sheet's rim (lattice units).  The tip starts at the node
+    where the line turns most (or ``tip_x``) and moves to the intersection of the two
+    fitted lines (three passes).  ``separation`` defaults to the crescent scene's.
     """
     if separation is None:
         separation = atoms.info.get("crescent", {}).get("separation")
@@ -82,9 +83,12 @@ def deformation_angle(
         turn[~inner] = -1.0
         tip_x = float(x[np.argmax(turn)])
     tip_z = float(np.interp(tip_x, x, z))
+    keep = (np.abs(np.abs(x) - separation) > dent_margin) & (
+        np.abs(x) < np.abs(x).max() - edge_margin
+    )
     for _ in range(3):
-        left = (x < tip_x - tip_margin) & (x > -separation + dent_margin)
-        right = (x > tip_x + tip_margin) & (x < separation - dent_margin)
+        left = keep & (x < tip_x - tip_margin)
+        right = keep & (x > tip_x + tip_margin)
         if left.sum() < 3 or right.sum() < 3:
             raise ValueError(
                 f"too few points for the segment fits around tip x = {tip_x:.2f} "

@@ -157,6 +157,7 @@ def crescent(
     pin: bool = True,
     min_side: int = 16,
     quiet: bool = True,
+    cone: dict | None = None,
 ) -> Atoms:
     """The crescent scene, ready to relax (lattice units).
 
@@ -166,7 +167,7 @@ def crescent(
     spacing, recursively down to ``min_side``, and interpolated: a much closer start
     for an expensive scene; needs an even side) or ``"dents"`` (the paper's start:
     only the nodes near the centres moved; it relaxes to the symmetric, crescent-free
-    state, kept for tests).
+    state, kept for tests).  ``cone``: keyword arguments for :func:`cone_guess`.
     ``pin`` fixes x of the centre node (the soft rigid x-translation).
     Scene parameters are in ``atoms.info["crescent"]``.
     """
@@ -183,7 +184,7 @@ def crescent(
     atoms = hexagonal_sheet(side)
     pos = atoms.positions
     if start == "cone" or (start == "coarse" and (side % 2 or side // 2 < min_side)):
-        pos[:, 2] = cone_guess(pos, scene)
+        pos[:, 2] = cone_guess(pos, scene, **(cone or {}))
     elif start == "coarse":
         from ..relaxation import relax
 
@@ -268,3 +269,75 @@ def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
     else:
         msg = "crescent found"
     return CrescentCheck(found, asym, forces_ok, [float(f) for f in fz], msg)
+
+
+def set_amplitude(atoms: Atoms, amplitude: float) -> None:
+    """Change A of a crescent scene in place (potentials rebuilt, results discarded)."""
+    from ..terms import RepulsivePotential
+
+    info = dict(atoms.info["crescent"])
+    scene = CrescentScene(
+        info["side"], info["thickness"], info["separation"], float(amplitude), info["xi"], info["k"]
+    )
+    pots = [
+        RepulsivePotential(c, a, xi=scene.xi)
+        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
+    ]
+    atoms.calc.set(potentials=pots)
+    atoms.info["crescent"] = scene.todict()
+
+
+def find_amplitude(
+    atoms: Atoms,
+    beta: float,
+    tol: float = 0.005,
+    fmax: float = 1e-7,
+    max_iter: int = 10,
+    exponent: float = 0.075,
+    log=None,
+    **relax_options,
+) -> tuple[float, list[dict]]:
+    """Find A giving deformation angle ``beta`` (rad) by continuation, in place.
+
+    Measured here (h = 0.102, S = 30): pi - beta grows roughly like A^0.05-0.1, so A
+    spans decades for a few tenths of a radian.  Each trial relaxes from the previous
+    relaxed state; the next A is a secant step in (log A, log(pi - beta)), starting from
+    ``exponent``.  Stops when |beta - target| <= ``tol``; returns (A, history) with one
+    dict per trial (A, beta, energy, converged).  Raises RuntimeError if it fails.
+    """
+    from ..analysis.profile import deformation_angle
+    from ..relaxation import relax
+
+    if not (0 < beta < math.pi):
+        raise ValueError(f"beta must lie in (0, pi), got {beta!r}")
+    history: list[dict] = []
+    amp = float(atoms.info["crescent"]["amplitude"])
+    target = math.log(math.pi - beta)
+    slope = exponent
+    for _ in range(max_iter):
+        set_amplitude(atoms, amp)
+        res = relax(atoms, fmax=fmax, quiet=True, **relax_options)
+        check = check_crescent(atoms)
+        if not check.found:
+            raise RuntimeError(f"find_amplitude: at A = {amp:.4g}: {check.message}")
+        b = deformation_angle(atoms).beta
+        history.append(
+            {"amplitude": amp, "beta": b, "energy": res.energy, "converged": res.converged}
+        )
+        if log is not None:
+            state = "converged" if res.converged else "NOT converged"
+            log.write(f"  A = {amp:.5g}: beta = {b:.4f} rad ({state})\n")
+            log.flush()
+        if abs(b - beta) <= tol:
+            return amp, history
+        if len(history) >= 2:
+            h0, h1 = history[-2], history[-1]
+            dy = math.log(math.pi - h1["beta"]) - math.log(math.pi - h0["beta"])
+            dx = math.log(h1["amplitude"]) - math.log(h0["amplitude"])
+            if dx != 0 and dy / dx > 1e-3:
+                slope = dy / dx
+        step = (target - math.log(math.pi - b)) / slope
+        amp = amp * math.exp(float(np.clip(step, -math.log(30.0), math.log(30.0))))
+    raise RuntimeError(
+        f"find_amplitude: beta {history[-1]['beta']:.4f} after {max_iter} trials, target {beta}"
+    )

@@ -1,0 +1,195 @@
+"""The crescent scene (paper Sec. III) and the relaxation methods on small versions."""
+
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+from ase_sheet.relaxation import ConvergenceWarning, relax
+from ase_sheet.scenes import crescent
+from ase_sheet.scenes.crescent import PUSH, check_crescent, scaled_amplitude
+
+SMALL = dict(side=20, separation=10.0, amplitude=0.1)
+
+
+@pytest.fixture(scope="module")
+def relaxed_small():
+    atoms = crescent(**SMALL)
+    result = relax(atoms, fmax=1e-9, quiet=True)
+    return atoms, result
+
+
+@pytest.mark.parametrize("side,sep", [(20, 10.0), (60, 30.0)])
+def test_initial_state_pushes_every_force_the_intended_way(side, sep):
+    atoms = crescent(side=side, separation=sep)
+    fz = atoms.calc.get_term_forces(atoms)[:, 2]
+    assert np.all(np.sign(fz) == PUSH), fz
+    check = check_crescent(atoms)
+    assert check.forces_ok and check.found  # the cone start breaks the C2 symmetry
+    assert atoms.constraints[0].pin is not None
+
+
+def test_scene_geometry_and_scaling_rules():
+    atoms = crescent(side=20, separation=10.0, amplitude=0.2)
+    terms = atoms.calc.terms
+    centres = np.array([t.center for t in terms])
+    y = 20 * np.sqrt(3) / 4
+    np.testing.assert_allclose(
+        centres, [(10, y, 0), (10, 0, 0), (10, -y, 0), (-10, y, 0), (-10, 0, 0), (-10, -y, 0)]
+    )
+    assert [t.amplitude for t in terms] == [0.2, 0.4, 0.2, 0.2, 0.4, 0.2]
+    assert scaled_amplitude(0.204, 30.0) == pytest.approx(4 * scaled_amplitude(0.102, 30.0))
+    assert scaled_amplitude(0.102, 60.0) == pytest.approx(0.5 * scaled_amplitude(0.102, 30.0))
+    info = atoms.info["crescent"]
+    assert info["J"] == pytest.approx(0.102**2 / 8)
+    with pytest.raises(ValueError, match="separation"):
+        crescent(side=20, separation=25.0)
+    with pytest.raises(ValueError, match="amplitude"):
+        crescent(side=20, separation=10.0, amplitude=-1.0)
+
+
+def test_newton_relaxes_small_scene_to_1e_9(relaxed_small):
+    atoms, r = relaxed_small
+    assert r.converged and r.fmax_ok and r.net_ok
+    assert r.fmax <= 1e-9
+    assert np.abs(r.net_force).max() <= 1e-9
+    assert atoms.constraints[0].max_asymmetry(atoms.positions) == 0.0
+    check = check_crescent(atoms)
+    assert check.found, check.message
+    assert r.method == "lbfgs+newton"
+
+
+def test_two_starts_reach_the_same_state(relaxed_small):
+    atoms, r = relaxed_small
+    other = crescent(**SMALL, cone=dict(slope=0.08, dent=1.0))
+    assert not np.allclose(other.positions, crescent(**SMALL).positions)
+    r2 = relax(other, fmax=1e-9, quiet=True)
+    assert r2.converged
+    assert r2.energy == pytest.approx(r.energy, rel=1e-2)  # the paper's 1 % check
+    f1 = atoms.calc.get_term_forces(atoms)[:, 2]
+    f2 = other.calc.get_term_forces(other)[:, 2]
+    np.testing.assert_allclose(f2, f1, rtol=1e-2)
+
+
+def test_symmetric_start_is_detected_and_reported():
+    atoms = crescent(**SMALL, start="dents")
+    check = check_crescent(atoms)
+    assert not check.found and check.forces_ok
+    assert check.asymmetry < 1e-12
+    assert "no crescent" in check.message
+
+
+def test_escaped_sheet_is_detected():
+    atoms = crescent(**SMALL)
+    atoms.positions = atoms.positions + [0.0, 0.0, 10.0]  # above every centre
+    check = check_crescent(atoms)
+    assert not check.forces_ok and not check.found
+    assert "1, 3, 5" in check.message.replace("[", "").replace("]", "")
+
+
+def test_non_convergence_is_a_status_and_a_warning():
+    atoms = crescent(**SMALL)
+    with pytest.warns(ConvergenceWarning, match="did not converge"):
+        r = relax(atoms, method="lbfgs", fmax=1e-9, steps=5, quiet=True)
+    assert not r.converged and not r.fmax_ok
+    assert "step limit" in r.message
+
+
+def test_fmax_alone_is_not_convergence():
+    """A first-order 'converged' state still has unbalanced external forces."""
+    atoms = crescent(**SMALL)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        r = relax(atoms, method="cg", fmax=1e-5, quiet=True)
+    assert r.fmax_ok
+    assert not r.net_ok and not r.converged
+    assert "do not balance" in r.message
+
+
+def test_newton_and_cg_agree_on_a_clamped_disc():
+    from ase.constraints import FixAtoms
+
+    from ase_sheet import RepulsivePotential, SheetCalculator
+    from examples.indenter import disc  # a non-crescent scene
+
+    def make():
+        atoms = disc(6.0)
+        r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+        atoms.set_constraint(FixAtoms(mask=r > 5.0))
+        atoms.calc = SheetCalculator(
+            thickness=0.5, potentials=[RepulsivePotential((0, 0, 1.5), 5.0)]
+        )
+        return atoms
+
+    a, b = make(), make()
+    ra = relax(a, fmax=1e-10, quiet=True, prelude=None)
+    rb = relax(b, method="cg", fmax=1e-8, net_tol=np.inf, quiet=True)
+    assert ra.converged and rb.fmax_ok
+    assert rb.energy == pytest.approx(ra.energy, rel=1e-8)
+
+
+@pytest.mark.slow
+def test_cg_run_long_reaches_the_newton_state(relaxed_small):
+    atoms, r = relaxed_small
+    other = crescent(**SMALL)
+    relax(other, method="lbfgs", fmax=1e-4, quiet=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        rc = relax(other, method="cg", fmax=1e-8, quiet=True)
+    assert rc.energy == pytest.approx(r.energy, rel=1e-6)
+
+
+READ_BACK = """
+import json, sys
+import ase.io
+atoms = ase.io.read(sys.argv[1])
+print(json.dumps({
+    "constraint": type(atoms.constraints[0]).__name__,
+    "scene": atoms.info["crescent"],
+    "has_energies": atoms.calc.results.get("energies") is not None,
+    "energy": atoms.get_potential_energy(),
+    "fmax": float(abs(atoms.get_forces()).max()),
+    "frames": len(ase.io.read(sys.argv[1], ":")),
+}))
+"""
+
+
+def test_cli_writes_traj_and_json_readable_in_a_fresh_process(tmp_path, capsys):
+    from ase_sheet.cli import main
+
+    out = tmp_path / "c.traj"
+    code = main(
+        [
+            "crescent",
+            "--side",
+            "20",
+            "--separation",
+            "10",
+            "--amplitude",
+            "0.1",
+            "-o",
+            str(out),
+            "--quiet",
+        ]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "status: converged" in printed and "beta = " in printed
+    summary = json.loads(out.with_suffix(".json").read_text())
+    assert summary["relaxation"]["converged"] and summary["crescent"]["found"]
+    assert 0 < summary["beta"]["beta"] < np.pi
+    got = json.loads(
+        subprocess.run(
+            [sys.executable, "-c", READ_BACK, str(out)], capture_output=True, text=True, check=True
+        ).stdout
+    )
+    assert got["constraint"] == "MirrorSymmetry"
+    assert got["has_energies"]
+    for key in ("thickness", "separation", "amplitude", "k", "J", "side"):
+        assert key in got["scene"]
+    assert got["energy"] == pytest.approx(summary["relaxation"]["energy"], rel=1e-12)
+    assert got["fmax"] <= 1e-9
+    assert got["frames"] >= 2
