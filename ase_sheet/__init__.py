@@ -1,8 +1,9 @@
 """ase_sheet: thin elastic sheets as a Seung–Nelson triangular spring lattice in ASE.
 
 Public names are imported lazily so that ``import ase_sheet`` (which ``ase.io`` and
-``ase.db`` trigger through the ``ase.ioformats`` entry point) stays cheap: it only
-registers :class:`MirrorSymmetry` with ASE and does not load numba or SciPy.
+``ase.db`` trigger through the ``ase.ioformats`` entry point) stays cheap: it loads
+neither numba, SciPy nor ``ase.constraints``, and only arranges for
+:class:`MirrorSymmetry` to be registered with ASE (see :mod:`ase_sheet._register`).
 """
 
 from __future__ import annotations
@@ -10,11 +11,14 @@ from __future__ import annotations
 from importlib import import_module
 from typing import TYPE_CHECKING
 
-from .constraints import MirrorSymmetry
+from ._register import install as _install
+
+_install()
 
 __version__ = "0.1.0"
 
 _LAZY = {
+    "MirrorSymmetry": ".constraints",
     "hexagonal_sheet": ".lattice",
     "sheet_from_triangles": ".lattice",
     "Topology": ".lattice",
@@ -22,14 +26,22 @@ _LAZY = {
     "RepulsivePotential": ".terms",
     "ExternalTerm": ".terms",
     "material": ".material",
+    "relax": ".relaxation",
+    "RelaxResult": ".relaxation",
+    "SheetNewton": ".newton",
+    "crescent": ".scenes",
 }
 
-__all__ = ["MirrorSymmetry", "__version__", *_LAZY]
+__all__ = ["__version__", *_LAZY]
 
 if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
     from . import material  # noqa: F401
     from .calculator import SheetCalculator  # noqa: F401
+    from .constraints import MirrorSymmetry  # noqa: F401
     from .lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401
+    from .newton import SheetNewton  # noqa: F401
+    from .relaxation import RelaxResult, relax  # noqa: F401
+    from .scenes import crescent  # noqa: F401
     from .terms import ExternalTerm, RepulsivePotential  # noqa: F401
 
 

@@ -127,6 +127,17 @@ def test_db_round_trip_keeps_constraint_and_topology(tmp_path):
     back = read_row(row)
     back.calc = SheetCalculator(**row.calculator_parameters)
     assert back.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-14)
+    code = (
+        "import sys; from ase.db import connect; "
+        "print(type(connect(sys.argv[1]).get_atoms(id=int(sys.argv[2])).constraints[0]).__name__)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "s.db"), str(rid)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.strip() == "MirrorSymmetry"  # a fresh process knows the constraint
     plain_id = db.write(atoms)  # a plain ASE write cannot keep atoms.info ...
     with pytest.raises(ValueError, match="no sheet topology"):
         read_row(db.get(id=plain_id))  # ... and reading it back says so

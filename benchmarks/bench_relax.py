@@ -1,0 +1,176 @@
+"""Every relaxation method on the standard crescent scene, from the same starts.
+
+Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/bench_relax.md]``
+
+Scene: side 60, h = 0.102 a, S = 30 a, A = 1 (beta = 2.742 rad; ``--amplitude``).  Two starts:
+
+* ``cone``: the scene's symmetry-breaking cone start;
+* ``continuation``: the relaxed A = 1 state with A raised to 1.1, the situation of
+  every point of a sweep.
+
+The reference for each start is SheetNewton (with its L-BFGS prelude) run to
+fmax <= 1e-10.  Every other method gets ``--budget`` seconds of wall time from the same
+start; the table gives iterations, force calls, wall time, final energy error, fmax
+and net force, the time each method first came within 1e-8 (relative) of the
+reference energy, and the ratio of that time to SciPyFminCG's.  When a method never
+gets there, the table says when it last improved the energy by 1e-10 relative
+("stalled") and how far off it ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+
+class Budget(Exception):
+    pass
+
+
+def run(method: str, atoms, budget: float, e_ref: float | None, fmax: float = 1e-10) -> dict:
+    from ase.optimize.sciopt import Converged, OptimizerConvergenceError
+
+    from ase_sheet.newton import net_external_force
+    from ase_sheet.relaxation import _optimizer
+
+    calls0 = atoms.calc.n_evaluations
+    t0 = time.perf_counter()
+    state = {"best": np.inf, "t_best": 0.0, "t_hit": None, "steps": 0}
+    if method == "newton":  # with relax()'s default L-BFGS prelude to fmax 1e-3
+        from ase.optimize import LBFGS
+
+        pre = LBFGS(atoms, logfile=None, maxstep=0.5, alpha=1.0, memory=20)
+        pre.run(fmax=1e-3, steps=10**6)
+        state["steps"] = pre.nsteps
+    opt = _optimizer(method, atoms)
+    stop = Converged if method == "cg" else Budget
+
+    def watch():
+        t = time.perf_counter() - t0
+        e = atoms.get_potential_energy()
+        state["steps"] += 1
+        if e < state["best"] * (1 - 1e-10):
+            state["best"], state["t_best"] = e, t
+        if e_ref is not None and state["t_hit"] is None and abs(e / e_ref - 1) <= 1e-8:
+            state["t_hit"] = t
+        if t > budget:
+            raise stop
+
+    opt.attach(watch)
+    stopped = ""
+    try:
+        opt.run(fmax=fmax, steps=10**7)
+    except Budget:
+        stopped = "budget"
+    except OptimizerConvergenceError:
+        stopped = "line search failed"
+    if method == "cg" and time.perf_counter() - t0 > budget:
+        stopped = "budget"
+    wall = time.perf_counter() - t0
+    e = atoms.get_potential_energy()
+    return {
+        "method": method,
+        "steps": state["steps"],
+        "force_calls": atoms.calc.n_evaluations - calls0,
+        "wall": wall,
+        "energy": e,
+        "fmax": float(np.abs(atoms.get_forces()).max()),
+        "net": float(np.abs(net_external_force(atoms)).max()),
+        "t_hit": state["t_hit"],
+        "t_stall": state["t_best"],
+        "stopped": stopped,
+    }
+
+
+def table(rows: list[dict], e_ref: float) -> str:
+    cg = next((r for r in rows if r["method"] == "cg"), None)
+    cg_t = cg["t_hit"] if cg and cg["t_hit"] is not None else None
+    lines = [
+        "| method | iterations | force calls | wall s | (E - E_ref)/E_ref | fmax | net force "
+        "| t to 1e-8 in E (s) | speed-up vs CG |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        hit = r["t_hit"]
+        if hit is None:
+            reach = f"never (stalled at {r['t_stall']:.0f} s)"
+        else:
+            reach = f"{hit:.1f}"
+        if hit is not None and cg_t is not None:
+            ratio = f"{cg_t / hit:.1f}x"
+        elif hit is not None and cg is not None:
+            ratio = f"> {cg['wall'] / hit:.0f}x (CG never got there)"
+        else:
+            ratio = "-"
+        lines.append(
+            f"| {r['method']} | {r['steps']} | {r['force_calls']} | {r['wall']:.1f} "
+            f"| {r['energy'] / e_ref - 1:+.2e} | {r['fmax']:.1e} | {r['net']:.1e} | {reach} "
+            f"| {ratio} |"
+        )
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--side", type=int, default=60)
+    ap.add_argument("--budget", type=float, default=120.0, help="seconds per first-order run")
+    ap.add_argument("--amplitude", type=float, default=1.0, help="A of the first start")
+    ap.add_argument("--methods", nargs="+", default=["cg", "lbfgs", "fire"])
+    ap.add_argument("--out", default=None, help="also write the tables to this Markdown file")
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+
+    from ase_sheet.analysis import deformation_angle
+    from ase_sheet.scenes import crescent
+    from ase_sheet.scenes.crescent import check_crescent, set_amplitude
+
+    side, sep = args.side, args.side / 2
+    report = [f"# bench_relax: side {side}, h = 0.102 a, S = {sep:g} a\n"]
+    report.append(
+        f"command: `python benchmarks/bench_relax.py --side {side} --budget {args.budget:g}`\n"
+    )
+
+    def start(kind: str, ref_positions=None):
+        atoms = crescent(side=side, separation=sep, amplitude=args.amplitude)
+        if kind == "continuation":
+            atoms.positions = ref_positions
+            set_amplitude(atoms, 1.1 * args.amplitude)
+        return atoms
+
+    ref_positions = None
+    for kind in ("cone", "continuation"):
+        atoms = start(kind, ref_positions)
+        newton = run("newton", atoms, budget=3600.0, e_ref=None)
+        e_ref = newton["energy"]
+        newton["t_hit"] = newton["wall"]
+        if kind == "cone":
+            ref_positions = atoms.positions.copy()
+        rows = [newton]
+        check = check_crescent(atoms)
+        beta = deformation_angle(atoms).beta if check.found else float("nan")
+        print(
+            f"[{kind}] newton: {newton['wall']:.1f} s, E = {e_ref:.12e}, "
+            f"fmax {newton['fmax']:.1e}, {check.message}, beta = {beta:.4f}"
+        )
+        report.append(f"reference state ({kind}): {check.message}, beta = {beta:.4f} rad\n")
+        for m in args.methods:
+            r = run(m, start(kind, ref_positions), args.budget, e_ref)
+            rows.append(r)
+            print(
+                f"[{kind}] {m}: {r['wall']:.1f} s, dE/E = {r['energy'] / e_ref - 1:+.2e}",
+                flush=True,
+            )
+        text = table(rows, e_ref)
+        print(f"\n## start: {kind}\n\n{text}\n")
+        report.append(f"## start: {kind} (E_ref = {e_ref:.12e})\n\n{text}\n")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text("\n".join(report))
+
+
+if __name__ == "__main__":
+    main()
