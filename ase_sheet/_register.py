@@ -15,6 +15,9 @@ import sys
 
 
 def _register() -> None:
+    mod = sys.modules.get("ase_sheet.constraints")
+    if mod is not None and not hasattr(mod, "register"):
+        return  # it is importing ase.constraints right now and registers at its end
     from .constraints import register
 
     register()

@@ -1,4 +1,5 @@
-"""Command line: ``ase-sheet crescent`` (relax a crescent scene).
+"""Command line: ``ase-sheet crescent`` (relax a crescent scene) and
+``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation 30]
                        [--amplitude A | --beta B] [--method newton] [--fmax 1e-9]
@@ -53,13 +54,19 @@ def _crescent(args) -> int:
             atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet
         )
     check = check_crescent(atoms)
-    beta = deformation_angle(atoms) if check.found else None
+    beta, beta_error = None, None
+    if check.found:
+        try:
+            beta = deformation_angle(atoms)
+        except ValueError as exc:  # reported, and the results are still written
+            beta_error = str(exc)
     summary = {
         "ase_sheet": __version__,
         "scene": atoms.info["crescent"],
         "relaxation": result.todict(),
         "crescent": check.todict(),
         "beta": None if beta is None else beta.todict(),
+        "beta_error": beta_error,
         "energy_split": atoms.calc.get_energy_split(atoms),
         "amplitude_search": history,
         "trajectory": str(out),
@@ -75,6 +82,8 @@ def _crescent(args) -> int:
     print(f"crescent: {check.message}")
     if beta is not None:
         print(f"beta = {beta.beta:.4f} rad (tip at x = {beta.tip_x:.2f} a)")
+    elif beta_error:
+        print(f"beta not measured: {beta_error}")
     split = summary["energy_split"]
     print(
         f"energy = {result.energy:.10e} k a^2 (stretching {split['stretching']:.6e}, "
@@ -82,6 +91,47 @@ def _crescent(args) -> int:
     )
     print(f"wrote {out} and {json_path}")
     return 0 if (result.converged and check.found) else 1
+
+
+def _analyze(args) -> int:
+    from .analysis.report import analyze, to_json, write_figures
+
+    path = Path(args.trajectory)
+    if not path.exists():
+        print(f"no such file: {path}", file=sys.stderr)
+        return 2
+    result = analyze(
+        path, frame=args.frame, tip_margin=args.tip_margin, dent_margin=args.dent_margin
+    )
+    stem = path.with_suffix("")
+    if args.frame != -1:
+        stem = stem.with_name(f"{stem.name}_frame{args.frame}")
+    json_path = stem.with_name(stem.name + "_analysis.json")
+    json_path.write_text(to_json(result))
+    figures = [] if args.no_figures else write_figures(result, stem)
+    flags = result["flags"]
+    state = result["state"]
+    print(
+        f"state: fmax {state['fmax']:.2e}, net force {state['net_force']:.2e}, "
+        f"{'converged' if flags['converged'] else 'NOT converged'} ({flags['converged_note']})"
+    )
+    print(f"crescent: {flags['crescent_message']}")
+    if "measurement_error" in flags:
+        print(f"measurement failed: {flags['measurement_error']}")
+    elif flags["crescent_found"]:
+        w, b = result["width"], result["beta"]
+        print(
+            f"beta = {b['beta']:.4f} rad; tip curvature {w['tip_curvature']:.4f} /a, "
+            f"width {w['width']:.3f} a; max |b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}"
+        )
+        rc = ", ".join(f"{k}: {v:.3f}" for k, v in result["crescent_radius"].items())
+        print(
+            f"R_c [a] ({rc}); top 3 % of nodes hold "
+            f"{100 * result['stretching']['top3_share']:.1f} % of the stretching energy"
+        )
+    print("wrote " + ", ".join([str(json_path), *figures]))
+    ok = flags["converged"] and flags["crescent_found"] and "measurement_error" not in flags
+    return 0 if ok else 1
 
 
 def main(argv=None) -> int:
@@ -99,9 +149,17 @@ def main(argv=None) -> int:
     c.add_argument("--start", default="cone", choices=["cone", "coarse", "dents"])
     c.add_argument("-o", "--output", default="crescent.traj")
     c.add_argument("--quiet", action="store_true")
+    z = sub.add_parser("analyze", help="measure a crescent state from a .traj (Sec. IV.A)")
+    z.add_argument("trajectory")
+    z.add_argument("--frame", type=int, default=-1)
+    z.add_argument("--no-figures", action="store_true")
+    z.add_argument("--tip-margin", type=float, default=4.0, help="a, left out of the beta fits")
+    z.add_argument("--dent-margin", type=float, default=4.0, help="a, around the potentials")
     args = ap.parse_args(argv)
     if args.command == "crescent":
         return _crescent(args)
+    if args.command == "analyze":
+        return _analyze(args)
     return 2  # pragma: no cover
 
 

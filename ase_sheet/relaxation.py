@@ -134,7 +134,7 @@ def relax(
     """Relax ``atoms`` in place and report what was reached.
 
     ``fmax`` (k a) bounds the largest constrained force, ``net_tol`` (default fmax)
-    the net external force.  ``steps``: iteration cap (default 200 for Newton, 10^6
+    the net external force.  ``steps``: iteration cap (default 2000 for Newton, 10^6
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
     ``traj_interval`` steps (default: every Newton step, every 100 otherwise) plus the
     final state with per-node energies.  Progress goes to ``log`` every ``log_every``
@@ -147,6 +147,7 @@ def relax(
     net_tol = fmax if net_tol is None else float(net_tol)
     stream = None if quiet else log
     t0 = time.perf_counter()
+    atoms.info.pop("relaxation", None)  # a stale record must not ride on new frames
     calls0 = _evaluations(atoms)
     stages = []
     message = ""
@@ -162,7 +163,7 @@ def relax(
             plan.insert(0, (prelude, prelude_fmax, None))
         for stage_method, stage_fmax, stage_steps in plan:
             if stage_steps is None:
-                stage_steps = 200 if stage_method == "newton" else 1_000_000
+                stage_steps = 2000 if stage_method == "newton" else 1_000_000
             opts = options if stage_method == method else {}
             opt = _optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
@@ -192,6 +193,15 @@ def relax(
         net = net_external_force(atoms)
         fmax_ok = f <= fmax
         net_ok = float(np.abs(net).max()) <= net_tol
+        # the final state says how converged it is; analysis tools read this back
+        atoms.info["relaxation"] = {
+            "method": method,
+            "converged": bool(fmax_ok and net_ok),
+            "fmax": f,
+            "net_force": float(np.abs(net).max()),
+            "target_fmax": fmax,
+            "target_net": net_tol,
+        }
         if traj is not None:
             atoms.get_potential_energies()  # so the last frame carries per-node energies
             traj.write()

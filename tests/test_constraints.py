@@ -177,3 +177,23 @@ def test_trajectory_from_optimizer_reads_back_in_fresh_process(tmp_path):
     assert got["frames"] == opt.nsteps + 1
     assert got["info"]["lattice"] == "hexagonal"
     assert got["params"] == 0.5
+
+
+@pytest.mark.parametrize(
+    "first",
+    ["import ase_sheet.constraints", "from ase_sheet.scenes import crescent", "import ase.io"],
+)
+def test_registration_in_a_fresh_process_whatever_is_imported_first(first):
+    code = (
+        f"{first}\n"
+        "import ase_sheet, ase.constraints\n"
+        "from ase.constraints import dict2constraint\n"
+        "from ase_sheet import MirrorSymmetry\n"
+        "c = dict2constraint({'name': 'MirrorSymmetry', 'kwargs': {'pairs': [[0, 1]], "
+        "'plane': [2]}})\n"
+        "assert isinstance(c, MirrorSymmetry), c\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"

@@ -103,6 +103,11 @@ def deformation_angle(
         s, _ = np.linalg.solve(m, c2 - c1)
         tip = c1 + s * d1
         tip_x, tip_z = float(tip[0]), float(tip[1])
+        if not (x.min() < tip_x < x.max()):
+            raise ValueError(
+                f"the two segment fits meet outside the sheet (x = {tip_x:.3g}): "
+                "no kinked line of symmetry to measure"
+            )
     a1 = d1 if d1[0] < 0 else -d1  # from the tip towards -x
     a2 = d2 if d2[0] > 0 else -d2  # from the tip towards +x
     beta = float(np.arccos(np.clip(a1 @ a2, -1.0, 1.0)))

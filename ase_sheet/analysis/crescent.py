@@ -1,0 +1,173 @@
+"""Crescent measurements (paper Sec. IV.A): width from the tip curvature, the
+stretching map and its top-3 % share, and the crescent radius R_c.
+
+All lengths in lattice units; the paper plots distances in h and curvatures in 1/h.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from ase import Atoms
+
+from ..lattice import rest_positions
+from .curvature import triangle_curvatures
+
+
+@dataclass
+class CurvatureProfile:
+    """Principal curvatures along the line of symmetry (Fig. 4).
+
+    ``s``: signed distance of each triangle centroid from the tip along the line,
+    negative in the concave region (the side of force 5); ``c_par``, ``c_perp``:
+    curvature parallel / perpendicular to the line, negative in the convex region
+    (the side of force 2); ``tip``: index of the most negative c_par; ``c_tip`` its
+    value; ``width`` = 1/|c_tip|; ``x``: centroid x.
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+    c_par: np.ndarray
+    c_perp: np.ndarray
+    c_cross: np.ndarray
+    tip: int
+    c_tip: float
+    width: float
+    quality: float
+
+
+def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
+    """The profile along the row of triangles touching y = 0 on the y > 0 side.
+
+    The tip is searched away from the potential dents (``exclude`` lattice spacings
+    around x = +-S) and the rim.  Sign conventions as in the paper (Fig. 4 caption):
+    with the sheet's normal oriented so that the concave side (force 5) has positive
+    parallel curvature, the convex side's curvature is negative.
+    """
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    curv = triangle_curvatures(atoms)
+    from ..lattice import Topology
+
+    topo = Topology.from_atoms(atoms)
+    fc = flat[topo.triangles].mean(axis=1)
+    row = np.flatnonzero(np.abs(fc[:, 1] - math.sqrt(3) / 6 * float(desc["spacing"])) < 1e-6)
+    row = row[curv.valid[row]]
+    row = row[np.argsort(fc[row, 0])]
+    cpar, cperp, ccross = curv.c_uu[row], curv.c_vv[row], curv.c_uv[row]
+    # orient: the paper's convex region (force 2, x > 0 side of the crescent) is negative
+    if np.nanmedian(cperp[fc[row, 0] < 0]) < 0:
+        cpar, cperp, ccross = -cpar, -cperp, -ccross
+    x = curv.centroid[row, 0]
+    sep = atoms.info.get("crescent", {}).get("separation", np.inf)
+    xf = fc[row, 0]
+    search = (np.abs(np.abs(xf) - sep) > exclude) & (np.abs(xf) < np.abs(xf).max() - exclude)
+    cand = np.where(search, cpar, np.inf)
+    tip = int(np.argmin(cand))
+    # signed arc length along the deformed line, from the tip
+    seg = np.linalg.norm(np.diff(curv.centroid[row], axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = arc - arc[tip]
+    return CurvatureProfile(
+        s=s,
+        x=x,
+        c_par=cpar,
+        c_perp=cperp,
+        c_cross=ccross,
+        tip=tip,
+        c_tip=float(cpar[tip]),
+        width=float(1.0 / abs(cpar[tip])),
+        quality=curv.quality(),
+    )
+
+
+def top_share(energies: np.ndarray, fraction: float = 0.03) -> float:
+    """Share of the total held by the top ``fraction`` of nodes (paper: ~75 % for 3 %)."""
+    e = np.sort(np.asarray(energies, dtype=float))[::-1]
+    n = max(1, int(round(fraction * len(e))))
+    total = e.sum()
+    return float(e[:n].sum() / total) if total > 0 else float("nan")
+
+
+def fit_circle_tangent(x: np.ndarray, y: np.ndarray) -> float:
+    """Least-squares R of x^2 + y^2 = 2 R y (a circle tangent to the x axis at the
+    origin): R = sum (x^2 + y^2) y / (2 sum y^2) (paper Fig. 6)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return float(np.sum((x * x + y * y) * y) / (2.0 * np.sum(y * y)))
+
+
+#: Default crescent-line point choices: rows (in lattice rows of sqrt(3)/2 a) on each
+#: side of the symmetry line.
+ROW_CHOICES = {"rows 1-3": (1, 2, 3), "rows 2-4": (2, 3, 4), "rows 1,3,5": (1, 3, 5)}
+
+
+@dataclass
+class CrescentRadius:
+    """R_c (lattice units) for one choice of crescent-line points, with the points
+    (tip frame: x along the crescent's tangent, y along the line of symmetry)."""
+
+    choice: str
+    radius: float
+    points: list
+    origin: list  # sheet (x, y) of the crescent line on the symmetry line
+    direction: int  # +1 if the line bends towards +x from its origin, else -1
+
+    def todict(self) -> dict:
+        return asdict(self)
+
+
+def crescent_line(
+    atoms: Atoms, stretching: np.ndarray, tip_x: float, window: float = 8.0, rows: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge of the stretching map near the tip: for each lattice row j = 0..rows on
+    the y >= 0 side, the xy position of the energy maximum within ``window`` of the
+    tip (parabolic refinement between nodes).  Returns (x (rows+1,), y (rows+1,))."""
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    a = float(desc["spacing"])
+    rowy = np.round(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(int)
+    pos = atoms.positions
+    xs, ys = [], []
+    for j in range(rows + 1):
+        idx = np.flatnonzero((rowy == j) & (np.abs(pos[:, 0] - tip_x) < window))
+        if len(idx) < 3:
+            raise ValueError(f"row {j}: too few nodes near the tip for the crescent line")
+        idx = idx[np.argsort(pos[idx, 0])]
+        e = stretching[idx]
+        k = int(np.argmax(e))
+        x = pos[idx[k], 0]
+        if 0 < k < len(idx) - 1:
+            y0, y1, y2 = np.log(e[k - 1 : k + 2])
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                t = 0.5 * (y0 - y2) / den
+                x = x + t * 0.5 * (pos[idx[k + 1], 0] - pos[idx[k - 1], 0])
+        xs.append(x)
+        ys.append(np.interp(x, pos[idx, 0], pos[idx, 1]))
+    return np.array(xs), np.array(ys)
+
+
+def crescent_radius(
+    atoms: Atoms, stretching: np.ndarray, tip_x: float, choices: dict | None = None
+) -> list[CrescentRadius]:
+    """R_c for several choices of the six points (three rows on each side, mirrored).
+
+    The crescent line is not a circle, so R_c depends on the points; the choices are
+    explicit so that users see the spread.
+    """
+    choices = ROW_CHOICES if choices is None else choices
+    need = max(max(c) for c in choices.values())
+    lx, ly = crescent_line(atoms, stretching, tip_x, rows=need)
+    out = []
+    for name, rows in choices.items():
+        rows = list(rows)
+        # tip frame: X along the crescent tangent (sheet y), Y along the line (|dx|)
+        X = np.concatenate([ly[rows], -ly[rows]])
+        Y = np.concatenate([np.abs(lx[rows] - lx[0])] * 2)
+        r = fit_circle_tangent(X, Y)
+        sign = 1 if np.mean(lx[rows] - lx[0]) >= 0 else -1
+        pts = [[float(a), float(b)] for a, b in zip(X, Y, strict=True)]
+        out.append(CrescentRadius(name, r, pts, [float(lx[0]), float(ly[0])], sign))
+    return out

@@ -1,0 +1,192 @@
+"""analyze(): every crescent measurement of one state, as a JSON-ready dict, plus figures.
+
+Reads an Atoms or a ``.traj`` (path and frame).  The calculator is rebuilt from the
+parameters stored in the trajectory, so per-node stretching energies and exact
+constrained forces are recomputed rather than trusted from the file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from ase import Atoms
+
+
+def load_state(source, frame: int = -1) -> Atoms:
+    """Atoms with a live SheetCalculator from an Atoms or a .traj path."""
+    from ..calculator import SheetCalculator
+
+    if isinstance(source, Atoms):
+        atoms = source.copy()
+        params = source.calc.parameters if source.calc is not None else None
+    else:
+        import ase.io
+
+        atoms = ase.io.read(str(source), index=frame)
+        params = atoms.calc.parameters if atoms.calc is not None else None
+    if not params:
+        raise ValueError("no calculator parameters with this state: cannot rebuild the energy")
+    keep = {
+        k: params[k] for k in ("k", "J", "thickness", "potentials", "rest_lengths") if k in params
+    }
+    atoms.calc = SheetCalculator(**keep)
+    return atoms
+
+
+def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float = 4.0) -> dict:
+    """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
+    curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
+    of the thickness h, as the paper plots them."""
+    from ..newton import net_external_force
+    from ..scenes.crescent import check_crescent
+    from .crescent import crescent_radius, curvature_profile, top_share
+    from .profile import deformation_angle
+
+    atoms = load_state(source, frame)
+    scene = atoms.info.get("crescent", {})
+    h = scene.get("thickness")
+    forces = atoms.get_forces()
+    fmax = float(np.abs(forces).max())
+    net = net_external_force(atoms)
+    record = atoms.info.get("relaxation")
+    check = check_crescent(atoms)
+    out: dict = {
+        "units": {"length": "a", "curvature": "1/a", "energy": "k a^2", "angle": "rad"},
+        "scene": scene,
+        "state": {
+            "fmax": fmax,
+            "net_force": float(np.abs(net).max()),
+            "energy": float(atoms.get_potential_energy()),
+            "energy_split": atoms.calc.get_energy_split(atoms),
+            "relaxation": record,
+        },
+        "flags": {
+            "converged": bool(record["converged"]) if record else False,
+            "converged_note": "from the relaxation record"
+            if record
+            else "no relaxation record in this frame (an intermediate frame): not converged",
+            "crescent_found": check.found,
+            "crescent_message": check.message,
+        },
+    }
+    if not check.found:
+        return out
+    try:
+        prof = curvature_profile(atoms, exclude=dent_margin)
+        beta = deformation_angle(atoms, tip_margin=tip_margin, dent_margin=dent_margin)
+        stretching = atoms.calc.get_stretching_energies(atoms)
+        radii = crescent_radius(atoms, stretching, tip_x=float(prof.x[prof.tip]))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        # an unrelaxed or unusual state: say what failed instead of a wrong number
+        out["flags"]["measurement_error"] = str(exc)
+        return out
+    out["width"] = {
+        "tip_curvature": prof.c_tip,
+        "width": prof.width,
+        "tip_x": float(prof.x[prof.tip]),
+        "fit_quality_max_b2_b3": prof.quality,
+    }
+    out["beta"] = beta.todict()
+    out["stretching"] = {
+        "top3_share": top_share(stretching, 0.03),
+        "total": float(stretching.sum()),
+    }
+    out["crescent_radius"] = {r.choice: r.radius for r in radii}
+    out["crescent_radius_points"] = {
+        r.choice: {"points": r.points, "origin": r.origin, "direction": r.direction} for r in radii
+    }
+    out["flags"]["fit_quality_ok"] = bool(prof.quality <= 1e-2)
+    if h:
+        out["width"]["width_h"] = prof.width / h
+        out["width"]["tip_curvature_h"] = prof.c_tip * h
+    out["_profile"] = prof  # for figures; dropped from JSON
+    out["_atoms"] = atoms
+    out["_stretching"] = stretching
+    return out
+
+
+def to_json(result: dict) -> str:
+    return json.dumps({k: v for k, v in result.items() if not k.startswith("_")}, indent=2)
+
+
+def write_figures(result: dict, stem: str | Path) -> list[str]:
+    """PNG figures (Agg): curvature profiles (Fig. 4), log stretching map with the
+    fitted circle (Figs. 5-6), and the relaxed sheet with the six forces (Fig. 2)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..lattice import Topology
+
+    stem = Path(stem)
+    files: list[str] = []
+    atoms = result.get("_atoms")
+    if atoms is None:  # nothing measured (no crescent, or the measurement failed)
+        return files
+    h = result["scene"].get("thickness") or 1.0
+    conv = "converged" if result["flags"]["converged"] else "NOT converged"
+    tag = f"fmax {result['state']['fmax']:.1e}, {conv}"
+    prof = result["_profile"]
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.plot(prof.s / h, prof.c_par * h, "o", mfc="none", ms=4, label="parallel to the line")
+    ax.plot(prof.s / h, prof.c_perp * h, "^", mfc="none", ms=4, label="perpendicular")
+    ax.axhline(0, color="0.7", lw=0.8)
+    ax.set_xlabel("distance from the tip / h")
+    ax.set_ylabel("curvature × h")
+    ax.set_title(f"curvature along the line of symmetry\n({tag})", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = stem.with_name(stem.name + "_curvature.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    files.append(str(path))
+
+    topo = Topology.from_atoms(atoms)
+    p = atoms.positions
+    e = np.maximum(result["_stretching"], 1e-300)
+    fig, ax = plt.subplots(figsize=(6.4, 5.6))
+    tpc = ax.tripcolor(
+        p[:, 0], p[:, 1], topo.triangles, np.log10(e), shading="gouraud", cmap="gray"
+    )
+    fig.colorbar(tpc, ax=ax, label="log10 stretching energy per node")
+    choice, rec = next(iter(result["crescent_radius_points"].items()))
+    r = result["crescent_radius"][choice]
+    pts = np.array(rec["points"])
+    (x0, y0), sgn = rec["origin"], rec["direction"]
+    # tip frame -> sheet: x = x0 + sgn * Y (along the line), y = y0 + X (across)
+    ax.plot(x0 + sgn * pts[:, 1], y0 + pts[:, 0], "r+", ms=9, label=f"points ({choice})")
+    t = np.linspace(0, 2 * math.pi, 200)
+    ax.plot(
+        x0 + sgn * (r - r * np.cos(t)), y0 + r * np.sin(t), "r-", lw=1, label=f"fit R_c = {r:.2f} a"
+    )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x / a")
+    ax.set_ylabel("y / a")
+    ax.set_title(f"stretching map ({tag})", fontsize=9)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    path = stem.with_name(stem.name + "_stretching.png")
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    files.append(str(path))
+
+    fig = plt.figure(figsize=(6.4, 5.0))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot_trisurf(p[:, 0], p[:, 1], p[:, 2], triangles=topo.triangles, cmap="viridis", lw=0)
+    fz = atoms.calc.get_term_forces(atoms)
+    for term, f in zip(atoms.calc.terms, fz, strict=True):
+        c = term.center
+        ax.quiver(c[0], c[1], c[2], 0, 0, 8 * np.sign(f[2]), color="r", lw=2)
+    ax.set_title(f"relaxed sheet and the six forces ({tag})", fontsize=9)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    path = stem.with_name(stem.name + "_sheet.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(str(path))
+    return files
