@@ -28,3 +28,20 @@ def small_loaded(rng):
     ]
     atoms.calc = SheetCalculator(k=1.3, J=0.4, potentials=pots)
     return atoms
+
+
+@pytest.fixture(scope="session")
+def small_crescent_run(tmp_path_factory):
+    """``ase-sheet crescent`` on the small scene (side 20, S = 10, A = 0.1), once per
+    session: (trajectory path, exit code, printed text)."""
+    import contextlib
+    import io
+
+    from ase_sheet.cli import main
+
+    out = tmp_path_factory.mktemp("cres") / "c.traj"
+    args = ["crescent", "--side", "20", "--separation", "10", "--amplitude", "0.1"]
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main([*args, "-o", str(out), "--quiet"])
+    return out, code, buf.getvalue()

@@ -99,25 +99,9 @@ def test_top_share_on_a_synthetic_field():
     assert top_share(rng.permutation(e), 0.03) == pytest.approx(top_share(e, 0.03))
 
 
-@pytest.fixture(scope="module")
-def small_traj(tmp_path_factory):
-    from ase_sheet.cli import main
-
-    out = tmp_path_factory.mktemp("cres") / "c.traj"
-    code = main(
-        [
-            "crescent",
-            "--side",
-            "20",
-            "--separation",
-            "10",
-            "--amplitude",
-            "0.1",
-            "-o",
-            str(out),
-            "--quiet",
-        ]
-    )
+@pytest.fixture
+def small_traj(small_crescent_run):
+    out, code, _ = small_crescent_run
     assert code == 0
     return out
 

@@ -157,25 +157,8 @@ print(json.dumps({
 """
 
 
-def test_cli_writes_traj_and_json_readable_in_a_fresh_process(tmp_path, capsys):
-    from ase_sheet.cli import main
-
-    out = tmp_path / "c.traj"
-    code = main(
-        [
-            "crescent",
-            "--side",
-            "20",
-            "--separation",
-            "10",
-            "--amplitude",
-            "0.1",
-            "-o",
-            str(out),
-            "--quiet",
-        ]
-    )
-    printed = capsys.readouterr().out
+def test_cli_writes_traj_and_json_readable_in_a_fresh_process(small_crescent_run):
+    out, code, printed = small_crescent_run
     assert code == 0
     assert "status: converged" in printed and "beta = " in printed
     summary = json.loads(out.with_suffix(".json").read_text())
