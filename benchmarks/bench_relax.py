@@ -96,14 +96,16 @@ def table(rows: list[dict], e_ref: float) -> str:
     ]
     for r in rows:
         hit = r["t_hit"]
-        if hit is None:
-            reach = f"never (stalled at {r['t_stall']:.0f} s)"
+        if hit is None and r["wall"] - r["t_stall"] < 0.05 * r["wall"]:
+            reach = f"never (still improving at {r['wall']:.0f} s)"
+        elif hit is None:
+            reach = f"never (stalled from {r['t_stall']:.0f} s on)"
         else:
             reach = f"{hit:.1f}"
         if hit is not None and cg_t is not None:
             ratio = f"{cg_t / hit:.1f}x"
         elif hit is not None and cg is not None:
-            ratio = f"> {cg['wall'] / hit:.0f}x (CG never got there)"
+            ratio = f">= {cg['wall'] / hit:.2g}x (CG not there after {cg['wall']:.0f} s)"
         else:
             ratio = "-"
         lines.append(
@@ -120,6 +122,7 @@ def main() -> None:
     ap.add_argument("--budget", type=float, default=120.0, help="seconds per first-order run")
     ap.add_argument("--amplitude", type=float, default=1.0, help="A of the first start")
     ap.add_argument("--methods", nargs="+", default=["cg", "lbfgs", "fire"])
+    ap.add_argument("--starts", nargs="+", default=["cone", "continuation"])
     ap.add_argument("--out", default=None, help="also write the tables to this Markdown file")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -143,6 +146,13 @@ def main() -> None:
 
     ref_positions = None
     for kind in ("cone", "continuation"):
+        if kind == "continuation" and ref_positions is None:
+            # the continuation start needs the relaxed A = 1 state
+            atoms = start("cone")
+            run("newton", atoms, budget=3600.0, e_ref=None)
+            ref_positions = atoms.positions.copy()
+        if kind not in args.starts:
+            continue
         atoms = start(kind, ref_positions)
         newton = run("newton", atoms, budget=3600.0, e_ref=None)
         e_ref = newton["energy"]
