@@ -20,6 +20,7 @@ gets there, the table says when it last improved the energy by 1e-10 relative
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -133,9 +134,7 @@ def main() -> None:
 
     side, sep = args.side, args.side / 2
     report = [f"# bench_relax: side {side}, h = 0.102 a, S = {sep:g} a\n"]
-    report.append(
-        f"command: `python benchmarks/bench_relax.py --side {side} --budget {args.budget:g}`\n"
-    )
+    report.append(f"command: `python benchmarks/bench_relax.py {' '.join(sys.argv[1:])}`\n")
 
     def start(kind: str, ref_positions=None):
         atoms = crescent(side=side, separation=sep, amplitude=args.amplitude)
