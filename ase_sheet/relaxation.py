@@ -136,8 +136,8 @@ def relax(
     ``fmax`` (k a) bounds the largest constrained force, ``net_tol`` (default fmax)
     the net external force.  ``steps``: iteration cap (default 2000 for Newton, 10^6
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
-    ``traj_interval`` steps (default: every Newton step, every 100 otherwise) plus the
-    final state with per-node energies.  Progress goes to ``log`` every ``log_every``
+    ``traj_interval`` steps (default: every 25th Newton step, every 500th otherwise)
+    plus the start and the final state with per-node energies.  Progress goes to ``log`` every ``log_every``
     seconds unless ``quiet``.  Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
     """
     if method not in METHODS:
@@ -169,7 +169,8 @@ def relax(
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
             opt.attach(progress)
             if traj is not None:
-                interval = traj_interval or (1 if stage_method == "newton" else 100)
+                # ~0.5 MB per frame at side 60: keep files to tens of MB by default
+                interval = traj_interval or (25 if stage_method == "newton" else 500)
                 opt.attach(traj.write, interval=interval)
             ts = time.perf_counter()
             why = _run(opt, stage_fmax, stage_steps)
