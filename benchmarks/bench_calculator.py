@@ -19,14 +19,18 @@ import time
 import numpy as np
 
 
-def best_time(fn, repeat: int, number: int) -> float:
-    fn()
-    best = np.inf
+def best_times(fns, repeat: int, number: int) -> list[float]:
+    """Best time per call of each function, measured in alternation so that all see
+    the same machine noise (this host is shared)."""
+    for fn in fns:
+        fn()
+    best = [np.inf] * len(fns)
     for _ in range(repeat):
-        t = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t) / number)
+        for k, fn in enumerate(fns):
+            t = time.perf_counter()
+            for _ in range(number):
+                fn()
+            best[k] = min(best[k], (time.perf_counter() - t) / number)
     return best
 
 
@@ -35,6 +39,10 @@ def main() -> None:
     ap.add_argument("--sides", type=int, nargs="+", default=[60, 120])
     ap.add_argument("--repeat", type=int, default=30)
     args = ap.parse_args()
+    ref = np.random.default_rng(0).random(2_000_000)
+    (t_ref,) = best_times([ref.sum], args.repeat, 10)
+    # a fixed memory-bound reference: on this shared host it has varied 2x within a day
+    print(f"machine reference: numpy sum of 2e6 doubles = {1e3 * t_ref:.3f} ms")
     print(f"{'side':>5} {'nodes':>7} {'kernel ms':>10} {'ase ms':>8} {'ase/kernel':>10}")
     for side in args.sides:
         n, tk, ta = measure(side, args.repeat)
@@ -74,7 +82,8 @@ def measure(side: int, repeat: int) -> tuple[int, float, float]:
         atoms.get_forces()
 
     number = max(5, int(200 * (60 / side) ** 2))
-    return len(atoms), best_time(kernel, repeat, number), best_time(through_ase, repeat, number)
+    tk, ta = best_times([kernel, through_ase], repeat, number)
+    return len(atoms), tk, ta
 
 
 if __name__ == "__main__":
