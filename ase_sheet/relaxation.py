@@ -137,8 +137,8 @@ def relax(
     the net external force.  ``steps``: iteration cap (default 2000 for Newton, 10^6
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
     ``traj_interval`` steps (default: every 25th Newton step, every 500th otherwise)
-    plus the start and the final state with per-node energies.  Progress goes to ``log`` every ``log_every``
-    seconds unless ``quiet``.  Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
+    plus the start and the final state with per-node energies.  Progress goes to
+    ``log`` every ``log_every`` seconds unless ``quiet``.  Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
