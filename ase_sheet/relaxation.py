@@ -138,7 +138,8 @@ def relax(
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
     ``traj_interval`` steps (default: every 25th Newton step, every 500th otherwise)
     plus the start and the final state with per-node energies.  Progress goes to
-    ``log`` every ``log_every`` seconds unless ``quiet``.  Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
+    ``log`` every ``log_every`` seconds unless ``quiet``.  Extra ``options`` go to
+    the optimiser (``maxstep``, ``dt``).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
