@@ -2,10 +2,12 @@
 and the side at fixed a, at the same deformation angle, and compare the tip
 curvature in units of 1/h.
 
-    python examples/lattice_spacing.py [--side 60] [--thickness 0.102] [--beta 2.74]
+    python examples/lattice_spacing.py [--side 60] [--thickness 0.102] [--amplitude 1]
 
-Both scenes find their amplitude for the target beta by continuation
-(``find_amplitude``), then relax to fmax 1e-9 and are measured with ``analyze``.
+The base scene (side, h, S = side/2, A) is relaxed and its beta measured; the doubled
+scene (2 side, 2 h, 2 S) starts from the paper's amplitude rules (A ~ h^2/S, i.e. 2 A)
+and finds the amplitude giving the same beta by continuation (``find_amplitude``).
+Both are relaxed to fmax 1e-9 and measured with ``analyze``.
 Side 60 against side 120 takes of the order of an hour on 2 cores; ``--side 20``
 (against 40) runs in minutes.
 """
@@ -23,15 +25,17 @@ from ase_sheet.scenes import crescent
 from ase_sheet.scenes.crescent import find_amplitude, scaled_amplitude
 
 
-def measure(side: int, h: float, S: float, beta: float) -> dict:
+def measure(side: int, h: float, S: float, amp: float, beta: float | None, margin: float):
     t0 = time.perf_counter()
-    amp = scaled_amplitude(h, S)  # the paper's rules as a first guess
     atoms = crescent(side=side, thickness=h, separation=S, amplitude=amp)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        amp, history = find_amplitude(atoms, beta, log=sys.stdout)
+        if beta is not None:
+            amp, _ = find_amplitude(atoms, beta, log=sys.stdout)
     result = relax(atoms, fmax=1e-9, quiet=True)
-    r = analyze(atoms)
+    r = analyze(atoms, dent_margin=margin, tip_margin=margin)
+    if "measurement_error" in r["flags"] or not r["flags"]["crescent_found"]:
+        raise SystemExit(f"side {side}: {r['flags']}")
     return {
         "side": side,
         "h": h,
@@ -50,10 +54,15 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--side", type=int, default=60)
     ap.add_argument("--thickness", type=float, default=0.102)
-    ap.add_argument("--beta", type=float, default=2.74)
+    ap.add_argument("--amplitude", type=float, default=None, help="base A (default: rules)")
+    ap.add_argument("--margin", type=float, default=4.0, help="tip/dent margins of the base (a)")
     args = ap.parse_args(argv)
     s, h = args.side, args.thickness
-    rows = [measure(s, h, s / 2, args.beta), measure(2 * s, 2 * h, s, args.beta)]
+    amp = scaled_amplitude(h, s / 2) if args.amplitude is None else args.amplitude
+    base = measure(s, h, s / 2, amp, None, args.margin)
+    print(f"base scene: beta = {base['beta']:.4f} rad", flush=True)
+    fine = measure(2 * s, 2 * h, s, 2 * amp, base["beta"], 2 * args.margin)
+    rows = [base, fine]
     print(
         f"{'side':>5} {'h':>6} {'S':>5} {'A':>9} {'beta':>7} {'C_tip*h':>9} {'w/h':>8} "
         f"{'fmax':>8} {'wall s':>7}"
