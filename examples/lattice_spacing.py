@@ -31,7 +31,8 @@ def measure(side: int, h: float, S: float, amp: float, beta: float | None, margi
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         if beta is not None:
-            amp, _ = find_amplitude(atoms, beta, log=sys.stdout)
+            opts = {"tip_margin": margin, "dent_margin": margin}
+            amp, _ = find_amplitude(atoms, beta, log=sys.stdout, beta_options=opts)
     result = relax(atoms, fmax=1e-9, quiet=True)
     r = analyze(atoms, dent_margin=margin, tip_margin=margin)
     if "measurement_error" in r["flags"] or not r["flags"]["crescent_found"]:

@@ -295,6 +295,7 @@ def find_amplitude(
     max_iter: int = 10,
     exponent: float = 0.075,
     log=None,
+    beta_options: dict | None = None,
     **relax_options,
 ) -> tuple[float, list[dict]]:
     """Find A giving deformation angle ``beta`` (rad) by continuation, in place.
@@ -303,7 +304,9 @@ def find_amplitude(
     spans decades for a few tenths of a radian.  Each trial relaxes from the previous
     relaxed state; the next A is a secant step in (log A, log(pi - beta)), starting from
     ``exponent``.  Stops when |beta - target| <= ``tol``; returns (A, history) with one
-    dict per trial (A, beta, energy, converged).  Raises RuntimeError if it fails.
+    dict per trial (A, beta, energy, converged).  ``beta_options`` go to
+    :func:`~ase_sheet.analysis.deformation_angle` (its margins are a measurement
+    choice: use the same ones when comparing scenes).  Raises RuntimeError if it fails.
     """
     from ..analysis.profile import deformation_angle
     from ..relaxation import relax
@@ -320,7 +323,7 @@ def find_amplitude(
         check = check_crescent(atoms)
         if not check.found:
             raise RuntimeError(f"find_amplitude: at A = {amp:.4g}: {check.message}")
-        b = deformation_angle(atoms).beta
+        b = deformation_angle(atoms, **(beta_options or {})).beta
         history.append(
             {"amplitude": amp, "beta": b, "energy": res.energy, "converged": res.converged}
         )
