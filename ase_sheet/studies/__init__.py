@@ -1,0 +1,2 @@
+"""Parameter sweeps with continuation, a resumable ase.db store, and log-log fits
+(paper Secs. IV.B-C).  Building blocks of ``ase-sheet study``."""

@@ -1,0 +1,84 @@
+"""The results store: one ase.db row per relaxed state, so a study resumes.
+
+Rows carry the atoms (with their MirrorSymmetry constraint and, in ``data``, the sheet
+topology), key-value pairs for ``ase db study.db`` listings (series, index, side,
+thickness, separation, amplitude, beta, width, Rc1..3, energies, converged, method,
+wall time, code version) and the full measurement dict in ``data``.  Any database
+ASE supports works (a SQLite path by default, or a server URL).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ase import Atoms
+
+from .. import __version__
+from ..io import read_row, write_row
+
+
+class StudyStore:
+    """An ase.db connection keyed by (series, index)."""
+
+    def __init__(self, url: str = "study.db"):
+        from ase.db import connect
+
+        self.url = str(url)
+        self.db = connect(self.url)
+
+    def find(self, series: str, index: int):
+        """The stored row of a point, or None."""
+        rows = list(self.db.select(series=series, index=int(index)))
+        if len(rows) > 1:
+            raise RuntimeError(f"{self.url}: point {series}#{index} is stored {len(rows)} times")
+        return rows[0] if rows else None
+
+    def rows(self, series: str | None = None) -> list:
+        sel = {} if series is None else {"series": series}
+        return sorted(self.db.select(**sel), key=lambda r: (r.series, r.index))
+
+    def save(self, atoms: Atoms, series: str, index: int, measurements: dict, relax: dict) -> int:
+        """Store a relaxed point (refuses a duplicate: a point is computed once)."""
+        if self.find(series, index) is not None:
+            raise RuntimeError(f"{self.url}: point {series}#{index} is already stored")
+        scene = atoms.info["crescent"]
+        kvp: dict[str, Any] = {
+            "series": series,
+            "index": int(index),
+            "side": int(scene["side"]),
+            "thickness": float(scene["thickness"]),
+            "separation": float(scene["separation"]),
+            "amplitude": float(scene["amplitude"]),
+            "energy_total": float(relax["energy"]),
+            "converged": bool(relax["converged"]),
+            "method": relax["method"],
+            "wall_time": float(relax["wall_time"]),
+            "fmax_reached": float(relax["fmax"]),
+            "code_version": __version__,
+            "crescent": bool(measurements["flags"]["crescent_found"]),
+        }
+        for k, v in measurements["state"]["energy_split"].items():
+            kvp[f"E_{k}"] = float(v)
+        if "beta" in measurements:
+            kvp["beta"] = float(measurements["beta"]["beta"])
+            kvp["width"] = float(measurements["width"]["width"])
+            for j, v in enumerate(measurements["crescent_radius"].values()):
+                kvp[f"Rc{j + 1}"] = float(v)
+        clean = {k: v for k, v in measurements.items() if not k.startswith("_")}
+        return write_row(self.db, atoms, data={"measurements": clean, "relax": relax}, **kvp)
+
+    def atoms(self, row) -> Atoms:
+        """The stored state with its calculator rebuilt (ready to continue from)."""
+        from ..calculator import SheetCalculator
+
+        atoms = read_row(row)
+        params = dict(row.calculator_parameters)
+        atoms.calc = SheetCalculator(
+            **{
+                k: params[k]
+                for k in ("k", "J", "thickness", "potentials", "rest_lengths")
+                if k in params
+            }
+        )
+        atoms.info["crescent"] = dict(row.data["measurements"]["scene"])
+        return atoms
