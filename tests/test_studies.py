@@ -63,3 +63,73 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
         store.save(
             store.atoms(rows[0]), "h-small", 0, rows[0].data["measurements"], rows[0].data["relax"]
         )
+
+
+def _mini_study():
+    pts = [
+        {"thickness": h, "separation": 10.0, "amplitude": 0.1 * (h / 0.102) ** 2}
+        for h in (0.102, 0.11, 0.12)
+    ]
+    return [Series("mini", 20, pts, analysis={"dent_margin": 1.0, "tip_margin": 2.0})]
+
+
+def test_study_runs_on_a_process_pool_and_resumes(tmp_path):
+    from ase_sheet.studies.run import run_study
+
+    url = str(tmp_path / "p.db")
+    ids = run_study(_mini_study(), url, log=None)
+    assert len(ids["mini"]) == 3
+    assert run_study(_mini_study(), url, log=None) == ids  # nothing new computed
+    assert len(StudyStore(url).rows()) == 3
+
+
+def test_study_runs_through_dask(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    from ase_sheet.studies.run import run_study
+
+    url = str(tmp_path / "d.db")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True) as cluster:
+        with distributed.Client(cluster) as client:
+            ids = run_study(_mini_study(), url, executor=client.get_executor(), log=None)
+    rows = StudyStore(url).rows("mini")
+    assert [r.index for r in rows] == [0, 1, 2] and len(ids["mini"]) == 3
+    assert all(r.converged for r in rows)
+
+
+KILL_SCRIPT = """
+import sys
+from ase_sheet.studies.run import run_study
+from tests.test_studies import _mini_study
+run_study(_mini_study(), sys.argv[1], log=None)
+"""
+
+
+def test_a_study_killed_midway_completes_on_restart(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from ase_sheet.studies.run import run_study
+
+    url = str(tmp_path / "k.db")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILL_SCRIPT, url], cwd=os.getcwd(), start_new_session=True
+    )
+    try:
+        t0 = time.time()
+        while time.time() - t0 < 120:
+            if os.path.exists(url) and len(StudyStore(url).rows()) >= 1:
+                break
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGKILL)  # the runner and its worker processes
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    before = len(StudyStore(url).rows())
+    assert 1 <= before < 3
+    run_study(_mini_study(), url, log=None)
+    rows = StudyStore(url).rows("mini")
+    assert [r.index for r in rows] == [0, 1, 2]  # every point stored exactly once
