@@ -80,6 +80,14 @@ class SheetNewton(Optimizer):
     """
 
     defaults = {**Optimizer.defaults, "maxstep": 2.0}
+    grow = 2.0  # trust radius factor after a good step that hit the boundary
+    shrink = 0.25  # ... after a poor or rejected step
+    # A poor step also refreshes the preconditioner.  False refreshes it only when CG
+    # needs many iterations: measured on the standard scene from its cone start,
+    # 140 -> 33 factorisations and a Newton phase of 140-180 s -> 92 s, but the different
+    # path can end in a neighbouring local minimum (~1 % lower energy at side 20), so
+    # the default keeps the behaviour the tests and docs were measured with.
+    refactor_on_poor_step = True
 
     def __init__(
         self,
@@ -222,16 +230,16 @@ class SheetNewton(Optimizer):
             if e1 <= e0 + 1e-13 * max(abs(e0), 1e-300) and pred < 0:
                 rho = (e1 - e0) / pred
                 if rho > 0.75 and boundary:
-                    self.radius *= 2.0
+                    self.radius *= self.grow
                 elif rho < 0.25:
-                    self.radius *= 0.25
-                if its >= self.max_cg // 2 or rho < 0.25:
+                    self.radius *= self.shrink
+                if its >= self.max_cg // 2 or (self.refactor_on_poor_step and rho < 0.25):
                     self._lu = None  # CG struggled: refactor at the next point
                 return
             self.rejected += 1
             atoms.set_positions(x0.reshape(-1, 3))
-            self.radius *= 0.25
-            if its > 1:
+            self.radius *= self.shrink
+            if its > 1 and self.refactor_on_poor_step:
                 self._refactor(H)
         raise RuntimeError("SheetNewton: no acceptable step after 50 trust-radius reductions")
 
