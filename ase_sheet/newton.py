@@ -25,11 +25,10 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     """
     n = len(atoms)
     free = np.ones((n, 3), dtype=bool)
-    image_of = {}
+    image_of: dict[int, int] = {}
     for c in atoms.constraints:
         if isinstance(c, MirrorSymmetry):
-            for m, s in c.pairs:
-                image_of[int(m)] = int(s)
+            image_of.update(zip(c.pairs[:, 0].tolist(), c.pairs[:, 1].tolist(), strict=True))
             free[c.pairs[:, 1]] = False
             free[c.plane, 1] = False
             if c.pin is not None:
@@ -40,22 +39,25 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
             raise NotImplementedError(
                 f"SheetNewton handles MirrorSymmetry and FixAtoms, not {type(c).__name__}"
             )
-    rows, cols, vals = [], [], []
-    col = 0
-    sign = (1.0, -1.0, 1.0)
-    for i in range(n):
-        for c in range(3):
-            if not free[i, c]:
-                continue
-            rows.append(3 * i + c)
-            cols.append(col)
-            vals.append(1.0)
-            s = image_of.get(i)
-            if s is not None:
-                rows.append(3 * s + c)
-                cols.append(col)
-                vals.append(sign[c])
-            col += 1
+    # one column per free coordinate, in node order; an image repeats its master's
+    # column with the mirror sign on y
+    flat = np.flatnonzero(free.ravel())
+    col_of = np.full(3 * n, -1, dtype=np.int64)
+    col_of[flat] = np.arange(len(flat))
+    rows = [flat]
+    cols = [np.arange(len(flat))]
+    vals = [np.ones(len(flat))]
+    if image_of:
+        m = np.fromiter(image_of.keys(), dtype=np.int64)
+        s_ = np.fromiter(image_of.values(), dtype=np.int64)
+        for c, sign in ((0, 1.0), (1, -1.0), (2, 1.0)):
+            mc = col_of[3 * m + c]
+            ok = mc >= 0
+            rows.append(3 * s_[ok] + c)
+            cols.append(mc[ok])
+            vals.append(np.full(ok.sum(), sign))
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    col = len(flat)
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, col))
 
 
