@@ -86,7 +86,10 @@ def _evaluations(atoms: Atoms) -> int:
     return int(getattr(atoms.calc, "n_evaluations", 0))
 
 
-def _optimizer(method: str, atoms: Atoms, **kw):
+def make_optimizer(method: str, atoms: Atoms, **kw):
+    """An ASE optimiser for ``method`` with the lattice-unit settings above, for users
+    who drive ASE themselves (``opt = make_optimizer("lbfgs", atoms); opt.run(...)``).
+    ``kw``: ``maxstep`` (a), ``dt`` (FIRE), ``net_tol`` (Newton)."""
     from ase.optimize import FIRE, LBFGS
     from ase.optimize.sciopt import SciPyFminCG
 
@@ -166,7 +169,7 @@ def relax(
             if stage_steps is None:
                 stage_steps = 2000 if stage_method == "newton" else 1_000_000
             opts = options if stage_method == method else {}
-            opt = _optimizer(stage_method, atoms, net_tol=net_tol, **opts)
+            opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
             opt.attach(progress)
             if traj is not None:

@@ -36,7 +36,7 @@ def run(method: str, atoms, budget: float, e_ref: float | None, fmax: float = 1e
     from ase.optimize.sciopt import Converged, OptimizerConvergenceError
 
     from ase_sheet.newton import net_external_force
-    from ase_sheet.relaxation import _optimizer
+    from ase_sheet.relaxation import make_optimizer
 
     calls0 = atoms.calc.n_evaluations
     t0 = time.perf_counter()
@@ -47,7 +47,7 @@ def run(method: str, atoms, budget: float, e_ref: float | None, fmax: float = 1e
         pre = LBFGS(atoms, logfile=None, maxstep=0.5, alpha=1.0, memory=20)
         pre.run(fmax=1e-3, steps=10**6)
         state["steps"] = pre.nsteps
-    opt = _optimizer(method, atoms)
+    opt = make_optimizer(method, atoms)
     stop = Converged if method == "cg" else Budget
 
     def watch():
