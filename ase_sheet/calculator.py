@@ -87,6 +87,12 @@ class SheetCalculator(Calculator):
             **kwargs,
         )
 
+    @classmethod
+    def from_parameters(cls, parameters: dict) -> SheetCalculator:
+        """Rebuild from stored parameters (``calc.parameters`` of a trajectory frame,
+        ``row.calculator_parameters`` of a db row); other keys are ignored."""
+        return cls(**{k: parameters[k] for k in cls.default_parameters if k in parameters})
+
     # ----------------------------------------------------------------- parameters
     def set(self, **kwargs):
         """Change parameters; any change discards cached results.

@@ -104,10 +104,6 @@ def topology_from_descriptor(desc: dict) -> Topology:
         tri = np.asarray(desc["triangles"], dtype=np.int64)
         n = int(desc["n_nodes"])
         rest = desc["rest_lengths"]
-        if np.ndim(rest) == 0:
-            topo = build_topology(None, tri, n_nodes=n, rest_lengths=None, descriptor=dict(desc))
-            object.__setattr__(topo, "rest_lengths", np.full(topo.n_bonds, float(rest)))
-            return topo
         return build_topology(None, tri, n_nodes=n, rest_lengths=rest, descriptor=dict(desc))
     raise ValueError(f"unknown sheet lattice descriptor {kind!r}")
 
@@ -211,7 +207,7 @@ def build_topology(
     """Derive bonds, oriented triangles and hinges from triangles (vectorised, once).
 
     Either ``positions`` (rest state; gives N and the rest lengths) or both ``n_nodes``
-    and ``rest_lengths`` must be given.
+    and ``rest_lengths`` (one number for all bonds, or one per bond) must be given.
     """
     tri = np.asarray(triangles)
     if tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
@@ -273,10 +269,9 @@ def build_topology(
     # sides in roll order are (ab, bc, ca); the kernel wants (ab, ac, bc)
     tri_bonds = np.ascontiguousarray(side_bond[:, [0, 2, 1]])
     if rest_lengths is None:
-        if positions is None:
-            rest = np.full(len(bonds), np.nan)  # caller fills them in
-        else:
-            rest = np.linalg.norm(pos[bonds[:, 1]] - pos[bonds[:, 0]], axis=1)
+        rest = np.linalg.norm(pos[bonds[:, 1]] - pos[bonds[:, 0]], axis=1)
+    elif np.ndim(rest_lengths) == 0:
+        rest = np.full(len(bonds), float(rest_lengths))
     else:
         rest = np.asarray(rest_lengths, dtype=float)
         if rest.shape != (len(bonds),):

@@ -176,3 +176,24 @@ def test_cli_writes_traj_and_json_readable_in_a_fresh_process(small_crescent_run
     assert got["energy"] == pytest.approx(summary["relaxation"]["energy"], rel=1e-12)
     assert got["fmax"] <= 1e-9
     assert got["frames"] >= 2
+
+
+def test_prolong_maps_a_coarse_sheet_onto_the_fine_lattice():
+    from ase_sheet import hexagonal_sheet
+    from ase_sheet.scenes.crescent import prolong
+
+    coarse = hexagonal_sheet(5).positions
+    fine = hexagonal_sheet(10).positions
+    np.testing.assert_allclose(prolong(coarse, 5), fine * 1.0, atol=1e-12)  # flat: exact
+    # a curved coarse state: fine nodes on coarse nodes copy them (doubled), the others
+    # sit at the mean of an edge's ends
+    bent = coarse.copy()
+    bent[:, 2] = 0.1 * bent[:, 0] ** 2
+    p = prolong(bent, 5)
+    j = np.rint(fine[:, 1] / (np.sqrt(3) / 2)).astype(int)
+    i = np.rint(fine[:, 0] - j / 2).astype(int)
+    on_node = (i % 2 == 0) & (j % 2 == 0)  # fine node (i, j) = coarse node (i/2, j/2)
+    assert on_node.sum() == len(coarse)
+    np.testing.assert_allclose(np.sort(p[on_node, 2]), np.sort(2 * bent[:, 2]), atol=1e-12)
+    with pytest.raises(ValueError, match="do not form a sheet"):
+        prolong(coarse[:-1], 5)

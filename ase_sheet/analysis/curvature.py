@@ -65,14 +65,15 @@ class Curvatures:
 def neighbour_vertices(topo: Topology) -> np.ndarray:
     """(T, 3) for each triangle the vertex of each edge neighbour opposite the shared
     edge, -1 where the edge is on the boundary."""
-    nb = -np.ones((len(topo.triangles), 3), dtype=np.int64)
-    fill = np.zeros(len(topo.triangles), dtype=np.int64)
-    t1, t2 = topo.hinge_triangles.T
-    k, l = topo.hinges[:, 2], topo.hinges[:, 3]
-    for tri, wing in ((t1, l), (t2, k)):
-        for t, w in zip(tri, wing, strict=True):
-            nb[t, fill[t]] = w
-            fill[t] += 1
+    T = len(topo.triangles)
+    tri = np.concatenate([topo.hinge_triangles[:, 0], topo.hinge_triangles[:, 1]])
+    wing = np.concatenate([topo.hinges[:, 3], topo.hinges[:, 2]])  # the other side's vertex
+    order = np.argsort(tri, kind="stable")
+    tri, wing = tri[order], wing[order]
+    first = np.searchsorted(tri, np.arange(T))
+    slot = np.arange(len(tri)) - first[tri]  # 0, 1, 2 within each triangle
+    nb = -np.ones((T, 3), dtype=np.int64)
+    nb[tri, slot] = wing
     return nb
 
 

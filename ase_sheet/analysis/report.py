@@ -29,10 +29,7 @@ def load_state(source, frame: int = -1) -> Atoms:
         params = atoms.calc.parameters if atoms.calc is not None else None
     if not params:
         raise ValueError("no calculator parameters with this state: cannot rebuild the energy")
-    keep = {
-        k: params[k] for k in ("k", "J", "thickness", "potentials", "rest_lengths") if k in params
-    }
-    atoms.calc = SheetCalculator(**keep)
+    atoms.calc = SheetCalculator.from_parameters(params)
     return atoms
 
 

@@ -248,8 +248,14 @@ def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
 
     desc = atoms.info.get("ase_sheet", {})
     flat = rest_positions(desc)
-    key = {(round(x * 2), round(y * 4 / math.sqrt(3))): i for i, (x, y, _) in enumerate(flat)}
-    image = np.array([key[(round(-x * 2), round(y * 4 / math.sqrt(3)))] for x, y, _ in flat])
+    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
+    a = float(desc["spacing"])
+    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
+    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
+    side = int(desc["side"])
+    code = (i + side) * (2 * side + 1) + (j + side)
+    order = np.argsort(code)
+    image = order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
     z = atoms.positions[:, 2]
     scale = float(np.abs(z).max()) or 1.0
     asym = float(np.abs(z + z[image]).max() / scale)

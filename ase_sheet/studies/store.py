@@ -72,13 +72,6 @@ class StudyStore:
         from ..calculator import SheetCalculator
 
         atoms = read_row(row)
-        params = dict(row.calculator_parameters)
-        atoms.calc = SheetCalculator(
-            **{
-                k: params[k]
-                for k in ("k", "J", "thickness", "potentials", "rest_lengths")
-                if k in params
-            }
-        )
+        atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
         atoms.info["crescent"] = dict(row.data["measurements"]["scene"])
         return atoms
