@@ -1,5 +1,6 @@
 """Command line: ``ase-sheet crescent`` (relax a crescent scene) and
-``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file).
+``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file),
+``ase-sheet study paper`` (the scaling study: store, fits, figures, report).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation 30]
                        [--amplitude A | --beta B] [--method newton] [--fmax 1e-9]
@@ -134,6 +135,52 @@ def _analyze(args) -> int:
     return 0 if ok else 1
 
 
+def _study(args) -> int:
+    from .studies.paper import STUDIES, run
+    from .studies.report import write_report
+
+    study = STUDIES[args.name](**({"side": args.side} if args.side else {}))
+    out = Path(args.out or f"{args.name}_study")
+    db = args.db or str(out / "study.db")
+    out.mkdir(parents=True, exist_ok=True)
+    executor, cluster, client = None, None, None
+    if args.dask:
+        try:
+            import distributed
+        except ImportError:
+            print("--dask needs the optional extra: pip install 'ase_sheet[dask]'", file=sys.stderr)
+            return 2
+        if args.dask == "local":
+            cluster = distributed.LocalCluster(
+                n_workers=args.workers, threads_per_worker=1, processes=True
+            )
+            client = distributed.Client(cluster)
+        else:
+            client = distributed.Client(args.dask)
+        executor = client.get_executor()
+    elif args.workers:
+        from concurrent.futures import ProcessPoolExecutor
+
+        executor = ProcessPoolExecutor(max_workers=args.workers)
+    times = None
+    try:
+        if not args.report_only:
+            print(f"study {args.name!r}: side {study.side}, results in {db}", flush=True)
+            times = run(study, db, executor=executor)
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        elif executor is not None and not args.dask:
+            executor.shutdown()
+    results = write_report(study, db, out, times=times)
+    conv = results["convergence"]
+    print(f"wrote {out / 'report.md'}, {out / 'results.json'} and {len(results['figures'])} "
+          f"figures; {conv['n']} states, all converged: {conv['all_converged']}")
+    return 0 if conv["all_converged"] else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -155,7 +202,17 @@ def main(argv=None) -> int:
     z.add_argument("--no-figures", action="store_true")
     z.add_argument("--tip-margin", type=float, default=4.0, help="a, left out of the beta fits")
     z.add_argument("--dent-margin", type=float, default=4.0, help="a, around the potentials")
+    st = sub.add_parser("study", help="run a stored, resumable study and write its report")
+    st.add_argument("name", choices=["paper", "mini"], help="paper: Secs. IV.B-C; mini: CI size")
+    st.add_argument("--db", default=None, help="ase.db file or URL (default OUT/study.db)")
+    st.add_argument("--out", default=None, help="report folder (default NAME_study)")
+    st.add_argument("--side", type=int, default=None, help="override the sheet side")
+    st.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    st.add_argument("--dask", default=None, help="scheduler address, or 'local' (LocalCluster)")
+    st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
     args = ap.parse_args(argv)
+    if args.command == "study":
+        return _study(args)
     if args.command == "crescent":
         return _crescent(args)
     if args.command == "analyze":

@@ -4,12 +4,15 @@ curvature in units of 1/h.
 
     python examples/lattice_spacing.py [--side 60] [--thickness 0.102] [--amplitude 1]
 
-The base scene (side, h, S = side/2, A) is relaxed and its beta measured; the doubled
-scene (2 side, 2 h, 2 S) starts from the paper's amplitude rules (A ~ h^2/S, i.e. 2 A)
-and finds the amplitude giving the same beta by continuation (``find_amplitude``).
-Both are relaxed to fmax 1e-9 and measured with ``analyze``.
-Side 60 against side 120 takes of the order of an hour on 2 cores; ``--side 20``
-(against 40) runs in minutes.
+The base scene (side, h, S = side/2, A) is relaxed and its beta measured.  The doubled
+scene (2 side, 2 h, 2 S) starts from the base state scaled by two (``prolong``: every
+length doubled, so the shape is the same in units of h) with A = 512 A_base: at fixed
+xi the push of a centre on a sheet at distance d sums A d^-8 over the nodes
+(a node density that is fixed in units of a), so doubling d costs 2^8, and the force
+needed for the same shape grows 2x (bending ~ h^2, lever arm ~ S); ``--fine-amplitude``
+overrides it.  ``find_amplitude`` then matches beta by continuation.  Both are relaxed
+to fmax 1e-9 and measured with ``analyze``.  ``--side 20`` (against 40) runs in
+minutes; ``--side 60`` (against 120) in tens of minutes.
 """
 
 from __future__ import annotations
@@ -22,12 +25,16 @@ import warnings
 from ase_sheet.analysis.report import analyze
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
-from ase_sheet.scenes.crescent import find_amplitude, scaled_amplitude
+from ase_sheet.scenes.crescent import find_amplitude, prolong, scaled_amplitude
 
 
-def measure(side: int, h: float, S: float, amp: float, beta: float | None, margin: float):
+def measure(
+    side: int, h: float, S: float, amp: float, beta: float | None, margin: float, start=None
+):
     t0 = time.perf_counter()
     atoms = crescent(side=side, thickness=h, separation=S, amplitude=amp)
+    if start is not None:
+        atoms.positions = start
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         if beta is not None:
@@ -48,6 +55,7 @@ def measure(side: int, h: float, S: float, amp: float, beta: float | None, margi
         "tip_curvature_h": r["width"]["tip_curvature_h"],
         "width_h": r["width"]["width_h"],
         "wall": time.perf_counter() - t0,
+        "positions": atoms.positions.copy(),
     }
 
 
@@ -57,12 +65,15 @@ def main(argv=None) -> None:
     ap.add_argument("--thickness", type=float, default=0.102)
     ap.add_argument("--amplitude", type=float, default=None, help="base A (default: rules)")
     ap.add_argument("--margin", type=float, default=4.0, help="tip/dent margins of the base (a)")
+    ap.add_argument("--fine-amplitude", type=float, default=None, help="doubled scene's start A")
     args = ap.parse_args(argv)
     s, h = args.side, args.thickness
     amp = scaled_amplitude(h, s / 2) if args.amplitude is None else args.amplitude
     base = measure(s, h, s / 2, amp, None, args.margin)
     print(f"base scene: beta = {base['beta']:.4f} rad", flush=True)
-    fine = measure(2 * s, 2 * h, s, 2 * amp, base["beta"], 2 * args.margin)
+    fine_amp = 512 * amp if args.fine_amplitude is None else args.fine_amplitude
+    start = prolong(base["positions"], s)
+    fine = measure(2 * s, 2 * h, s, fine_amp, base["beta"], 2 * args.margin, start)
     rows = [base, fine]
     print(
         f"{'side':>5} {'h':>6} {'S':>5} {'A':>9} {'beta':>7} {'C_tip*h':>9} {'w/h':>8} "

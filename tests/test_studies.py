@@ -25,14 +25,13 @@ def test_loglog_fit_recovers_a_power_law_and_its_interval():
     assert np.isnan(loglog_fit([1.0, 2.0], [1.0, 2.0])["slope_ci"][0])
 
 
+SMALL = {"amplitude": 0.1, "reference": {"thickness": 0.102, "separation": 10.0}}
 SERIES = Series(
     name="h-small",
     side=20,
-    points=[
-        {"thickness": h, "separation": 10.0, "amplitude": 0.1 * (h / 0.102) ** 2}
-        for h in (0.102, 0.11, 0.12)
-    ],
+    points=[{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12)],
     analysis={"dent_margin": 1.0, "tip_margin": 2.0},
+    **SMALL,
 )
 
 
@@ -44,6 +43,8 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
     assert [r.index for r in rows] == [0, 1, 2]
     assert all(r.converged and r.crescent for r in rows)
     assert [r.thickness for r in rows] == [0.102, 0.11, 0.12]
+    rule = [0.1 * (h / 0.102) ** 2 for h in (0.102, 0.11, 0.12)]
+    assert [r.amplitude for r in rows] == pytest.approx(rule)
     # continuation: the later points needed far fewer iterations than the cold start
     steps = [r.data["relax"]["steps"] for r in rows]
     assert steps[1] < steps[0] / 5 and steps[2] < steps[0] / 5
@@ -65,12 +66,109 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
         )
 
 
+def test_series_rejects_bad_definitions():
+    pts = [{"thickness": 0.1, "separation": 10.0}]
+    with pytest.raises(ValueError, match="no points"):
+        Series("x", 20, [])
+    with pytest.raises(ValueError, match="bad point"):
+        Series("x", 20, [{"thickness": -1, "separation": 10.0}])
+    with pytest.raises(ValueError, match="needs a beta"):
+        Series("x", 20, pts, mode="beta")
+    with pytest.raises(ValueError, match="needs a beta to solve"):
+        Series("x", 20, pts, amplitude=None)
+    with pytest.raises(ValueError, match="reference point"):
+        Series("x", 20, pts, amplitude=None, beta=2.5)
+    with pytest.raises(ValueError, match="mode"):
+        Series("x", 20, pts, mode="fast")
+
+
+def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path):
+    """amplitude=None solves A_ref for beta at the reference point; 'seed' reuses it."""
+    ref = {"thickness": 0.102, "separation": 10.0}
+    store = StudyStore(tmp_path / "r.db")
+    cold = Series("seed", 20, [ref], amplitude=0.1, reference=ref,
+                  analysis={"dent_margin": 1.0, "tip_margin": 2.0})
+    run_series(cold, store, log=None)
+    target = 2.46  # the seed has 2.4407: A must move
+    solve = Series("ref", 20, [ref], mode="beta", amplitude=None, reference=ref, beta=target,
+                   beta_tol=0.003, seed=("seed", 0), analysis=cold.analysis)
+    run_series(solve, store, log=None)
+    row = store.find("ref", 0)
+    assert abs(row.beta - target) <= 0.003 and row.amplitude < 0.1
+    assert len(row.data["amplitude_search"]) >= 2 and row.mode == "beta"
+    pts = [ref, {"thickness": 0.11, "separation": 10.0}]
+    rule = Series("rule", 20, pts, amplitude="seed", reference=ref, beta=target,
+                  seed=("ref", 0), analysis=cold.analysis)
+    run_series(rule, store, log=None)
+    rows = store.rows("rule")
+    assert rows[0].amplitude == pytest.approx(row.amplitude)
+    assert rows[1].amplitude == pytest.approx(row.amplitude * (0.11 / 0.102) ** 2)
+    with pytest.raises(ValueError, match="needs a seed"):
+        Series("x", 20, pts, amplitude="seed")
+
+
+def test_run_order_goes_outward_from_the_seed():
+    from ase_sheet.studies.series import run_order
+
+    pts = [{"thickness": h, "separation": 30.0} for h in (0.06, 0.08, 0.1, 0.13, 0.17)]
+    s = Series("x", 60, pts)
+    order = run_order(s, {"thickness": 0.102, "separation": 30.0})
+    assert order == [(2, None), (3, 2), (4, 3), (1, 2), (0, 1)]
+    assert run_order(s, None)[0] == (0, None)
+
+
 def _mini_study():
-    pts = [
-        {"thickness": h, "separation": 10.0, "amplitude": 0.1 * (h / 0.102) ** 2}
-        for h in (0.102, 0.11, 0.12)
-    ]
-    return [Series("mini", 20, pts, analysis={"dent_margin": 1.0, "tip_margin": 2.0})]
+    pts = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12)]
+    return [Series("mini", 20, pts, analysis={"dent_margin": 1.0, "tip_margin": 2.0}, **SMALL)]
+
+
+def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
+    """The miniature study (side 20, three thicknesses, one sweep in both modes) on a
+    Dask LocalCluster, its report, and a second run on local processes that finds
+    everything stored."""
+    distributed = pytest.importorskip("distributed")
+    from ase_sheet.studies.paper import mini_study, run
+    from ase_sheet.studies.report import write_report
+
+    study = mini_study()
+    url = str(tmp_path / "mini.db")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster:
+        with distributed.Client(cluster) as client:
+            run(study, url, executor=client.get_executor(), log=None)
+    store = StudyStore(url)
+    rows = store.rows()
+    assert sorted((r.series, r.index) for r in rows) == sorted(
+        [("seed", 0), ("check/cold", 0)]
+        + [(f"h_S10/{m}", i) for m in ("rule", "beta") for i in range(3)]
+    )
+    assert all(r.converged and r.crescent for r in rows)
+    target = study.sweeps[0].beta
+    beta_rows = store.rows("h_S10/beta")
+    assert all(abs(r.beta - target) <= study.beta_tol for r in beta_rows)
+    rule_rows = store.rows("h_S10/rule")
+    # the rule series drifts in beta (which is why both modes are run) ...
+    assert max(abs(r.beta - target) for r in rule_rows) > study.beta_tol
+    # ... and the fixed-beta amplitudes are not the rule's
+    assert beta_rows[2].amplitude != pytest.approx(rule_rows[2].amplitude, rel=0.05)
+    # continuation: the chain's points after the first needed few Newton iterations
+    seed_steps = store.find("seed", 0).data["relax"]["steps"]
+    assert all(r.data["relax"]["steps"] < seed_steps / 3 for r in rule_rows[1:])
+    out = write_report(study, url, tmp_path / "report")
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| S = 10 (mini) (vs h) | rule |" in text and "| S = 10 (mini) (vs h) | beta |" in text
+    assert out["convergence"]["all_converged"]
+    assert {"width", "Rc rows 1-3"} <= set(out["fits"]["h_S10/rule"])
+    assert out["fits"]["h_S10/rule"]["width"]["n"] == 3
+    for f in out["figures"]:
+        assert (tmp_path / "report" / "figures" / f.split("/")[-1]).stat().st_size > 1000
+    # the path check: the cold start lands on the continued state
+    check = out["path_check"]
+    assert abs(check["relative_difference"]["energy"]) < 1e-8
+    assert check["max_displacement"] < 1e-5
+    # resume: a second run, on local processes, computes nothing new
+    ids = [r.id for r in store.rows()]
+    run(study, url, log=None)
+    assert [r.id for r in StudyStore(url).rows()] == ids
 
 
 def test_study_runs_on_a_process_pool_and_resumes(tmp_path):
@@ -81,19 +179,6 @@ def test_study_runs_on_a_process_pool_and_resumes(tmp_path):
     assert len(ids["mini"]) == 3
     assert run_study(_mini_study(), url, log=None) == ids  # nothing new computed
     assert len(StudyStore(url).rows()) == 3
-
-
-def test_study_runs_through_dask(tmp_path):
-    distributed = pytest.importorskip("distributed")
-    from ase_sheet.studies.run import run_study
-
-    url = str(tmp_path / "d.db")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True) as cluster:
-        with distributed.Client(cluster) as client:
-            ids = run_study(_mini_study(), url, executor=client.get_executor(), log=None)
-    rows = StudyStore(url).rows("mini")
-    assert [r.index for r in rows] == [0, 1, 2] and len(ids["mini"]) == 3
-    assert all(r.converged for r in rows)
 
 
 KILL_SCRIPT = """

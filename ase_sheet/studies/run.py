@@ -12,14 +12,20 @@ from __future__ import annotations
 import os
 import sys
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 
 from .series import Series, run_series
 from .store import StudyStore
 
 
-def _run_one(series: Series, url: str) -> list[int]:
-    return run_series(series, StudyStore(url), log=None)
+def _run_one(series: Series, url: str, verbose: bool) -> list[int]:
+    # a worker's own lines (the point it is on, each point done) go to its stdout:
+    # the console for local processes, the worker log on a Dask cluster
+    return run_series(series, StudyStore(url), log=sys.stdout if verbose else None)
+
+
+def _stored(store: StudyStore, names: set[str]) -> int:
+    return sum(store.db.count(series=n) for n in names)
 
 
 def run_study(
@@ -29,26 +35,46 @@ def run_study(
     log=sys.stdout,
     poll: float = 5.0,
 ) -> dict[str, list[int]]:
-    """Run every series (skipping stored points) and return their row ids by name."""
+    """Run every series (skipping stored points) and return their row ids by name.
+
+    A series whose seed is another series' point is submitted once that point is
+    stored, so one call runs a whole study in dependency order (list order among
+    the ready ones); the executor does the scheduling.
+    """
     names = [s.name for s in series]
     if len(set(names)) != len(names):
         raise ValueError(f"series names must be unique: {names}")
     total = sum(len(s.points) for s in series)
     store = StudyStore(url)  # create the file before the workers race to
+    waiting = list(series)
+    for s in waiting:
+        if s.seed is not None and s.seed[0] not in names and store.find(*s.seed) is None:
+            raise ValueError(f"series {s.name!r}: seed {s.seed} is neither stored nor run here")
     own = executor is None
     if own:
         executor = ProcessPoolExecutor(max_workers=min(len(series), os.cpu_count() or 1))
     t0 = time.perf_counter()
-    start = len(store.rows())
+    wanted = set(names)
+    start = _stored(store, wanted)
+    futures: dict = {}
+    last = (start, t0)
     try:
-        futures = {executor.submit(_run_one, s, url): s.name for s in series}
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, timeout=poll)
+        while waiting or any(not f.done() for f in futures):
+            for s in [s for s in waiting if s.seed is None or store.find(*s.seed) is not None]:
+                futures[executor.submit(_run_one, s, url, log is not None)] = s.name
+                waiting.remove(s)
+            running = {f for f in futures if not f.done()}
+            if not running and waiting:
+                raise RuntimeError(
+                    "seeds never stored for: " + ", ".join(f"{s.name} ({s.seed})" for s in waiting)
+                )
+            done, _ = wait(running, timeout=poll, return_when=FIRST_COMPLETED)
             for f in done:
                 f.result()  # a failed series raises here, with its traceback
-            if log:
-                n = len(store.rows())
+            n = _stored(store, wanted)
+            # a line when a point lands, else once a minute
+            if log and (n != last[0] or time.perf_counter() - last[1] >= 60):
+                last = (n, time.perf_counter())
                 el = time.perf_counter() - t0
                 rate = (n - start) / el if el > 0 and n > start else 0.0
                 eta = f"{(total - n) / rate:.0f} s" if rate > 0 else "?"

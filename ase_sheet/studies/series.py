@@ -1,78 +1,377 @@
 """A series of crescent scenes relaxed by continuation and stored as it goes.
 
 Each point starts from its neighbour's relaxed state (same side, new h / S / A), which
-is what makes a sweep cheap: Newton needs a handful of iterations per point instead
-of the hundreds of a cold start.  Points already in the store are skipped (their
-states still seed the next point), so an interrupted series resumes.
+is what makes a sweep cheap: Newton needs a handful of iterations per point instead of
+the hundreds of a cold start.  From the third point of a chain on, the start is the
+secant predictor x_i + r (x_i - x_{i-1}) (r: ratio of the parameter steps), which
+roughly halves the Newton iterations (measured at side 60: 21 -> 10 for an h step,
+28 -> 11 for an S step).  A series starts from a stored seed state (another series'
+point) or, without one, from a cold start; the chain runs outward from the point
+nearest the seed.  A step that fails (not converged, or the crescent lost) is retried
+without the predictor, then split in two with the midpoint relaxed first.  Points
+already stored are skipped (their states still seed the next point), so an
+interrupted series resumes.
+
+A series has one ``mode`` (paper Secs. IV.B-C, run "both ways"):
+
+* ``"rule"``: A from the paper's amplitude rules, A = A_ref (h / h_ref)^2 (S_ref / S);
+* ``"beta"``: A solved at every point so that beta = ``Series.beta`` (``find_amplitude``),
+  starting from A extrapolated along the chain.
+
+``amplitude=None`` solves A_ref at the reference point (which must be a grid point)
+for ``beta``, in either mode.
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
+import numpy as np
 from ase import Atoms
+
+MODES = ("rule", "beta")
 
 
 @dataclass
 class Series:
-    """A named list of points (dicts with thickness, separation, amplitude) on one side."""
+    """A named sweep on one side: ``points`` are dicts with thickness and separation (a).
+
+    ``mode``: "rule" or "beta" (see the module docstring).  ``amplitude``: A at
+    ``reference`` (dict with thickness, separation); None solves it there for ``beta``;
+    "seed" takes the seed state's A (a seed stored at the reference point).
+    ``beta``, ``beta_tol`` (rad): the fixed deformation angle and its tolerance.
+    ``seed``: (series, index) of a stored state to start from; None = cold start.
+    """
 
     name: str
     side: int
     points: list = field(default_factory=list)
+    mode: str = "rule"
+    amplitude: float | str | None = 1.0
+    reference: dict = field(default_factory=lambda: {"thickness": 0.102, "separation": 30.0})
+    beta: float | None = None
+    beta_tol: float = 0.003
+    seed: tuple | None = None
     fmax: float = 1e-9
     analysis: dict = field(default_factory=dict)  # options for analyze()
 
+    def __post_init__(self):
+        if not self.points:
+            raise ValueError(f"series {self.name!r} has no points")
+        for p in self.points:
+            if not (p.get("thickness", 0) > 0 and p.get("separation", 0) > 0):
+                raise ValueError(f"series {self.name!r}: bad point {p!r}")
+        if self.mode not in MODES:
+            raise ValueError(f"series {self.name!r}: mode must be one of {MODES}")
+        if self.mode == "beta" and self.beta is None:
+            raise ValueError(f"series {self.name!r}: mode 'beta' needs a beta")
+        if self.beta is not None and not (0 < self.beta < math.pi):
+            raise ValueError(f"series {self.name!r}: beta must lie in (0, pi)")
+        if self.amplitude is None:
+            if self.beta is None:
+                raise ValueError(f"series {self.name!r}: amplitude=None needs a beta to solve")
+            if self.reference_index() is None:
+                raise ValueError(
+                    f"series {self.name!r}: amplitude=None needs the reference point "
+                    f"{self.reference} among the points"
+                )
+        elif self.amplitude == "seed":
+            if self.seed is None:
+                raise ValueError(f"series {self.name!r}: amplitude='seed' needs a seed")
+        elif not (isinstance(self.amplitude, (int, float)) and self.amplitude > 0):
+            raise ValueError(f"series {self.name!r}: amplitude must be > 0, None or 'seed'")
+        if self.seed is not None:
+            self.seed = (str(self.seed[0]), int(self.seed[1]))
 
-def _scene(side: int, point: dict, previous: Atoms | None) -> Atoms:
+    def reference_index(self) -> int | None:
+        for i, p in enumerate(self.points):
+            if math.isclose(p["thickness"], self.reference["thickness"]) and math.isclose(
+                p["separation"], self.reference["separation"]
+            ):
+                return i
+        return None
+
+    def rule_amplitude(self, point: dict, a_ref: float) -> float:
+        """The paper's rules (Sec. IV.B: A ~ h^2; Sec. IV.C: A ~ 1/S)."""
+        r = self.reference
+        return a_ref * (point["thickness"] / r["thickness"]) ** 2 * (
+            r["separation"] / point["separation"]
+        )
+
+    def todict(self) -> dict:
+        return asdict(self)
+
+
+def _coords(p: dict) -> np.ndarray:
+    return np.array([math.log(p["thickness"]), math.log(p["separation"])])
+
+
+def run_order(series: Series, seed_point: dict | None) -> list[tuple[int, int | None]]:
+    """(index, index it continues from) in run order: outward from the point nearest
+    the seed (the reference point when A_ref is solved; point 0 from a cold start)."""
+    n = len(series.points)
+    if series.amplitude is None:
+        start = series.reference_index()
+    elif seed_point is None:
+        start = 0
+    else:
+        c = _coords(seed_point)
+        start = min(range(n), key=lambda i: float(np.abs(_coords(series.points[i]) - c).sum()))
+    order = [(start, None)]
+    order += [(i, i - 1) for i in range(start + 1, n)]
+    order += [(i, i + 1) for i in range(start - 1, -1, -1)]
+    return order
+
+
+def set_scene(atoms: Atoms, point: dict, amplitude: float) -> None:
+    """Move a crescent to new (h, S, A) in place, keeping its positions."""
+    from ..calculator import SheetCalculator
+    from ..scenes.crescent import CrescentScene
+    from ..terms import RepulsivePotential
+
+    info = atoms.info["crescent"]
+    scene = CrescentScene(
+        info["side"],
+        float(point["thickness"]),
+        float(point["separation"]),
+        float(amplitude),
+        info["xi"],
+        info["k"],
+    )
+    pots = [
+        RepulsivePotential(c, a, xi=scene.xi)
+        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
+    ]
+    atoms.calc = SheetCalculator(k=scene.k, thickness=scene.thickness, potentials=pots)
+    atoms.info["crescent"] = scene.todict()
+
+
+def _params(atoms: Atoms) -> dict:
+    s = atoms.info["crescent"]
+    return {"thickness": s["thickness"], "separation": s["separation"], "amplitude": s["amplitude"]}
+
+
+def _relax(atoms: Atoms, fmax: float):
+    from ..relaxation import ConvergenceWarning, relax
+    from ..scenes.crescent import check_crescent
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
+        result = relax(atoms, fmax=fmax, quiet=True)
+    return result, check_crescent(atoms)
+
+
+def advance(
+    previous: Atoms,
+    target: dict,
+    fmax: float,
+    start: np.ndarray | None = None,
+    depth: int = 4,
+    log=None,
+) -> tuple[Atoms, dict]:
+    """Relax ``target`` (thickness, separation, amplitude) starting from ``start``
+    positions (default: ``previous``'s).  A failed step is retried from ``previous``,
+    then split at its (log-)midpoint, up to ``depth`` times.  Returns the new atoms and
+    the relax record (``substeps``: relaxations used; ``failure`` if it failed)."""
+    t0 = time.perf_counter()
+    subs = 0
+    for pos in ([start] if start is not None else []) + [previous.positions]:
+        atoms = previous.copy()
+        atoms.info = {k: v for k, v in previous.info.items() if k != "relaxation"}
+        atoms.positions = pos
+        set_scene(atoms, target, target["amplitude"])
+        result, check = _relax(atoms, fmax)
+        subs += 1
+        if result.converged and check.found:
+            rec = dict(result.todict(), substeps=subs, wall_time=time.perf_counter() - t0)
+            rec["predictor"] = pos is start
+            return atoms, rec
+    why = check.message if not check.found else result.message
+    if depth == 0:
+        rec = dict(result.todict(), substeps=subs, failure=why)
+        return atoms, rec
+    a = _params(previous)
+    mid = {
+        "thickness": math.sqrt(a["thickness"] * target["thickness"]),
+        "separation": 0.5 * (a["separation"] + target["separation"]),
+        "amplitude": math.sqrt(a["amplitude"] * target["amplitude"]),
+    }
+    if log:
+        log.write(
+            f"  step failed ({why}); splitting at h={mid['thickness']:.4g} "
+            f"S={mid['separation']:.4g} A={mid['amplitude']:.4g}\n"
+        )
+    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log)
+    if "failure" in r1:
+        return half, r1
+    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log)
+    r2["substeps"] += subs + r1["substeps"]
+    r2["wall_time"] = time.perf_counter() - t0
+    return atoms, r2
+
+
+def _cold(series: Series, point: dict, amplitude: float) -> tuple[Atoms, dict]:
     from ..scenes import crescent
 
+    t0 = time.perf_counter()
     atoms = crescent(
-        side=side,
+        side=series.side,
         thickness=point["thickness"],
         separation=point["separation"],
-        amplitude=point["amplitude"],
+        amplitude=amplitude,
     )
-    if previous is not None:
-        atoms.positions = previous.positions  # continuation
-    return atoms
+    result, check = _relax(atoms, series.fmax)
+    rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0)
+    if not (result.converged and check.found):
+        rec["failure"] = check.message if not check.found else result.message
+    return atoms, rec
 
 
-def run_series(series: Series, store, log=sys.stdout, quiet: bool = True) -> list[int]:
-    """Relax, measure and store every point not yet stored; returns the row ids."""
-    from ..analysis.report import analyze
-    from ..relaxation import ConvergenceWarning, relax
+def _solve_beta(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
+    """Solve A for ``series.beta`` in place, from a relaxed state of the same point."""
+    from ..scenes.crescent import find_amplitude
 
-    ids = []
-    previous = None
     t0 = time.perf_counter()
-    for i, point in enumerate(series.points):
+    opts = {k: v for k, v in series.analysis.items() if k in ("tip_margin", "dent_margin")}
+    kw = {} if slope is None else {"exponent": slope}
+    with warnings.catch_warnings():
+        from ..relaxation import ConvergenceWarning
+
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        _, history = find_amplitude(
+            atoms, series.beta, tol=series.beta_tol, fmax=series.fmax, beta_options=opts, **kw
+        )
+    result, check = _relax(atoms, series.fmax)  # already there: a single evaluation
+    rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
+    if not check.found:
+        rec["failure"] = check.message
+    return rec, history
+
+
+def _secant_slope(history: list[dict]) -> float | None:
+    """d log(pi - beta) / d log A from the last two trials (None if undefined)."""
+    if len(history) < 2:
+        return None
+    h0, h1 = history[-2], history[-1]
+    dx = math.log(h1["amplitude"] / h0["amplitude"])
+    dy = math.log((math.pi - h1["beta"]) / (math.pi - h0["beta"]))
+    return dy / dx if dx != 0 and dy / dx > 1e-3 else None
+
+
+def _extrapolate(series, i: int, j: int, k: int):
+    """Step ratio for predicting point i from points j (neighbour) and k (next one)."""
+    ci, cj, ck = (_coords(series.points[n]) for n in (i, j, k))
+    d1, d0 = ci - cj, cj - ck
+    return float(d1 @ d0 / (d0 @ d0)) if d0 @ d0 > 0 else 0.0
+
+
+def run_series(series: Series, store, log=sys.stdout) -> list[int]:
+    """Relax, measure and store every point not yet stored; returns the row ids in
+    point order.  Raises RuntimeError if a point cannot be reached (the points before
+    it stay stored)."""
+    from ..analysis.report import analyze
+
+    seed_atoms = seed_point = None
+    if series.seed is not None:
+        row = store.find(*series.seed)
+        if row is None:
+            raise RuntimeError(f"series {series.name!r}: seed {series.seed} is not stored")
+        seed_atoms = store.atoms(row)
+        seed_point = _params(seed_atoms)
+    t0 = time.perf_counter()
+    states: dict[int, Atoms] = {}
+    a_ref = seed_point["amplitude"] if series.amplitude == "seed" else series.amplitude
+    slope = None
+    total = len(series.points)
+    order = run_order(series, seed_point)
+    parent_of = dict(order)
+    for n_done, (i, parent) in enumerate(order, start=1):
+        point = series.points[i]
         row = store.find(series.name, i)
         if row is not None:
-            previous = store.atoms(row)
-            ids.append(row.id)
+            states[i] = store.atoms(row)
+            if a_ref is None and i == series.reference_index():
+                a_ref = float(row.amplitude)
             if log:
-                log.write(f"[{series.name}] {i + 1}/{len(series.points)} stored already\n")
+                log.write(f"[{series.name}] point {i} stored already ({n_done}/{total})\n")
             continue
-        atoms = _scene(series.side, point, previous)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-            result = relax(atoms, fmax=series.fmax, quiet=quiet)
-        measurements = analyze(atoms, **series.analysis)
-        ids.append(store.save(atoms, series.name, i, measurements, result.todict()))
-        previous = atoms
+        prev = states[parent] if parent is not None else seed_atoms
         if log:
-            done = i + 1
-            el = time.perf_counter() - t0
-            b = measurements.get("beta", {}).get("beta", float("nan"))
-            log.write(
-                f"[{series.name}] {done}/{len(series.points)} h={point['thickness']:g} "
-                f"S={point['separation']:g} A={point['amplitude']:.4g}: beta {b:.4f}, "
-                f"{'converged' if result.converged else 'NOT converged'}, "
-                f"{result.wall_time:.1f} s (elapsed {el:.0f} s)\n"
-            )
+            src = f"point {parent}" if parent is not None else (
+                f"seed {series.seed[0]}#{series.seed[1]}" if series.seed else "a cold start")
+            log.write(f"[{series.name}] point {i} (h={point['thickness']:.4g}, "
+                      f"S={point['separation']:.4g}) from {src} ...\n")
             log.flush()
-    return ids
+        grand = parent_of.get(parent) if parent is not None else None
+        predicted = None
+        if grand is not None:
+            r = _extrapolate(series, i, parent, grand)
+            x1, x0 = states[parent].positions, states[grand].positions
+            predicted = x1 + r * (x1 - x0)
+        history: list[dict] = []
+        if a_ref is None:  # the reference point: solve A_ref for beta from the seed
+            guess = dict(point, amplitude=_params(prev)["amplitude"] if prev else 1.0)
+            atoms, rec = _reach(series, prev, guess, predicted, log)
+            if "failure" not in rec:
+                rec, history = _solve_beta(series, atoms, None)
+                slope = _secant_slope(history)
+            a_ref = float(atoms.info["crescent"]["amplitude"])
+        elif series.mode == "rule":
+            target = dict(point, amplitude=series.rule_amplitude(point, a_ref))
+            atoms, rec = _reach(series, prev, target, predicted, log)
+        else:
+            amp = series.rule_amplitude(point, a_ref)
+            if grand is not None:  # extrapolate log A along the chain as well
+                r = _extrapolate(series, i, parent, grand)
+                la1 = math.log(states[parent].info["crescent"]["amplitude"])
+                la0 = math.log(states[grand].info["crescent"]["amplitude"])
+                amp = math.exp(la1 + r * (la1 - la0))
+            elif parent is not None:
+                prev_amp = states[parent].info["crescent"]["amplitude"]
+                amp = prev_amp * series.rule_amplitude(point, 1) / series.rule_amplitude(
+                    series.points[parent], 1
+                )
+            atoms, rec = _reach(series, prev, dict(point, amplitude=amp), predicted, log)
+            if "failure" not in rec:
+                t_reach = rec["wall_time"]
+                rec, history = _solve_beta(series, atoms, slope)
+                rec["wall_time"] += t_reach
+                slope = _secant_slope(history) or slope
+        if "failure" in rec:
+            raise RuntimeError(
+                f"series {series.name!r}: point {i} {point} not reached: {rec['failure']}"
+            )
+        rec["continued_from"] = (
+            [series.name, parent] if parent is not None else
+            (list(series.seed) if series.seed else "cold start")
+        )
+        measurements = analyze(atoms, **series.analysis)
+        store.save(atoms, series.name, i, measurements, rec, history, series.mode)
+        states[i] = atoms
+        _report(log, series, i, measurements, rec, n_done, total, t0)
+    return [store.find(series.name, i).id for i in range(total)]
+
+
+def _reach(series, prev, target, predicted, log):
+    if prev is None:
+        return _cold(series, target, target["amplitude"])
+    return advance(prev, target, series.fmax, start=predicted, log=log)
+
+
+def _report(log, series, i, measurements, rec, n_done, total, t0) -> None:
+    if not log:
+        return
+    p = measurements["scene"]
+    b = measurements.get("beta", {}).get("beta", float("nan"))
+    w = measurements.get("width", {}).get("width", float("nan"))
+    log.write(
+        f"[{series.name}] {n_done}/{total} h={p['thickness']:.4g} S={p['separation']:.4g} "
+        f"A={p['amplitude']:.4g}: beta {b:.4f}, width {w:.3f} a, "
+        f"{'converged' if rec['converged'] else 'NOT converged'}, "
+        f"{rec['wall_time']:.1f} s (elapsed {time.perf_counter() - t0:.0f} s)\n"
+    )
+    log.flush()

@@ -37,14 +37,25 @@ class StudyStore:
         sel = {} if series is None else {"series": series}
         return sorted(self.db.select(**sel), key=lambda r: (r.series, r.index))
 
-    def save(self, atoms: Atoms, series: str, index: int, measurements: dict, relax: dict) -> int:
-        """Store a relaxed point (refuses a duplicate: a point is computed once)."""
+    def save(
+        self,
+        atoms: Atoms,
+        series: str,
+        index: int,
+        measurements: dict,
+        relax: dict,
+        amplitude_search: list | None = None,
+        mode: str = "rule",
+    ) -> int:
+        """Store a relaxed point (refuses a duplicate: a point is computed once).
+        ``amplitude_search``: the find_amplitude trials of a fixed-beta point."""
         if self.find(series, index) is not None:
             raise RuntimeError(f"{self.url}: point {series}#{index} is already stored")
         scene = atoms.info["crescent"]
         kvp: dict[str, Any] = {
             "series": series,
             "index": int(index),
+            "mode": mode,
             "side": int(scene["side"]),
             "thickness": float(scene["thickness"]),
             "separation": float(scene["separation"]),
@@ -65,7 +76,8 @@ class StudyStore:
             for j, v in enumerate(measurements["crescent_radius"].values()):
                 kvp[f"Rc{j + 1}"] = float(v)
         clean = {k: v for k, v in measurements.items() if not k.startswith("_")}
-        return write_row(self.db, atoms, data={"measurements": clean, "relax": relax}, **kvp)
+        data = {"measurements": clean, "relax": relax, "amplitude_search": amplitude_search or []}
+        return write_row(self.db, atoms, data=data, **kvp)
 
     def atoms(self, row) -> Atoms:
         """The stored state with its calculator rebuilt (ready to continue from)."""
@@ -74,4 +86,5 @@ class StudyStore:
         atoms = read_row(row)
         atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
         atoms.info["crescent"] = dict(row.data["measurements"]["scene"])
+        atoms.info["relaxation"] = dict(row.data["relax"])
         return atoms

@@ -1,0 +1,173 @@
+"""The paper's study (Secs. IV.B-C) as data: which sweeps, in which order, from what.
+
+Two cold starts: the seed (the reference scene) and the path check (a point far
+along a continuation chain, relaxed from scratch).  Every sweep runs twice, ``rule``
+(the paper's amplitude rules) and ``beta`` (A solved for the sweep's fixed beta),
+seeded from the seed; a sweep whose reference amplitude is not known (the small and
+large deformations) first solves it once at the reference point (series
+``<sweep>/ref``) and both of its series start from that state.  ``run_study``
+submits each series as soon as its seed is stored.  The report (:mod:`.report`)
+then fits, draws and compares.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+
+from .series import Series
+
+
+@dataclass
+class Sweep:
+    """One of the paper's sweeps: a parameter varied along ``points`` at fixed beta.
+
+    ``paper``: the paper's fitted slopes for it ({"width": .., "Rc": ..}, None if the
+    paper gives none); ``figure``: which of its figures the sweep belongs to.
+    """
+
+    name: str
+    vary: str  # "thickness" or "separation"
+    points: list
+    beta: float
+    amplitude: float | None  # A at the reference point; None: solved for beta there
+    figure: str
+    label: str
+    paper: dict = field(default_factory=dict)
+
+
+@dataclass
+class Study:
+    """A whole study: the side, the reference scene, the sweeps and their options."""
+
+    name: str
+    side: int
+    reference: dict  # thickness, separation, amplitude of the seed scene
+    sweeps: list
+    check: dict  # {"sweep": name, "index": i}: the point re-run from a cold start
+    analysis: dict = field(default_factory=dict)
+    fmax: float = 1e-9
+    beta_tol: float = 0.003
+
+    @property
+    def seed(self) -> Series:
+        r = self.reference
+        point = {"thickness": r["thickness"], "separation": r["separation"]}
+        return Series("seed", self.side, [point], "rule", r["amplitude"], point,
+                      fmax=self.fmax, analysis=self.analysis)
+
+    def _ref_point(self) -> dict:
+        return {k: self.reference[k] for k in ("thickness", "separation")}
+
+    def ref_series(self, sweep: Sweep) -> Series:
+        """A_ref solved for the sweep's beta at the reference point, from the seed."""
+        ref = self._ref_point()
+        return Series(f"{sweep.name}/ref", self.side, [ref], "beta", None, ref,
+                      beta=sweep.beta, beta_tol=self.beta_tol, seed=("seed", 0),
+                      fmax=self.fmax, analysis=self.analysis)
+
+    def series(self, sweep: Sweep, mode: str) -> Series:
+        solved = sweep.amplitude is None
+        return Series(
+            f"{sweep.name}/{mode}",
+            self.side,
+            sweep.points,
+            mode,
+            "seed" if solved else sweep.amplitude,
+            self._ref_point(),
+            beta=sweep.beta,
+            beta_tol=self.beta_tol,
+            seed=(f"{sweep.name}/ref", 0) if solved else ("seed", 0),
+            fmax=self.fmax,
+            analysis=self.analysis,
+        )
+
+    def check_series(self) -> Series:
+        """A cold start of the check point with the rule amplitude of its sweep."""
+        sweep = self.sweep(self.check["sweep"])
+        if sweep.amplitude is None:
+            raise ValueError("the path check needs a sweep whose amplitude is given")
+        rule = self.series(sweep, "rule")
+        point = sweep.points[self.check["index"]]
+        return Series("check/cold", self.side, [point], "rule", rule.rule_amplitude(point, 1)
+                      * sweep.amplitude, point, fmax=self.fmax, analysis=self.analysis)
+
+    def sweep(self, name: str) -> Sweep:
+        for s in self.sweeps:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    def all_series(self) -> list[Series]:
+        """Every series, in submission order among those whose seeds are stored."""
+        modes = ("rule", "beta")
+        refs = [self.ref_series(s) for s in self.sweeps if s.amplitude is None]
+        known = [self.series(s, m) for s in self.sweeps if s.amplitude is not None
+                 for m in modes]
+        solved = [self.series(s, m) for s in self.sweeps if s.amplitude is None for m in modes]
+        return [self.seed, self.check_series(), *refs, *known, *solved]
+
+
+#: Thickness grid: log-uniform, ratio 1.27, through the reference h = 0.102 a
+#: (h from 0.063 to 0.209: a factor 3.3).
+THICKNESSES = tuple(round(0.102 * 1.27**k, 4) for k in range(-2, 4))
+#: Separation grid: the paper's range at side 60 (Sec. IV.C: 26 a to 41 a).
+SEPARATIONS = (26.0, 29.0, 32.0, 35.0, 38.0, 41.0)
+
+
+def paper_study(side: int = 60) -> Study:
+    """The paper's sweeps (Sec. IV.B: thickness at S = 30 for beta = 2.926, 2.743,
+    2.635; IV.C: separation at h = 0.127, 0.194, beta = 2.74; thickness at S = 35, 40)."""
+    def hs(S):
+        return [{"thickness": h, "separation": S} for h in THICKNESSES]
+
+    def ss(h):
+        return [{"thickness": h, "separation": S} for S in SEPARATIONS]
+
+    sweeps = [
+        Sweep("h_S30_small", "thickness", hs(30.0), 2.926, None, "7-8", "S = 30, small beta",
+              {"width": 0.474, "Rc": 0.344}),
+        Sweep("h_S30_medium", "thickness", hs(30.0), 2.743, 1.0, "7-8", "S = 30, medium beta",
+              {"width": 0.475, "Rc": 0.351}),
+        Sweep("h_S30_large", "thickness", hs(30.0), 2.635, None, "7-8", "S = 30, large beta",
+              {"width": 0.477, "Rc": 0.357}),
+        Sweep("S_h0.127", "separation", ss(0.127), 2.74, 1.0, "9-10", "h = 0.127",
+              {"width": 0.609, "Rc": 0.689}),
+        Sweep("S_h0.194", "separation", ss(0.194), 2.74, 1.0, "9-10", "h = 0.194",
+              {"width": 0.531, "Rc": 0.709}),
+        Sweep("h_S35", "thickness", hs(35.0), 2.74, 1.0, "11", "S = 35",
+              {"width": 0.532, "Rc": None}),
+        Sweep("h_S40", "thickness", hs(40.0), 2.74, 1.0, "11", "S = 40",
+              {"width": 0.567, "Rc": None}),
+    ]
+    ref = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
+    # the end of the longest chain: seed (h .102, S 30) -> S 29 ... 41 at h .194
+    return Study("paper", side, ref, sweeps, {"sweep": "S_h0.194", "index": 5})
+
+
+def mini_study(side: int = 20) -> Study:
+    """A miniature of the study for tests and CI: side 20, S = 10, three thicknesses,
+    one sweep (both modes).  Physics at this size is not the paper's."""
+    pts = [{"thickness": h, "separation": 10.0} for h in (0.092, 0.102, 0.113)]
+    sweeps = [Sweep("h_S10", "thickness", pts, 2.44, 0.1, "7-8", "S = 10 (mini)", {})]
+    ref = {"thickness": 0.102, "separation": 10.0, "amplitude": 0.1}
+    return Study("mini", side, ref, sweeps, {"sweep": "h_S10", "index": 2},
+                 analysis={"dent_margin": 1.0, "tip_margin": 2.0}, beta_tol=0.005)
+
+
+STUDIES = {"paper": paper_study, "mini": mini_study}
+
+
+def run(study: Study, url: str, executor: Executor | None = None, log=sys.stdout) -> dict:
+    """Run the whole study (skipping stored points); returns its wall time (s)."""
+    from .run import run_study
+
+    series = study.all_series()
+    if log:
+        log.write(f"{len(series)} series, {sum(len(s.points) for s in series)} points\n")
+        log.flush()
+    t0 = time.perf_counter()
+    run_study(series, url, executor=executor, log=log)
+    return {"total": time.perf_counter() - t0}

@@ -1,0 +1,315 @@
+"""The study's report: fits with 95 % intervals, the paper's Figs. 7-11, beta along
+every series, the path check, and a Markdown page setting our numbers beside the
+paper's.  Reads only the results store: it can be rerun on any study database."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .fit import loglog_fit
+from .paper import Study
+from .store import StudyStore
+
+QUANTITIES = ("width",)  # plus one R_c entry per point choice, found in the rows
+
+
+def series_table(store: StudyStore, name: str) -> dict | None:
+    """Arrays (point order) of one stored series; None if nothing is stored."""
+    rows = store.rows(name)
+    if not rows:
+        return None
+    m = [r.data["measurements"] for r in rows]
+    out = {
+        "index": np.array([r.index for r in rows]),
+        "thickness": np.array([r.thickness for r in rows]),
+        "separation": np.array([r.separation for r in rows]),
+        "amplitude": np.array([r.amplitude for r in rows]),
+        "converged": np.array([bool(r.converged) for r in rows]),
+        "fmax": np.array([r.fmax_reached for r in rows]),
+        "wall_time": np.array([r.wall_time for r in rows]),
+        "energy": np.array([r.energy_total for r in rows]),
+        "beta": np.array([x.get("beta", {}).get("beta", np.nan) for x in m]),
+        "width": np.array([x.get("width", {}).get("width", np.nan) for x in m]),
+        "quality": np.array([x.get("width", {}).get("fit_quality_max_b2_b3", np.nan) for x in m]),
+    }
+    choices = list(m[0].get("crescent_radius", {}))
+    out["Rc"] = {c: np.array([x.get("crescent_radius", {}).get(c, np.nan) for x in m])
+                 for c in choices}
+    return out
+
+
+def _tables(study: Study, store: StudyStore):
+    """(sweep, mode, series name, table) for every stored series of the study."""
+    for sw in study.sweeps:
+        for mode in ("rule", "beta"):
+            t = series_table(store, f"{sw.name}/{mode}")
+            if t is not None:
+                yield sw, mode, f"{sw.name}/{mode}", t
+
+
+def _fit(x, y) -> dict | None:
+    ok = np.isfinite(y) & (y > 0)
+    if ok.sum() < 3:
+        return None
+    return loglog_fit(x[ok], y[ok])
+
+
+def fits(study: Study, store: StudyStore) -> dict:
+    """{series name: {"width": fit, "Rc <choice>": fit, ...}} against the varied
+    parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
+    and choice (geometric mean, t interval)."""
+    from scipy import stats
+
+    out: dict = {}
+    pooled: dict = {}
+    for sw, mode, name, t in _tables(study, store):
+        x = t[sw.vary]
+        f = {"width": _fit(x, t["width"])}
+        for c, rc in t["Rc"].items():
+            f[f"Rc {c}"] = _fit(x, rc)
+            if abs(sw.beta - 2.74) < 0.01:
+                g = rc / (t["thickness"] * t["separation"] ** 2) ** (1 / 3)
+                pooled.setdefault((mode, c), []).extend(g[np.isfinite(g) & (g > 0)])
+        out[name] = f
+    G = {}
+    for (mode, c), g in pooled.items():
+        lg = np.log(np.asarray(g))
+        n = len(lg)
+        if n < 3:
+            continue
+        half = stats.t.ppf(0.975, n - 1) * lg.std(ddof=1) / math.sqrt(n)
+        G[f"{mode}: {c}"] = {
+            "G": float(np.exp(lg.mean())),
+            "ci": [float(np.exp(lg.mean() - half)), float(np.exp(lg.mean() + half))],
+            "spread": float(lg.std(ddof=1)),
+            "n": n,
+        }
+    out["G"] = G
+    return out
+
+
+def path_check(study: Study, store: StudyStore) -> dict | None:
+    """The cold-start state against the same point reached by continuation."""
+    cold = store.find("check/cold", 0)
+    warm = store.find(f"{study.check['sweep']}/rule", study.check["index"])
+    if cold is None or warm is None:
+        return None
+
+    def q(row):
+        m = row.data["measurements"]
+        return {
+            "energy": row.energy_total,
+            "beta": m.get("beta", {}).get("beta"),
+            "width": m.get("width", {}).get("width"),
+            **{f"Rc {c}": v for c, v in m.get("crescent_radius", {}).items()},
+            "fmax": row.fmax_reached,
+            "wall_time": row.wall_time,
+        }
+
+    a, b = q(cold), q(warm)
+    rel = {k: (b[k] / a[k] - 1) if a[k] and b[k] is not None else None
+           for k in a if k not in ("fmax", "wall_time")}
+    da = np.abs(store.atoms(cold).positions - store.atoms(warm).positions).max()
+    return {"cold": a, "continued": b, "relative_difference": rel, "max_displacement": float(da)}
+
+
+def _style(mode):
+    return {"rule": dict(mfc="none", ls="--"), "beta": dict(ls="-")}[mode]
+
+
+def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[str]:
+    """Figs. 7-11 (log-log with fits) and beta along every series, as PNGs in ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    files = []
+    choice = None
+    panels = [
+        ("fig7_width_vs_h", "7-8", "width", "thickness"),
+        ("fig8_Rc_vs_h", "7-8", "Rc", "thickness"),
+        ("fig9_width_vs_S", "9-10", "width", "separation"),
+        ("fig10_Rc_vs_S", "9-10", "Rc", "separation"),
+        ("fig11_width_vs_h_S35_S40", "11", "width", "thickness"),
+    ]
+    conv = _convergence(study, store)
+    tag = f"all states: fmax <= {conv['max_fmax']:.0e} k a" if conv["n"] else "no states"
+    for fname, group, q, vary in panels:
+        sweeps = [s for s in study.sweeps if s.figure == group and s.vary == vary]
+        if not sweeps:
+            continue
+        fig, ax = plt.subplots(figsize=(6.0, 4.4))
+        for k, sw in enumerate(sweeps):
+            color = f"C{k}"
+            for mode in ("rule", "beta"):
+                t = series_table(store, f"{sw.name}/{mode}")
+                if t is None:
+                    continue
+                if q == "Rc":
+                    choice = choice or next(iter(t["Rc"]))
+                    y, key = t["Rc"][choice], f"Rc {choice}"
+                else:
+                    y, key = t["width"], "width"
+                x = t[vary]
+                f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
+                lab = f"{sw.label}, {mode}"
+                if f:
+                    lo, hi = f["slope_ci"]
+                    lab += f": {f['slope']:.3f} [{lo:.3f}, {hi:.3f}]"
+                    xx = np.geomspace(x.min(), x.max(), 20)
+                    ax.plot(xx, f["prefactor"] * xx ** f["slope"], color=color,
+                            lw=0.8, **{"ls": _style(mode)["ls"]})
+                ax.plot(x, y, "o" if mode == "beta" else "s", color=color, ls="none",
+                        mfc=_style(mode).get("mfc", color), label=lab)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel({"thickness": "h / a", "separation": "S / a"}[vary])
+        ylab = "width 1/|C_tip| / a" if q == "width" else f"R_c / a ({choice})"
+        ax.set_ylabel(ylab)
+        ax.set_title(f"{fname.split('_')[0]}: {ylab.split(' ')[0]} vs "
+                     f"{vary} (slope [95 % CI])\n{tag}", fontsize=9)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / f"{fname}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        files.append(str(path))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    for k, sw in enumerate(study.sweeps):
+        ax = axes[0 if sw.vary == "thickness" else 1]
+        for mode in ("rule", "beta"):
+            t = series_table(store, f"{sw.name}/{mode}")
+            if t is None:
+                continue
+            ax.plot(t[sw.vary], t["beta"], "o-" if mode == "beta" else "s--",
+                    color=f"C{k}", mfc=_style(mode).get("mfc", f"C{k}"),
+                    label=f"{sw.name} {mode}", ms=4)
+    for ax, v in zip(axes, ("h / a", "S / a"), strict=True):
+        ax.set_xlabel(v)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
+    axes[0].set_ylabel("beta / rad")
+    fig.suptitle(f"deformation angle along every series ({tag})", fontsize=9)
+    fig.tight_layout()
+    path = out / "beta_along_series.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    files.append(str(path))
+    return files
+
+
+def _convergence(study: Study, store: StudyStore) -> dict:
+    rows = store.rows()
+    if not rows:
+        return {"n": 0, "max_fmax": float("nan"), "all_converged": False}
+    return {
+        "n": len(rows),
+        "max_fmax": float(max(r.fmax_reached for r in rows)),
+        "all_converged": all(bool(r.converged) for r in rows),
+        "not_converged": [f"{r.series}#{r.index}" for r in rows if not r.converged],
+    }
+
+
+def _ci(f, paper=None) -> str:
+    if not f:
+        return "n/a"
+    lo, hi = f["slope_ci"]
+    s = f"{f['slope']:.3f} [{lo:.3f}, {hi:.3f}]"
+    if paper is not None:
+        s += " (contains)" if lo <= paper <= hi else ""
+    return s
+
+
+def markdown(study: Study, store: StudyStore, fitted: dict, check: dict | None,
+             times: dict | None, files: list[str], out: Path) -> str:
+    """The report page (Markdown)."""
+    conv = _convergence(study, store)
+    L = [f"# The {study.name} study: scaling of the crescent (paper Secs. IV.B-C)", ""]
+    L += [
+        f"Side {study.side}; every state relaxed by Newton to fmax <= {study.fmax:g} k a "
+        f"(largest reached: {conv['max_fmax']:.1e}; "
+        f"{'all' if conv['all_converged'] else 'NOT all'} {conv['n']} states converged"
+        + (f"; not: {', '.join(conv['not_converged'])}" if conv.get("not_converged") else "")
+        + ").  Slopes are log-log least-squares fits with 95 % confidence intervals "
+        "(Student t); `rule` = the paper's amplitude rules (A ~ h^2, A ~ 1/S), "
+        "`beta` = A solved at every point for the sweep's fixed beta "
+        f"(tolerance {study.beta_tol} rad).",
+        "",
+    ]
+    if times:
+        L += ["Wall time on this machine: " + ", ".join(
+            f"{k} {v:.0f} s" for k, v in times.items()) + ".", ""]
+    L += ["## Exponents, ours beside the paper's", "",
+          "| sweep | mode | beta range | width slope [95 % CI] | paper | "
+          "R_c slopes [95 % CI] per point choice | paper |",
+          "|---|---|---|---|---|---|---|"]
+    for sw, mode, name, t in _tables(study, store):
+        f = fitted.get(name, {})
+        rc = "; ".join(f"{k[3:]}: {_ci(v, sw.paper.get('Rc'))}" for k, v in f.items()
+                       if k.startswith("Rc"))
+        pw, pr = sw.paper.get("width"), sw.paper.get("Rc")
+        var = "h" if sw.vary == "thickness" else "S"
+        L.append(
+            f"| {sw.label} (vs {var}) | {mode} | {np.nanmin(t['beta']):.3f}–"
+            f"{np.nanmax(t['beta']):.3f} | {_ci(f.get('width'), pw)} | "
+            f"{pw if pw is not None else '–'} | {rc} | {pr if pr is not None else '–'} |"
+        )
+    L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
+    if fitted.get("G"):
+        L += ["## Prefactor G of R_c = G (h S^2)^(1/3) (beta ~ 2.74 sweeps)", "",
+              "| mode: point choice | G | 95 % CI | spread of log G | n |", "|---|---|---|---|---|"]
+        for k, g in fitted["G"].items():
+            L.append(f"| {k} | {g['G']:.3f} | [{g['ci'][0]:.3f}, {g['ci'][1]:.3f}] | "
+                     f"{g['spread']:.3f} | {g['n']} |")
+        L.append("")
+    if check:
+        L += ["## Path check: cold start against continuation", "",
+              f"Point {study.check['sweep']}#{study.check['index']} (rule mode), relaxed once "
+              "from a cold start and once at the end of its continuation chain.", "",
+              "| quantity | cold start | continued | relative difference |", "|---|---|---|---|"]
+        for k, v in check["relative_difference"].items():
+            a, b = check["cold"][k], check["continued"][k]
+            L.append(f"| {k} | {a:.6g} | {b:.6g} | {v:+.1e} |" if v is not None
+                     else f"| {k} | {a} | {b} | n/a |")
+        L += ["", f"Largest node displacement between the two states: "
+              f"{check['max_displacement']:.1e} a.", ""]
+    L += ["## Points", "", "| series | h | S | A | beta | width | " +
+          " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | wall s |",
+          "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|"]
+    for r in store.rows():
+        m = r.data["measurements"]
+        rc = " | ".join(f"{v:.3f}" for v in m.get("crescent_radius", {}).values())
+        L.append(f"| {r.series}#{r.index} | {r.thickness:.4g} | {r.separation:.4g} | "
+                 f"{r.amplitude:.4g} | {m.get('beta', {}).get('beta', float('nan')):.4f} | "
+                 f"{m.get('width', {}).get('width', float('nan')):.3f} | {rc} | "
+                 f"{r.fmax_reached:.1e} | {r.wall_time:.1f} |")
+    L += ["", "## Figures", ""]
+    L += [f"![{Path(f).stem}]({Path(f).relative_to(out)})" for f in files]
+    return "\n".join(L) + "\n"
+
+
+def _choices(store: StudyStore) -> list[str]:
+    rows = store.rows()
+    return list(rows[0].data["measurements"].get("crescent_radius", {})) if rows else []
+
+
+def write_report(study: Study, url: str, out: str | Path, times: dict | None = None) -> dict:
+    """Fits, figures, report.md and results.json in ``out``; returns the results."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    store = StudyStore(url)
+    fitted = fits(study, store)
+    check = path_check(study, store)
+    files = figures(study, store, fitted, out / "figures")
+    text = markdown(study, store, fitted, check, times, files, out)
+    (out / "report.md").write_text(text)
+    results = {"fits": fitted, "path_check": check, "times": times,
+               "convergence": _convergence(study, store), "figures": files}
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    return results

@@ -1,0 +1,21 @@
+"""Reproduce the paper's scaling study (Secs. IV.B-C): every sweep, both amplitude
+modes, fits with 95 % intervals, Figs. 7-11 and a report beside the paper's numbers.
+
+    python examples/reproduce_paper.py [--out docs/paper_study] [--dask local|ADDRESS]
+
+The same as ``ase-sheet study paper``.  Results go to an ase.db (``OUT/study.db``,
+one row per relaxed state; ``ase db OUT/study.db`` lists them); running it again skips
+the stored points, so an interrupted run resumes.  About 10 minutes on 2 cores.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ase_sheet.cli import main
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    if "--out" not in args:
+        args = ["--out", "paper_study", *args]
+    sys.exit(main(["study", "paper", *args]))
