@@ -61,6 +61,36 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, col))
 
 
+def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 200) -> np.ndarray:
+    """A nested-dissection ordering of the unknowns of a sheet (n,) from their (n, 2)
+    positions and the Hessian's pattern: halve along the longer extent, order the two
+    halves first (recursively) and the separator between them last.  For a 2-D mesh
+    this keeps the fill of the factor low; on the standard scene the sparse LU takes
+    0.60 s instead of 0.98 s with SuperLU's own MMD ordering (6.3 vs 6.7 million
+    factor entries).  Any permutation is correct; this one is only faster."""
+    graph = graph.tocsr()
+    out: list[np.ndarray] = []
+
+    def split(idx: np.ndarray) -> None:
+        if len(idx) <= leaf:
+            out.append(idx)
+            return
+        c = xy[idx]
+        ax = 0 if np.ptp(c[:, 0]) >= np.ptp(c[:, 1]) else 1
+        lo = c[:, ax] < np.median(c[:, ax])
+        left, right = idx[lo], idx[~lo]
+        if len(left) == 0 or len(right) == 0:
+            out.append(idx)
+            return
+        touches = graph[right][:, left].getnnz(axis=1) > 0
+        split(left)
+        split(right[~touches])
+        out.append(right[touches])
+
+    split(np.arange(len(xy)))
+    return np.concatenate(out)
+
+
 class SheetNewton(Optimizer):
     """Trust-region Newton with the exact sparse Hessian, as an ASE Optimizer.
 
@@ -108,6 +138,7 @@ class SheetNewton(Optimizer):
         super().__init__(atoms, restart, logfile, trajectory, **kwargs)
         self.P = reduction_matrix(atoms)
         self.PT = self.P.T.tocsr()
+        self._perm = None  # fill-reducing order, from the first Hessian's pattern
         self.radius = None
         self.sigma = 0.0
         self._lu = None
@@ -149,12 +180,20 @@ class SheetNewton(Optimizer):
         scale = float(np.abs(H.diagonal()).max()) or 1.0
         sigma = self.sigma
         eye = sp.identity(H.shape[0], format="csr")
+        if self._perm is None:
+            # each unknown sits at its node's (x, y): the first row of its column in P
+            P = self.P.tocsc()
+            node = P.indices[P.indptr[:-1]] // 3
+            self._perm = dissection_order(self.atoms.positions[node, :2], H)
+            self._iperm = np.empty_like(self._perm)
+            self._iperm[self._perm] = np.arange(len(self._perm))
+        perm = self._perm
         for _ in range(40):
-            M = (H + sigma * eye).tocsc() if sigma else H.tocsc()
+            M = (H + sigma * eye).tocsr() if sigma else H.tocsr()
             self.factorizations += 1
             lu = splu(
-                M,
-                permc_spec="MMD_AT_PLUS_A",
+                M[perm][:, perm].tocsc(),
+                permc_spec="NATURAL",
                 diag_pivot_thresh=0.0,
                 options={"SymmetricMode": True},
             )
@@ -164,13 +203,17 @@ class SheetNewton(Optimizer):
             sigma = max(10.0 * sigma, 1e-9 * scale)
         else:
             raise RuntimeError("SheetNewton: could not make the preconditioner positive definite")
-        self._lu, self._M = lu, M.tocsr()
+        self._lu, self._M = lu, M
         self.sigma = sigma / 10.0 if sigma > 1e-12 * scale else 0.0
         self.t_factor += time.perf_counter() - t
 
     def _steihaug(self, H, g: np.ndarray, radius: float) -> tuple[np.ndarray, int, bool]:
         """Truncated PCG for the trust-region step: (p, iterations, hit boundary)."""
-        M, solve = self._M, self._lu.solve
+        M, lu, perm, iperm = self._M, self._lu, self._perm, self._iperm
+
+        def solve(v):
+            return lu.solve(v[perm])[iperm]
+
         gnorm = float(np.linalg.norm(g))
         tol = min(0.5, np.sqrt(gnorm)) * gnorm
         z = np.zeros_like(g)

@@ -2,8 +2,9 @@
 
 Each point starts from its neighbour's relaxed state (same side, new h / S / A), which
 is what makes a sweep cheap: Newton needs a handful of iterations per point instead of
-the hundreds of a cold start.  From the third point of a chain on, the start is the
-secant predictor x_i + r (x_i - x_{i-1}) (r: ratio of the parameter steps), which
+the hundreds of a cold start.  Once the parent has a relaxed neighbour on its far
+side, the start is the secant predictor x_p + r (x_p - x_q) (r: ratio of the parameter
+steps), which
 roughly halves the Newton iterations (measured at side 60: 21 -> 10 for an h step,
 28 -> 11 for an S step).  A series starts from a stored seed state (another series'
 point) or, without one, from a cold start; the chain runs outward from the point
@@ -288,7 +289,6 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
     slope = None
     total = len(series.points)
     order = run_order(series, seed_point)
-    parent_of = dict(order)
     for n_done, (i, parent) in enumerate(order, start=1):
         point = series.points[i]
         row = store.find(series.name, i)
@@ -306,7 +306,10 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             log.write(f"[{series.name}] point {i} (h={point['thickness']:.4g}, "
                       f"S={point['separation']:.4g}) from {src} ...\n")
             log.flush()
-        grand = parent_of.get(parent) if parent is not None else None
+        # the point beyond the parent, on the far side: the secant through the two
+        grand = None if parent is None else 2 * parent - i
+        if grand is not None and grand not in states:
+            grand = None
         predicted = None
         if grand is not None:
             r = _extrapolate(series, i, parent, grand)
