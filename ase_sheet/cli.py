@@ -125,6 +125,11 @@ def _analyze(args) -> int:
             f"beta = {b['beta']:.4f} rad; tip curvature {w['tip_curvature']:.4f} /a, "
             f"width {w['width']:.3f} a; max |b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}"
         )
+        if not flags.get("lattice_resolved", True):
+            print(
+                f"warning: the crescent is {w['width']:.2f} lattice spacings wide: the tip "
+                "curvature approaches 1/a and the lattice no longer acts as a continuum"
+            )
         rc = ", ".join(f"{k}: {v:.3f}" for k, v in result["crescent_radius"].items())
         print(
             f"R_c [a] ({rc}); top 3 % of nodes hold "
@@ -163,10 +168,17 @@ def _study(args) -> int:
 
         executor = ProcessPoolExecutor(max_workers=args.workers)
     times = None
+    times_file = out / "run_times.json"
     try:
         if not args.report_only:
             print(f"study {args.name!r}: side {study.side}, results in {db}", flush=True)
             times = run(study, db, executor=executor)
+            import os
+
+            times["workers"] = args.workers or os.cpu_count()
+            times_file.write_text(json.dumps(times))
+        elif times_file.exists():  # the last run's wall time, kept for the report
+            times = json.loads(times_file.read_text())
     finally:
         if client is not None:
             client.close()

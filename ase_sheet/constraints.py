@@ -212,8 +212,10 @@ class MirrorSymmetry(FixConstraint):
         """All master nodes (off-plane masters, then on-plane nodes)."""
         return np.concatenate([self.pairs[:, 0], self.plane])
 
-    def max_asymmetry(self, positions: np.ndarray) -> float:
-        """Largest |r_image - R r_master| and |y| on the plane (length units)."""
+    def max_asymmetry(self, positions) -> float:
+        """Largest |r_image - R r_master| and |y| on the plane (length units), of an
+        (N, 3) array or an Atoms."""
+        positions = np.asarray(getattr(positions, "positions", positions), dtype=float)
         m, s = self.pairs[:, 0], self.pairs[:, 1]
         d = np.abs(positions[s] - positions[m] * _REFLECT).max(initial=0.0)
         return float(max(d, np.abs(positions[self.plane, 1]).max(initial=0.0)))

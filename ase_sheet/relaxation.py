@@ -82,6 +82,34 @@ class _Progress:
         self.stream.flush()
 
 
+class Diverged(RuntimeError):
+    """The relaxation produced non-finite energies or forces, or nodes ran away."""
+
+
+class _Guard:
+    """Stops a run whose state is no longer finite or has run away (a FIRE or MD
+    step far too large): otherwise NaN forces compare false against fmax and the
+    optimiser runs to its step limit."""
+
+    def __init__(self, atoms: Atoms):
+        self.atoms = atoms
+        pos = atoms.positions
+        self.scale = 1e3 * max(float(np.ptp(pos, axis=0).max()), 1.0)
+        self.center = pos.mean(axis=0)
+        self.step = 0
+
+    def __call__(self) -> None:
+        self.step += 1
+        e = self.atoms.get_potential_energy()
+        far = float(np.abs(self.atoms.positions - self.center).max())
+        if not np.isfinite(e) or not np.isfinite(far):
+            raise Diverged(f"diverged: non-finite energy or positions after step {self.step}")
+        if far > self.scale:
+            raise Diverged(
+                f"diverged: a node moved {far:.3g} a from the sheet after step {self.step}"
+            )
+
+
 def _evaluations(atoms: Atoms) -> int:
     return int(getattr(atoms.calc, "n_evaluations", 0))
 
@@ -172,6 +200,7 @@ def relax(
             opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
             opt.attach(progress)
+            opt.attach(_Guard(atoms))
             if traj is not None:
                 # ~0.5 MB per frame at side 60: keep files to tens of MB by default
                 interval = traj_interval or (25 if stage_method == "newton" else 500)

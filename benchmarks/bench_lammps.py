@@ -19,7 +19,8 @@ LAMMPS has no mirror-symmetry constraint, so it minimises the whole sheet (the p
 held by ``fix setforce``); the start is exactly symmetric and so are its forces.
 
 Printed and written to ``--out``: energy and force agreement on the start state, the
-time per energy+force evaluation (best of repeats, one thread each), and the
+time per energy+force evaluation (best of 5 rounds of the mean of ``--repeats`` calls,
+one thread each), and the
 relaxation from the continuation start (the relaxed A = 1 state with A raised to 1.1):
 SheetNewton against ``min_style cg`` and ``min_style hftn`` (``min_modify norm max``, so
 ftol is a max-force tolerance like ours), each against the Newton reference energy.
@@ -186,13 +187,15 @@ class Lammps:
         return {"energy": e, "wall": wall, "positions": pos}
 
 
-def best_of(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
+def best_of(fn, repeats: int, rounds: int = 5) -> float:
+    """Best over ``rounds`` of the mean time of ``repeats`` calls (s)."""
+    out = []
+    for _ in range(rounds):
         t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+        for _ in range(repeats):
+            fn()
+        out.append((time.perf_counter() - t) / repeats)
+    return min(out)
 
 
 def main(argv=None) -> int:
@@ -202,6 +205,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--reference", default=None, help=".traj of the relaxed A = 1 scene")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--no-relax", action="store_true", help="only parts 1 and 2")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import warnings
@@ -248,28 +252,44 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
     jitter = [start.positions + 1e-6 * rng.standard_normal(start.positions.shape)
               for _ in range(2)]
-    k = [0]
+    k = {"ours": 0, "theirs": 0}  # each side alternates its own two states: no cache hit
+    n0 = start.calc.n_evaluations
 
     def ours():
-        k[0] ^= 1
-        start.positions = jitter[k[0]]
+        k["ours"] ^= 1
+        start.positions = jitter[k["ours"]]
         start.get_forces(apply_constraint=False)
 
     def theirs():
-        k[0] ^= 1
-        lmp.set_positions(jitter[k[0]])
+        k["theirs"] ^= 1
+        lmp.set_positions(jitter[k["theirs"]])
         lmp.evaluate()
 
-    ours()
-    theirs()
-    t_o = min(best_of(ours, args.repeats) for _ in range(3))
-    t_l = min(best_of(theirs, args.repeats) for _ in range(3))
-    say()
-    say("## Time per energy + forces evaluation (best of repeats)")
-    say()
-    say(f"ours (through ASE, full sheet) {1e3 * t_o:.2f} ms; LAMMPS (run 0) "
-        f"{1e3 * t_l:.2f} ms; ours/LAMMPS = {t_o / t_l:.2f}")
+    t_o = best_of(ours, args.repeats)
+    t_l = best_of(theirs, args.repeats)
+    buf = np.zeros_like(start.positions)
+    empty = np.empty(0)
 
+    def kernel():  # our kernels on raw arrays, without ASE's Atoms/Calculator layer
+        k["ours"] ^= 1
+        buf[:] = 0.0
+        start.calc.evaluate(jitter[k["ours"]], buf, empty, empty, empty, False)
+
+    t_k = best_of(kernel, args.repeats)
+    if start.calc.n_evaluations - n0 != 5 * args.repeats:
+        raise RuntimeError("an evaluation was served from the cache: the timing is void")
+    say()
+    say("## Time per energy + forces evaluation (best of 5 rounds of the mean of "
+        f"{args.repeats} calls)")
+    say()
+    say(f"ours through ASE (full sheet) {1e3 * t_o:.3f} ms, our kernels alone "
+        f"{1e3 * t_k:.3f} ms; LAMMPS (run 0 pre no post no) {1e3 * t_l:.3f} ms; "
+        f"ours/LAMMPS = {t_o / t_l:.2f} (through ASE), {t_k / t_l:.2f} (kernels)")
+
+    if args.no_relax:
+        if args.out:
+            Path(args.out).write_text("\n".join(lines) + "\n")
+        return 0
     # 3. relaxation from the continuation start
     if args.reference:
         ref = load_state(args.reference)

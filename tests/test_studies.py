@@ -117,8 +117,8 @@ def test_run_order_goes_outward_from_the_seed():
     assert run_order(s, None)[0] == (0, None)
 
 
-def _mini_study():
-    pts = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12)]
+def _mini_study(n: int = 3):
+    pts = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12, 0.13, 0.14, 0.15)[:n]]
     return [Series("mini", 20, pts, analysis={"dent_margin": 1.0, "tip_margin": 2.0}, **SMALL)]
 
 
@@ -138,7 +138,7 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     store = StudyStore(url)
     rows = store.rows()
     assert sorted((r.series, r.index) for r in rows) == sorted(
-        [("seed", 0), ("check/cold", 0)]
+        [("seed", 0), ("check/h_S10#2", 0)]
         + [(f"h_S10/{m}", i) for m in ("rule", "beta") for i in range(3)]
     )
     assert all(r.converged and r.crescent for r in rows)
@@ -162,7 +162,7 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     for f in out["figures"]:
         assert (tmp_path / "report" / "figures" / f.split("/")[-1]).stat().st_size > 1000
     # the path check: the cold start lands on the continued state
-    check = out["path_check"]
+    (check,) = out["path_checks"]
     assert abs(check["relative_difference"]["energy"]) < 1e-8
     assert check["max_displacement"] < 1e-5
     # resume: a second run, on local processes, computes nothing new
@@ -185,7 +185,7 @@ KILL_SCRIPT = """
 import sys
 from ase_sheet.studies.run import run_study
 from tests.test_studies import _mini_study
-run_study(_mini_study(), sys.argv[1], log=None)
+run_study(_mini_study(6), sys.argv[1], log=None)
 """
 
 
@@ -214,7 +214,7 @@ def test_a_study_killed_midway_completes_on_restart(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     before = len(StudyStore(url).rows())
-    assert 1 <= before < 3
-    run_study(_mini_study(), url, log=None)
+    assert 1 <= before < 6  # six points: a kill after the first lands midway even on a busy host
+    run_study(_mini_study(6), url, log=None)
     rows = StudyStore(url).rows("mini")
-    assert [r.index for r in rows] == [0, 1, 2]  # every point stored exactly once
+    assert [r.index for r in rows] == list(range(6))  # every point stored exactly once

@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
+#: Width (in lattice spacings) below which a crescent is flagged as lattice-limited.
+LATTICE_WIDTH = 3.0
+
 
 def load_state(source, frame: int = -1) -> Atoms:
     """Atoms with a live SheetCalculator from an Atoms or a .traj path."""
@@ -96,6 +99,9 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         r.choice: {"points": r.points, "origin": r.origin, "direction": r.direction} for r in radii
     }
     out["flags"]["fit_quality_ok"] = bool(prof.quality <= 1e-2)
+    # the lattice is a continuum only for curvatures << 1/a (paper Sec. III); below a
+    # width of LATTICE_WIDTH spacings the tip is resolved by a handful of triangles
+    out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH)
     if h:
         out["width"]["width_h"] = prof.width / h
         out["width"]["tip_curvature_h"] = prof.c_tip * h

@@ -1,7 +1,7 @@
 """The paper's study (Secs. IV.B-C) as data: which sweeps, in which order, from what.
 
-Two cold starts: the seed (the reference scene) and the path check (a point far
-along a continuation chain, relaxed from scratch).  Every sweep runs twice, ``rule``
+Cold starts: the seed (the reference scene) and the path checks (points far along
+continuation chains, relaxed from scratch).  Every sweep runs twice, ``rule``
 (the paper's amplitude rules) and ``beta`` (A solved for the sweep's fixed beta),
 seeded from the seed; a sweep whose reference amplitude is not known (the small and
 large deformations) first solves it once at the reference point (series
@@ -46,7 +46,7 @@ class Study:
     side: int
     reference: dict  # thickness, separation, amplitude of the seed scene
     sweeps: list
-    check: dict  # {"sweep": name, "index": i}: the point re-run from a cold start
+    checks: list  # [{"sweep": name, "index": i}, ...]: points re-run from a cold start
     analysis: dict = field(default_factory=dict)
     fmax: float = 1e-9
     beta_tol: float = 0.003
@@ -84,15 +84,20 @@ class Study:
             analysis=self.analysis,
         )
 
-    def check_series(self) -> Series:
-        """A cold start of the check point with the rule amplitude of its sweep."""
-        sweep = self.sweep(self.check["sweep"])
+    @staticmethod
+    def check_name(check: dict) -> str:
+        return f"check/{check['sweep']}#{check['index']}"
+
+    def check_series(self, check: dict) -> Series:
+        """A cold start of a check point with the rule amplitude of its sweep."""
+        sweep = self.sweep(check["sweep"])
         if sweep.amplitude is None:
-            raise ValueError("the path check needs a sweep whose amplitude is given")
+            raise ValueError("a path check needs a sweep whose amplitude is given")
         rule = self.series(sweep, "rule")
-        point = sweep.points[self.check["index"]]
-        return Series("check/cold", self.side, [point], "rule", rule.rule_amplitude(point, 1)
-                      * sweep.amplitude, point, fmax=self.fmax, analysis=self.analysis)
+        point = sweep.points[check["index"]]
+        return Series(self.check_name(check), self.side, [point], "rule",
+                      rule.rule_amplitude(point, 1) * sweep.amplitude, point,
+                      fmax=self.fmax, analysis=self.analysis)
 
     def sweep(self, name: str) -> Sweep:
         for s in self.sweeps:
@@ -107,7 +112,8 @@ class Study:
         known = [self.series(s, m) for s in self.sweeps if s.amplitude is not None
                  for m in modes]
         solved = [self.series(s, m) for s in self.sweeps if s.amplitude is None for m in modes]
-        return [self.seed, self.check_series(), *refs, *known, *solved]
+        checks = [self.check_series(c) for c in self.checks]
+        return [self.seed, *checks, *refs, *known, *solved]
 
 
 #: Thickness grid: log-uniform, ratio 1.27, through the reference h = 0.102 a
@@ -143,8 +149,10 @@ def paper_study(side: int = 60) -> Study:
               {"width": 0.567, "Rc": None}),
     ]
     ref = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
-    # the end of the longest chain: seed (h .102, S 30) -> S 29 ... 41 at h .194
-    return Study("paper", side, ref, sweeps, {"sweep": "S_h0.194", "index": 5})
+    # the end of the longest chain (seed -> S 29 ... 41 at h .194) and the end of the
+    # medium thickness chain (h .102 -> .209 at S 30)
+    checks = [{"sweep": "S_h0.194", "index": 5}, {"sweep": "h_S30_medium", "index": 5}]
+    return Study("paper", side, ref, sweeps, checks)
 
 
 def mini_study(side: int = 20) -> Study:
@@ -153,7 +161,7 @@ def mini_study(side: int = 20) -> Study:
     pts = [{"thickness": h, "separation": 10.0} for h in (0.092, 0.102, 0.113)]
     sweeps = [Sweep("h_S10", "thickness", pts, 2.44, 0.1, "7-8", "S = 10 (mini)", {})]
     ref = {"thickness": 0.102, "separation": 10.0, "amplitude": 0.1}
-    return Study("mini", side, ref, sweeps, {"sweep": "h_S10", "index": 2},
+    return Study("mini", side, ref, sweeps, [{"sweep": "h_S10", "index": 2}],
                  analysis={"dent_margin": 1.0, "tip_margin": 2.0}, beta_tol=0.005)
 
 

@@ -92,12 +92,44 @@ def fits(study: Study, store: StudyStore) -> dict:
     return out
 
 
-def path_check(study: Study, store: StudyStore) -> dict | None:
-    """The cold-start state against the same point reached by continuation."""
-    cold = store.find("check/cold", 0)
-    warm = store.find(f"{study.check['sweep']}/rule", study.check["index"])
-    if cold is None or warm is None:
-        return None
+def resolved_fits(study: Study, store: StudyStore) -> dict:
+    """Width fits on the lattice-resolved points only (width >= LATTICE_WIDTH a, the
+    threshold ``analyze`` flags with; fixed beforehand, not chosen per series)."""
+    from ..analysis.report import LATTICE_WIDTH
+
+    out = {}
+    for sw, _mode, name, t in _tables(study, store):
+        ok = t["width"] >= LATTICE_WIDTH
+        f = _fit(t[sw.vary][ok], t["width"][ok])
+        out[name] = {"fit": f, "dropped": int((~ok).sum())}
+    return out
+
+
+def beta_sensitivity(study: Study, store: StudyStore) -> dict:
+    """d ln(width) / d ln(pi - beta) at fixed (h, S), from each point's rule and
+    fixed-beta states (same point, different A): how much a beta drift moves the
+    width.  Mean and standard deviation per sweep over points whose betas differ."""
+    out = {}
+    for sw in study.sweeps:
+        r, b = (series_table(store, f"{sw.name}/{m}") for m in ("rule", "beta"))
+        if r is None or b is None:
+            continue
+        common = np.intersect1d(r["index"], b["index"])
+        vals = []
+        for i in common:
+            jr = int(np.flatnonzero(r["index"] == i)[0])
+            jb = int(np.flatnonzero(b["index"] == i)[0])
+            db = math.log((math.pi - r["beta"][jr]) / (math.pi - b["beta"][jb]))
+            if abs(db) > 1e-3:
+                vals.append(math.log(r["width"][jr] / b["width"][jb]) / db)
+        if vals:
+            out[sw.name] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)),
+                            "n": len(vals)}
+    return out
+
+
+def path_checks(study: Study, store: StudyStore) -> list[dict]:
+    """Each cold-start check state against the same point reached by continuation."""
 
     def q(row):
         m = row.data["measurements"]
@@ -110,11 +142,19 @@ def path_check(study: Study, store: StudyStore) -> dict | None:
             "wall_time": row.wall_time,
         }
 
-    a, b = q(cold), q(warm)
-    rel = {k: (b[k] / a[k] - 1) if a[k] and b[k] is not None else None
-           for k in a if k not in ("fmax", "wall_time")}
-    da = np.abs(store.atoms(cold).positions - store.atoms(warm).positions).max()
-    return {"cold": a, "continued": b, "relative_difference": rel, "max_displacement": float(da)}
+    out = []
+    for c in study.checks:
+        cold = store.find(study.check_name(c), 0)
+        warm = store.find(f"{c['sweep']}/rule", c["index"])
+        if cold is None or warm is None:
+            continue
+        a, b = q(cold), q(warm)
+        rel = {k: (b[k] / a[k] - 1) if a[k] and b[k] is not None else None
+               for k in a if k not in ("fmax", "wall_time")}
+        da = np.abs(store.atoms(cold).positions - store.atoms(warm).positions).max()
+        out.append({"point": f"{c['sweep']}#{c['index']}", "cold": a, "continued": b,
+                    "relative_difference": rel, "max_displacement": float(da)})
+    return out
 
 
 def _style(mode):
@@ -226,7 +266,7 @@ def _ci(f, paper=None) -> str:
     return s
 
 
-def markdown(study: Study, store: StudyStore, fitted: dict, check: dict | None,
+def markdown(study: Study, store: StudyStore, fitted: dict, checks: list[dict],
              times: dict | None, files: list[str], out: Path) -> str:
     """The report page (Markdown)."""
     conv = _convergence(study, store)
@@ -243,8 +283,9 @@ def markdown(study: Study, store: StudyStore, fitted: dict, check: dict | None,
         "",
     ]
     if times:
-        L += ["Wall time on this machine: " + ", ".join(
-            f"{k} {v:.0f} s" for k, v in times.items()) + ".", ""]
+        L += [f"Wall time of the last run on this machine: {times['total']:.0f} s "
+              f"({times['total'] / 60:.1f} min) with {times.get('workers', '?')} workers "
+              "(points already stored when it started cost nothing).", ""]
     L += ["## Exponents, ours beside the paper's", "",
           "| sweep | mode | beta range | width slope [95 % CI] | paper | "
           "R_c slopes [95 % CI] per point choice | paper |",
@@ -261,6 +302,25 @@ def markdown(study: Study, store: StudyStore, fitted: dict, check: dict | None,
             f"{pw if pw is not None else '–'} | {rc} | {pr if pr is not None else '–'} |"
         )
     L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
+    res = resolved_fits(study, store)
+    if res:
+        from ..analysis.report import LATTICE_WIDTH
+
+        L += [f"### Width slopes on lattice-resolved points only (width >= {LATTICE_WIDTH:g} a)",
+              "", "| series | slope [95 % CI] | points dropped | paper |", "|---|---|---|---|"]
+        for sw, _mode, name, _t in _tables(study, store):
+            r = res[name]
+            L.append(f"| {name} | {_ci(r['fit'], sw.paper.get('width'))} | {r['dropped']} | "
+                     f"{sw.paper.get('width', '–')} |")
+        L.append("")
+    sens = beta_sensitivity(study, store)
+    if sens:
+        L += ["### How much a beta drift moves the width", "",
+              "d ln(width) / d ln(pi - beta) at fixed h and S, from each point's rule and "
+              "fixed-beta states:", "", "| sweep | mean | std | points |", "|---|---|---|---|"]
+        for k, v in sens.items():
+            L.append(f"| {k} | {v['mean']:.2f} | {v['std']:.2f} | {v['n']} |")
+        L.append("")
     if fitted.get("G"):
         L += ["## Prefactor G of R_c = G (h S^2)^(1/3) (beta ~ 2.74 sweeps)", "",
               "| mode: point choice | G | 95 % CI | spread of log G | n |", "|---|---|---|---|---|"]
@@ -268,9 +328,9 @@ def markdown(study: Study, store: StudyStore, fitted: dict, check: dict | None,
             L.append(f"| {k} | {g['G']:.3f} | [{g['ci'][0]:.3f}, {g['ci'][1]:.3f}] | "
                      f"{g['spread']:.3f} | {g['n']} |")
         L.append("")
-    if check:
-        L += ["## Path check: cold start against continuation", "",
-              f"Point {study.check['sweep']}#{study.check['index']} (rule mode), relaxed once "
+    for check in checks:
+        L += [f"## Path check {check['point']}: cold start against continuation", "",
+              f"Point {check['point']} (rule mode), relaxed once "
               "from a cold start and once at the end of its continuation chain.", "",
               "| quantity | cold start | continued | relative difference |", "|---|---|---|---|"]
         for k, v in check["relative_difference"].items():
@@ -305,11 +365,13 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     out.mkdir(parents=True, exist_ok=True)
     store = StudyStore(url)
     fitted = fits(study, store)
-    check = path_check(study, store)
+    check = path_checks(study, store)
     files = figures(study, store, fitted, out / "figures")
     text = markdown(study, store, fitted, check, times, files, out)
     (out / "report.md").write_text(text)
-    results = {"fits": fitted, "path_check": check, "times": times,
+    results = {"fits": fitted, "path_checks": check, "times": times,
+               "resolved_fits": resolved_fits(study, store),
+               "beta_sensitivity": beta_sensitivity(study, store),
                "convergence": _convergence(study, store), "figures": files}
     (out / "results.json").write_text(json.dumps(results, indent=2))
     return results
