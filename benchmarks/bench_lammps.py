@@ -38,6 +38,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _out import Lines
 
 
 def load_lammps():
@@ -215,11 +216,7 @@ def main(argv=None) -> int:
     from ase_sheet.scenes import crescent
     from ase_sheet.scenes.crescent import set_amplitude
 
-    lines: list[str] = []
-
-    def say(s: str = "") -> None:
-        print(s, flush=True)
-        lines.append(s)
+    say = Lines()
 
     # 1. the start state: energy and forces against LAMMPS
     scene = {"side": args.side, "separation": args.side / 2}
@@ -287,8 +284,7 @@ def main(argv=None) -> int:
         f"ours/LAMMPS = {t_o / t_l:.2f} (through ASE), {t_k / t_l:.2f} (kernels)")
 
     if args.no_relax:
-        if args.out:
-            Path(args.out).write_text("\n".join(lines) + "\n")
+        say.write(args.out)
         return 0
     # 3. relaxation from the continuation start
     if args.reference:
@@ -327,9 +323,7 @@ def main(argv=None) -> int:
             f"{np.abs(f).max():.1e} | "
             f"{out['wall'] / t_newton:.0f}x the time"
             + (" (budget hit)" if out["wall"] >= args.budget * 0.98 else "") + " |")
-    if args.out:
-        Path(args.out).write_text("\n".join(lines) + "\n")
-        print(f"wrote {args.out}")
+    say.write(args.out)
     return 0
 
 

@@ -31,6 +31,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from _out import Lines
 
 LADDER = [10.0**-k for k in range(2, 11)]
 METHODS = ["newton", "newton-no-prelude", "lbfgs", "cg", "fire"]
@@ -270,19 +271,13 @@ def main(argv=None) -> int:
     ap.add_argument("--sides", type=int, nargs="+", default=[30, 60, 120])
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    lines: list[str] = []
-
-    def say(s: str = "") -> None:
-        print(s, flush=True)
-        lines.append(s)
+    say = Lines()
 
     if args.lattice:
         lattice_axis(args, say)
     else:
         methods_axis(args, say)
-    if args.out:
-        Path(args.out).write_text("\n".join(lines) + "\n")
-        print(f"wrote {args.out}")
+    say.write(args.out)
     return 0
 
 

@@ -17,9 +17,9 @@ import argparse
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
+from _out import Lines
 
 
 def best(fn, n=20, rounds=3) -> float:
@@ -44,11 +44,7 @@ def main(argv=None) -> int:
     from ase_sheet.scenes import crescent
     from ase_sheet.scenes.crescent import set_amplitude
 
-    lines: list[str] = []
-
-    def say(s=""):
-        print(s, flush=True)
-        lines.append(s)
+    say = Lines()
 
     if args.traj:
         atoms = load_state(args.traj)
@@ -77,7 +73,15 @@ def main(argv=None) -> int:
 
     t_full = best(ev(SheetCalculator.from_parameters(prm)))
     t_bare = best(ev(bare))
-    t_hess = best(lambda: calc.get_hessian(atoms), n=5)
+    hk = atoms.copy()
+    hk.calc = SheetCalculator.from_parameters(prm)
+
+    def hess():  # new positions each call: no cached Hessian
+        k[0] ^= 1
+        hk.positions = pos[k[0]]
+        hk.calc.get_hessian(hk)
+
+    t_hess = best(hess, n=5)
     say(f"# What the crescent scene needs (side {atoms.info['crescent']['side']}, "
         f"{len(atoms)} nodes)")
     say()
@@ -105,7 +109,11 @@ def main(argv=None) -> int:
         if chosen is None and neglected < 1e-16:
             chosen = (rc, inside)
     say()
-    if chosen:
+    if chosen is None:
+        say("No r_c inside the sheet keeps the neglected energy below 1e-16 of the total: "
+            "the 1/r^8 tail summed over ~10^4 nodes is larger than that even at r = 80 a, "
+            "so an exact evaluation needs every node: no cutoff is kept.")
+    else:
         say(f"The first r_c with a neglected energy below 1e-16 of the total is {chosen[0]} a, "
             f"which still holds {100 * chosen[1]:.0f} % of the nodes: at most "
             f"{100 * (1 - chosen[1]) * (t_full - t_bare) / t_full:.0f} % of an evaluation "
@@ -135,9 +143,7 @@ def main(argv=None) -> int:
         "half the unknowns); evaluating only the master half of the energy would save at "
         f"most half of the evaluation and Hessian time, i.e. "
         f"{50 * (t_eval + opt.t_hessian) / wall:.0f} % of a Newton relaxation here.")
-    if args.out:
-        Path(args.out).write_text("\n".join(lines) + "\n")
-        print(f"wrote {args.out}")
+    say.write(args.out)
     return 0
 
 

@@ -15,7 +15,8 @@ import argparse
 import sys
 import time
 import warnings
-from pathlib import Path
+
+from _out import Lines
 
 SMALL = {"side": 20, "separation": 10.0, "amplitude": 0.1}
 
@@ -165,20 +166,17 @@ def main(argv=None) -> int:
         for S in (20.0, 24.0, 44.0, 48.0):
             conds.append((f"separation S = {S:g} at side 60",
                           lambda S=S: separation(S, 60, seed)))
-    rows = []
+    say = Lines()  # one table row per condition as it finishes: a cut-off run keeps its rows
+    say("| condition | outcome (measured) | what the user sees | s |")
+    say("|---|---|---|---|")
     for name, fn in conds:
         t = time.perf_counter()
         try:
             outcome, sees = fn()
         except Exception as exc:  # an exception is also what the user sees
             outcome, sees = "raised", f"{type(exc).__name__}: {exc}"
-        rows.append((name, outcome, sees, time.perf_counter() - t))
-        print(f"{name}: {outcome} | {sees} ({rows[-1][3]:.1f} s)", flush=True)
-    text = ["| condition | outcome | what the user sees | s |", "|---|---|---|---|"]
-    text += [f"| {n} | {o} | {s.replace('|', '/')} | {t:.1f} |" for n, o, s, t in rows]
-    if args.out:
-        Path(args.out).write_text("\n".join(text) + "\n")
-        print(f"wrote {args.out}")
+        say(f"| {name} | {outcome} | {sees.replace('|', '/')} | {time.perf_counter() - t:.1f} |")
+        say.write(args.out)
     return 0
 
 
