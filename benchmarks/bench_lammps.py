@@ -151,6 +151,7 @@ class Lammps:
         for c in cmds:
             self.lmp.command(c)
         self.n = len(atoms)
+        self.hftn_iterations = 20
 
     def set_positions(self, pos: np.ndarray) -> None:
         x = self.lmp.numpy.extract_atom("x")
@@ -158,7 +159,9 @@ class Lammps:
         x[:] = pos[ids - 1]
 
     def evaluate(self) -> tuple[float, np.ndarray]:
-        self.lmp.command("run 0 pre no post no")
+        # "pre no" would skip the force computation after the positions were changed
+        # from outside (measured: stale energies); "pre yes" recomputes them
+        self.lmp.command("run 0 pre yes post no")
         e = self.lmp.get_thermo("pe")
         f = self.lmp.numpy.extract_atom("f")
         ids = self.lmp.numpy.extract_atom("id")
@@ -166,16 +169,27 @@ class Lammps:
         out[ids - 1] = f[: self.n]
         return e, out
 
+    def time_per_step(self, n: int = 200) -> float:
+        """LAMMPS's own cost of one force evaluation: MD steps (fix nve, a tiny dt)
+        timed as (t(n + 20 steps) - t(20 steps)) / n, so one setup cancels (s)."""
+        self.lmp.command("fix integ all nve")
+        self.lmp.command("timestep 1e-9")
+        ts = []
+        for steps in (20, 20 + n):
+            t = time.perf_counter()
+            self.lmp.command(f"run {steps} pre yes post no")
+            ts.append(time.perf_counter() - t)
+        self.lmp.command("unfix integ")
+        return (ts[1] - ts[0]) / n
+
     def minimize(self, style: str, fmax: float, budget: float) -> dict:
         self.lmp.command(f"min_style {style}")
         # hftn has no norm option: its ftol is on the 2-norm, stricter than the max
         self.lmp.command("min_modify norm " + ("two" if style == "hftn" else "max"))
         self.lmp.command(f"timer timeout {budget:.0f}")
-        maxiter = 10_000_000
-        if style == "hftn":  # hftn does not look at the timer: cap its iterations instead
-            t = time.perf_counter()
-            self.lmp.command(f"minimize 0.0 {fmax:g} 20 100000")
-            maxiter = max(20, int(20 * budget / (time.perf_counter() - t)))
+        # hftn does not look at the timer (measured: 20 iterations took ~10 min at side
+        # 60), so it gets an iteration cap instead; the wall time says what it cost
+        maxiter = self.hftn_iterations if style == "hftn" else 10_000_000
         t = time.perf_counter()
         self.lmp.command(f"minimize 0.0 {fmax:g} {maxiter} 100000000")
         wall = time.perf_counter() - t
@@ -207,6 +221,7 @@ def main(argv=None) -> int:
     ap.add_argument("--reference", default=None, help=".traj of the relaxed A = 1 scene")
     ap.add_argument("--out", default=None)
     ap.add_argument("--no-relax", action="store_true", help="only parts 1 and 2")
+    ap.add_argument("--hftn-iterations", type=int, default=20)
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import warnings
@@ -244,6 +259,20 @@ def main(argv=None) -> int:
         f"relative {df / np.abs(f_o).max():.1e})")
     split = start.calc.get_energy_split(start)
     say("energy split (ours): " + ", ".join(f"{k} {v:.6e}" for k, v in split.items()))
+    # and on a second, perturbed state (a stale evaluation would show here)
+    rng = np.random.default_rng(1)
+    moved = start.positions + 0.05 * rng.standard_normal(start.positions.shape)
+    lmp.set_positions(moved)
+    e_l2, f_l2 = lmp.evaluate()
+    probe = start.copy()
+    probe.calc = type(start.calc).from_parameters(start.calc.parameters)
+    probe.positions = moved
+    f_o2 = probe.get_forces(apply_constraint=False).copy()
+    if pin is not None:
+        f_o2[pin, 0] = 0.0
+    e_o2 = probe.get_potential_energy()
+    say(f"a perturbed state (0.05 a noise): energy relative difference {abs(e_l2 / e_o2 - 1):.1e}, "
+        f"forces {np.abs(f_l2 - f_o2).max() / np.abs(f_o2).max():.1e} relative")
 
     # 2. time per evaluation (positions changed each time so nothing is cached)
     rng = np.random.default_rng(0)
@@ -273,6 +302,8 @@ def main(argv=None) -> int:
         start.calc.evaluate(jitter[k["ours"]], buf, empty, empty, empty, False)
 
     t_k = best_of(kernel, args.repeats)
+    lmp.set_positions(start.positions)
+    t_step = min(lmp.time_per_step() for _ in range(3))
     if start.calc.n_evaluations - n0 != 5 * args.repeats:
         raise RuntimeError("an evaluation was served from the cache: the timing is void")
     say()
@@ -280,8 +311,13 @@ def main(argv=None) -> int:
         f"{args.repeats} calls)")
     say()
     say(f"ours through ASE (full sheet) {1e3 * t_o:.3f} ms, our kernels alone "
-        f"{1e3 * t_k:.3f} ms; LAMMPS (run 0 pre no post no) {1e3 * t_l:.3f} ms; "
-        f"ours/LAMMPS = {t_o / t_l:.2f} (through ASE), {t_k / t_l:.2f} (kernels)")
+        f"{1e3 * t_k:.3f} ms")
+    say(f"LAMMPS: one MD step inside a run (its inner loop: forces + a trivial nve update) "
+        f"{1e3 * t_step:.3f} ms; one evaluation from outside (run 0 pre yes: setup each "
+        f"time) {1e3 * t_l:.3f} ms")
+    say(f"ours/LAMMPS = {t_k / t_step:.2f} (kernels against LAMMPS's inner loop), "
+        f"{t_o / t_step:.2f} (through ASE against the inner loop), {t_o / t_l:.3f} "
+        "(through ASE against an outside evaluation)")
 
     if args.no_relax:
         say.write(args.out)
@@ -313,6 +349,7 @@ def main(argv=None) -> int:
         "max |f| | vs our Newton |")
     say("|---|---|---|---|---|---|")
     lmp2 = Lammps(cont, pin)
+    lmp2.hftn_iterations = args.hftn_iterations
     for style in ("cg", "hftn"):
         lmp2.set_positions(x0)
         out = lmp2.minimize(style, 1e-10, args.budget)
@@ -322,7 +359,9 @@ def main(argv=None) -> int:
         say(f"| {style} | 1e-10 ({norm}) | {out['wall']:.1f} | {err:.1e} | "
             f"{np.abs(f).max():.1e} | "
             f"{out['wall'] / t_newton:.0f}x the time"
-            + (" (budget hit)" if out["wall"] >= args.budget * 0.98 else "") + " |")
+            + (" (budget hit)" if style == "cg" and out["wall"] >= args.budget * 0.98 else "")
+            + (f" ({args.hftn_iterations} iterations, the cap)" if style == "hftn" else "")
+            + " |")
     say.write(args.out)
     return 0
 
