@@ -234,14 +234,13 @@ def _cold(series: Series, point: dict, amplitude: float) -> tuple[Atoms, dict]:
 
 def _solve_beta(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
     """Solve A for ``series.beta`` in place, from a relaxed state of the same point."""
+    from ..relaxation import ConvergenceWarning
     from ..scenes.crescent import find_amplitude
 
     t0 = time.perf_counter()
     opts = {k: v for k, v in series.analysis.items() if k in ("tip_margin", "dent_margin")}
     kw = {} if slope is None else {"exponent": slope}
     with warnings.catch_warnings():
-        from ..relaxation import ConvergenceWarning
-
         warnings.simplefilter("ignore", ConvergenceWarning)
         _, history = find_amplitude(
             atoms, series.beta, tol=series.beta_tol, fmax=series.fmax, beta_options=opts, **kw
