@@ -8,7 +8,7 @@ import numpy as np
 from ase import Atoms
 from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
-from .hessian import build_pattern
+from .hessian import pattern_of
 from .kernels.elastic import elastic_energy_forces
 from .kernels.hinges import hinge_hessian
 from .kernels.potentials import add_rows, to_rows
@@ -75,7 +75,6 @@ class SheetCalculator(Calculator):
         self._positions: np.ndarray | None = None
         self._template: Atoms | None = None
         self._topo: Topology | None = None
-        self._pattern = None
         self._scratch = None
         self.terms: list[ExternalTerm] = []
         super().__init__(
@@ -161,7 +160,6 @@ class SheetCalculator(Calculator):
             topo = Topology.from_atoms(atoms)
             self._check_sizes(topo)
             self._topo = topo
-            self._pattern = None
             self._scratch = None
         return topo
 
@@ -359,9 +357,7 @@ class SheetCalculator(Calculator):
             return cached
         topo = self._bind(atoms)
         pos = self._positions
-        if self._pattern is None:
-            self._pattern = build_pattern(topo)
-        pat = self._pattern
+        pat = pattern_of(topo)
         data = np.zeros(pat.nnz)
         spring_hessian(pos, topo.bonds, self._k, self._rest(topo), pat.bond_slots, data)
         hinge_hessian(pos, topo.hinges, self._J, pat.hinge_slots, data)

@@ -3,11 +3,14 @@
 Kernels add 3x3 blocks straight into the ``data`` array of a fixed CSR matrix; the
 ``slots`` arrays map (block, entry) to the position in ``data``.  Building the pattern
 costs one sort of all block entries (about 0.5 s at side 60); every Hessian after that
-is a kernel call with no sorting and no COO-to-CSR conversion.
+is a kernel call with no sorting and no COO-to-CSR conversion.  ``pattern_of`` keeps
+one pattern per Topology, so calculators built for the same sheet (a study builds one
+per point) share it instead of each sorting again.
 """
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,3 +73,14 @@ def build_pattern(topo: Topology) -> HessianPattern:
         hinge_slots=hs.reshape(-1, 9),
         node_slots=ns.reshape(-1, 9),
     )
+
+
+_PATTERNS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def pattern_of(topo: Topology) -> HessianPattern:
+    """The Hessian pattern of a topology, built on first use and kept while it lives."""
+    pat = _PATTERNS.get(topo)
+    if pat is None:
+        pat = _PATTERNS[topo] = build_pattern(topo)
+    return pat
