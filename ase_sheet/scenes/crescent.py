@@ -53,6 +53,15 @@ class CrescentScene:
         a = self.amplitude
         return np.array([a, 2 * a, a, a, 2 * a, a])
 
+    def potentials(self) -> list:
+        """The six RepulsivePotential terms, in the paper's order."""
+        from ..terms import RepulsivePotential
+
+        return [
+            RepulsivePotential(c, a, xi=self.xi)
+            for c, a in zip(self.centers(), self.amplitudes(), strict=True)
+        ]
+
     def todict(self) -> dict:
         return {**asdict(self), "J": self.J}
 
@@ -172,7 +181,6 @@ def crescent(
     Scene parameters are in ``atoms.info["crescent"]``.
     """
     from ..calculator import SheetCalculator
-    from ..terms import RepulsivePotential
 
     if amplitude is None:
         amplitude = scaled_amplitude(thickness, separation)
@@ -211,11 +219,7 @@ def crescent(
         raise ValueError(f"start must be 'cone' or 'dents', got {start!r}")
     atoms.positions = pos
     atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
-    pots = [
-        RepulsivePotential(c, a, xi=xi)
-        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
-    ]
-    atoms.calc = SheetCalculator(k=k, thickness=thickness, potentials=pots)
+    atoms.calc = SheetCalculator(k=k, thickness=thickness, potentials=scene.potentials())
     atoms.info["crescent"] = scene.todict()
     return atoms
 
@@ -277,20 +281,38 @@ def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
     return CrescentCheck(found, asym, forces_ok, [float(f) for f in fz], msg)
 
 
+def set_scene(
+    atoms: Atoms,
+    thickness: float | None = None,
+    separation: float | None = None,
+    amplitude: float | None = None,
+) -> None:
+    """Move a crescent scene to new h, S and/or A in place, keeping its positions (the
+    start of a continuation step).  The calculator is updated (results discarded), or
+    built if the atoms have none (e.g. after ``atoms.copy()``)."""
+    from ..calculator import SheetCalculator
+
+    info = atoms.info["crescent"]
+    scene = CrescentScene(
+        info["side"],
+        float(info["thickness"] if thickness is None else thickness),
+        float(info["separation"] if separation is None else separation),
+        float(info["amplitude"] if amplitude is None else amplitude),
+        info["xi"],
+        info["k"],
+    )
+    if isinstance(atoms.calc, SheetCalculator):
+        atoms.calc.set(thickness=scene.thickness, potentials=scene.potentials())
+    else:
+        atoms.calc = SheetCalculator(
+            k=scene.k, thickness=scene.thickness, potentials=scene.potentials()
+        )
+    atoms.info["crescent"] = scene.todict()
+
+
 def set_amplitude(atoms: Atoms, amplitude: float) -> None:
     """Change A of a crescent scene in place (potentials rebuilt, results discarded)."""
-    from ..terms import RepulsivePotential
-
-    info = dict(atoms.info["crescent"])
-    scene = CrescentScene(
-        info["side"], info["thickness"], info["separation"], float(amplitude), info["xi"], info["k"]
-    )
-    pots = [
-        RepulsivePotential(c, a, xi=scene.xi)
-        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
-    ]
-    atoms.calc.set(potentials=pots)
-    atoms.info["crescent"] = scene.todict()
+    set_scene(atoms, amplitude=amplitude)
 
 
 def find_amplitude(

@@ -34,6 +34,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
+from ..scenes.crescent import scaled_amplitude, set_scene
+
 MODES = ("rule", "beta")
 
 
@@ -128,29 +130,6 @@ def run_order(series: Series, seed_point: dict | None) -> list[tuple[int, int | 
     return order
 
 
-def set_scene(atoms: Atoms, point: dict, amplitude: float) -> None:
-    """Move a crescent to new (h, S, A) in place, keeping its positions."""
-    from ..calculator import SheetCalculator
-    from ..scenes.crescent import CrescentScene
-    from ..terms import RepulsivePotential
-
-    info = atoms.info["crescent"]
-    scene = CrescentScene(
-        info["side"],
-        float(point["thickness"]),
-        float(point["separation"]),
-        float(amplitude),
-        info["xi"],
-        info["k"],
-    )
-    pots = [
-        RepulsivePotential(c, a, xi=scene.xi)
-        for c, a in zip(scene.centers(), scene.amplitudes(), strict=True)
-    ]
-    atoms.calc = SheetCalculator(k=scene.k, thickness=scene.thickness, potentials=pots)
-    atoms.info["crescent"] = scene.todict()
-
-
 def _params(atoms: Atoms) -> dict:
     s = atoms.info["crescent"]
     return {"thickness": s["thickness"], "separation": s["separation"], "amplitude": s["amplitude"]}
@@ -184,7 +163,7 @@ def advance(
         atoms = previous.copy()
         atoms.info = {k: v for k, v in previous.info.items() if k != "relaxation"}
         atoms.positions = pos
-        set_scene(atoms, target, target["amplitude"])
+        set_scene(atoms, target["thickness"], target["separation"], target["amplitude"])
         result, check = _relax(atoms, fmax)
         subs += 1
         if result.converged and check.found:
@@ -215,15 +194,15 @@ def advance(
     return atoms, r2
 
 
-def _cold(series: Series, point: dict, amplitude: float) -> tuple[Atoms, dict]:
+def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
     from ..scenes import crescent
 
     t0 = time.perf_counter()
     atoms = crescent(
         side=series.side,
-        thickness=point["thickness"],
-        separation=point["separation"],
-        amplitude=amplitude,
+        thickness=target["thickness"],
+        separation=target["separation"],
+        amplitude=target["amplitude"],
     )
     result, check = _relax(atoms, series.fmax)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0)
@@ -288,10 +267,12 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
     slope = None
     total = len(series.points)
     order = run_order(series, seed_point)
+    ids: dict[int, int] = {}
     for n_done, (i, parent) in enumerate(order, start=1):
         point = series.points[i]
         row = store.find(series.name, i)
         if row is not None:
+            ids[i] = row.id
             states[i] = store.atoms(row)
             if a_ref is None and i == series.reference_index():
                 a_ref = float(row.amplitude)
@@ -309,14 +290,15 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
         grand = None if parent is None else 2 * parent - i
         if grand is not None and grand not in states:
             grand = None
-        predicted = None
+        predicted = r = None
         if grand is not None:
             r = _extrapolate(series, i, parent, grand)
             x1, x0 = states[parent].positions, states[grand].positions
             predicted = x1 + r * (x1 - x0)
         history: list[dict] = []
         if a_ref is None:  # the reference point: solve A_ref for beta from the seed
-            guess = dict(point, amplitude=_params(prev)["amplitude"] if prev else 1.0)
+            amp = _params(prev)["amplitude"] if prev else scaled_amplitude(**point)
+            guess = dict(point, amplitude=amp)
             atoms, rec = _reach(series, prev, guess, predicted, log)
             if "failure" not in rec:
                 rec, history = _solve_beta(series, atoms, None)
@@ -328,7 +310,6 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
         else:
             amp = series.rule_amplitude(point, a_ref)
             if grand is not None:  # extrapolate log A along the chain as well
-                r = _extrapolate(series, i, parent, grand)
                 la1 = math.log(states[parent].info["crescent"]["amplitude"])
                 la0 = math.log(states[grand].info["crescent"]["amplitude"])
                 amp = math.exp(la1 + r * (la1 - la0))
@@ -352,15 +333,15 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             (list(series.seed) if series.seed else "cold start")
         )
         measurements = analyze(atoms, **series.analysis)
-        store.save(atoms, series.name, i, measurements, rec, history, series.mode)
+        ids[i] = store.save(atoms, series.name, i, measurements, rec, history, series.mode)
         states[i] = atoms
         _report(log, series, i, measurements, rec, n_done, total, t0)
-    return [store.find(series.name, i).id for i in range(total)]
+    return [ids[i] for i in range(total)]
 
 
 def _reach(series, prev, target, predicted, log):
     if prev is None:
-        return _cold(series, target, target["amplitude"])
+        return _cold(series, target)
     return advance(prev, target, series.fmax, start=predicted, log=log)
 
 
