@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 
@@ -19,3 +20,14 @@ class Lines:
         if path:
             Path(path).write_text("\n".join(self.lines) + "\n")
             print(f"wrote {path}")
+
+
+def best_of(fn, repeats: int, rounds: int = 5) -> float:
+    """Best over ``rounds`` of the mean time of ``repeats`` calls of ``fn`` (s)."""
+    out = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        out.append((time.perf_counter() - t) / repeats)
+    return min(out)

@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _out import Lines
+from _out import Lines, best_of
 
 
 def load_lammps():
@@ -162,12 +162,15 @@ class Lammps:
         # "pre no" would skip the force computation after the positions were changed
         # from outside (measured: stale energies); "pre yes" recomputes them
         self.lmp.command("run 0 pre yes post no")
-        e = self.lmp.get_thermo("pe")
-        f = self.lmp.numpy.extract_atom("f")
+        return self.lmp.get_thermo("pe"), self._per_atom("f")
+
+    def _per_atom(self, name: str) -> np.ndarray:
+        """A per-atom (N, 3) LAMMPS array in our node order (LAMMPS sorts by its own)."""
+        arr = self.lmp.numpy.extract_atom(name)
         ids = self.lmp.numpy.extract_atom("id")
         out = np.empty((self.n, 3))
-        out[ids - 1] = f[: self.n]
-        return e, out
+        out[ids - 1] = arr[: self.n]
+        return out
 
     def time_per_step(self, n: int = 200) -> float:
         """LAMMPS's own cost of one force evaluation: MD steps (fix nve, a tiny dt)
@@ -187,30 +190,15 @@ class Lammps:
         # hftn has no norm option: its ftol is on the 2-norm, stricter than the max
         self.lmp.command("min_modify norm " + ("two" if style == "hftn" else "max"))
         self.lmp.command(f"timer timeout {budget:.0f}")
-        # hftn does not look at the timer (measured: 20 iterations took ~10 min at side
-        # 60), so it gets an iteration cap instead; the wall time says what it cost
+        # hftn does not look at the timer (the first run's log: ~10 min for 20 iterations
+        # at side 60), so it gets an iteration cap instead; the wall time says its cost
         maxiter = self.hftn_iterations if style == "hftn" else 10_000_000
         t = time.perf_counter()
         self.lmp.command(f"minimize 0.0 {fmax:g} {maxiter} 100000000")
         wall = time.perf_counter() - t
         self.lmp.command("timer timeout off")
-        e = self.lmp.get_thermo("pe")
-        x = self.lmp.numpy.extract_atom("x")
-        ids = self.lmp.numpy.extract_atom("id")
-        pos = np.empty((self.n, 3))
-        pos[ids - 1] = x[: self.n]
-        return {"energy": e, "wall": wall, "positions": pos}
-
-
-def best_of(fn, repeats: int, rounds: int = 5) -> float:
-    """Best over ``rounds`` of the mean time of ``repeats`` calls (s)."""
-    out = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        out.append((time.perf_counter() - t) / repeats)
-    return min(out)
+        return {"energy": self.lmp.get_thermo("pe"), "wall": wall,
+                "positions": self._per_atom("x")}
 
 
 def main(argv=None) -> int:
@@ -304,8 +292,22 @@ def main(argv=None) -> int:
     t_k = best_of(kernel, args.repeats)
     lmp.set_positions(start.positions)
     t_step = min(lmp.time_per_step() for _ in range(3))
+    # and without the potentials: fix efield/lepton builds its compiled expressions in
+    # every post_force call, a per-step cost nearly independent of the sheet size
+    lmp.lmp.command("unfix pot")
+    t_bonded = min(lmp.time_per_step() for _ in range(3))
+    bare = start.copy()
+    bare.calc = type(start.calc).from_parameters({**start.calc.parameters, "potentials": []})
+
+    def ours_bonded():
+        k["ours"] ^= 1
+        bare.positions = jitter[k["ours"]]
+        bare.get_forces(apply_constraint=False)
+
+    t_ob = best_of(ours_bonded, args.repeats)
     if start.calc.n_evaluations - n0 != 5 * args.repeats:
         raise RuntimeError("an evaluation was served from the cache: the timing is void")
+
     say()
     say("## Time per energy + forces evaluation (best of 5 rounds of the mean of "
         f"{args.repeats} calls)")
@@ -315,6 +317,9 @@ def main(argv=None) -> int:
     say(f"LAMMPS: one MD step inside a run (its inner loop: forces + a trivial nve update) "
         f"{1e3 * t_step:.3f} ms; one evaluation from outside (run 0 pre yes: setup each "
         f"time) {1e3 * t_l:.3f} ms")
+    say(f"springs + hinges only (no potentials): ours through ASE {1e3 * t_ob:.3f} ms, "
+        f"LAMMPS bonds + dihedrals inner loop {1e3 * t_bonded:.3f} ms, ours/LAMMPS = "
+        f"{t_ob / t_bonded:.2f}")
     say(f"ours/LAMMPS = {t_k / t_step:.2f} (kernels against LAMMPS's inner loop), "
         f"{t_o / t_step:.2f} (through ASE against the inner loop), {t_o / t_l:.3f} "
         "(through ASE against an outside evaluation)")

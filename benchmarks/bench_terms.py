@@ -19,17 +19,7 @@ import time
 import warnings
 
 import numpy as np
-from _out import Lines
-
-
-def best(fn, n=20, rounds=3) -> float:
-    out = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        out.append((time.perf_counter() - t) / n)
-    return min(out)
+from _out import Lines, best_of
 
 
 def main(argv=None) -> int:
@@ -71,8 +61,8 @@ def main(argv=None) -> int:
 
         return f
 
-    t_full = best(ev(SheetCalculator.from_parameters(prm)))
-    t_bare = best(ev(bare))
+    t_full = best_of(ev(SheetCalculator.from_parameters(prm)), 20)
+    t_bare = best_of(ev(bare), 20)
     hk = atoms.copy()
     hk.calc = SheetCalculator.from_parameters(prm)
 
@@ -81,7 +71,7 @@ def main(argv=None) -> int:
         hk.positions = pos[k[0]]
         hk.calc.get_hessian(hk)
 
-    t_hess = best(hess, n=5)
+    t_hess = best_of(hess, 5)
     say(f"# What the crescent scene needs (side {atoms.info['crescent']['side']}, "
         f"{len(atoms)} nodes)")
     say()
