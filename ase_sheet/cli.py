@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -173,9 +174,9 @@ def _study(args) -> int:
         if not args.report_only:
             print(f"study {args.name!r}: side {study.side}, results in {db}", flush=True)
             times = run(study, db, executor=executor)
-            import os
-
-            times["workers"] = args.workers or os.cpu_count()
+            times["workers"] = (
+                f"Dask ({args.dask})" if args.dask else (args.workers or os.cpu_count())
+            )
             times_file.write_text(json.dumps(times))
         elif times_file.exists():  # the last run's wall time, kept for the report
             times = json.loads(times_file.read_text())

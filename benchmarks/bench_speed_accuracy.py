@@ -184,25 +184,13 @@ def chart(curves: dict, path: str, title: str) -> None:
     plt.close(fig)
 
 
-def restrict(fine_positions: np.ndarray, fine_side: int) -> np.ndarray:
-    """Positions on a sheet of half the side (twice the spacing): every other node of
-    the fine sheet, lengths halved so they stay in the coarse lattice's units."""
-    from ase_sheet.lattice import hexagonal_sheet
-
-    fine = hexagonal_sheet(fine_side).positions[:, :2]
-    coarse = hexagonal_sheet(fine_side // 2).positions[:, :2]
-    key = {(round(x, 6), round(y, 6)): n for n, (x, y) in enumerate(fine)}
-    idx = [key[(round(2 * x, 6), round(2 * y, 6))] for x, y in coarse]
-    return fine_positions[idx] / 2.0
-
-
 def lattice_axis(args, say) -> None:
     """Side 60 (the standard scene) first; finer sides from the scaled-up state,
     coarser ones from the scaled-down one, each at the standard scene's beta."""
     from ase_sheet.analysis.report import analyze
     from ase_sheet.relaxation import ConvergenceWarning, relax
     from ase_sheet.scenes import crescent
-    from ase_sheet.scenes.crescent import find_amplitude, prolong
+    from ase_sheet.scenes.crescent import find_amplitude, similar_scene
 
     if 60 not in args.sides:
         raise SystemExit("--sides must include 60 (the standard scene anchors the axis)")
@@ -220,15 +208,9 @@ def lattice_axis(args, say) -> None:
             if side == 60:
                 atoms = crescent()
             else:
-                # the similarity rule of examples/lattice_spacing.py: A x 512 per halving
                 near = max(s for s in states if s < side) if side > 60 else min(
                     s for s in states if s > side)
-                prev = states[near]
-                up = side > near
-                amp = prev.info["crescent"]["amplitude"] * (512.0 if up else 1 / 512.0)
-                atoms = crescent(side=side, thickness=h, separation=S, amplitude=amp)
-                atoms.positions = (prolong(prev.positions, near) if up
-                                   else restrict(prev.positions, near))
+                atoms = similar_scene(states[near], side / near)
                 find_amplitude(atoms, beta, tol=1e-3, fmax=1e-9,
                                beta_options={"tip_margin": m, "dent_margin": m})
             res = relax(atoms, fmax=1e-9, quiet=True)

@@ -5,12 +5,9 @@ curvature in units of 1/h.
     python examples/lattice_spacing.py [--side 60] [--thickness 0.102] [--amplitude 1]
 
 The base scene (side, h, S = side/2, A) is relaxed and its beta measured.  The doubled
-scene (2 side, 2 h, 2 S) starts from the base state scaled by two (``prolong``: every
-length doubled, so the shape is the same in units of h) with A = 512 A_base: at fixed
-xi the push of a centre on a sheet at distance d sums A d^-8 over the nodes
-(a node density that is fixed in units of a), so doubling d costs 2^8, and the force
-needed for the same shape grows 2x (bending ~ h^2, lever arm ~ S); ``--fine-amplitude``
-overrides it.  ``find_amplitude`` then matches beta by continuation.  Both are relaxed
+scene (2 side, 2 h, 2 S) starts from the base state scaled by two with A = 512 A_base
+(``similar_scene``, whose docstring gives the reason); ``--fine-amplitude`` overrides
+it.  ``find_amplitude`` then matches beta by continuation.  Both are relaxed
 to fmax 1e-9 and measured with ``analyze``.  ``--side 20`` (against 40) runs in
 minutes; ``--side 60`` (against 120) in tens of minutes.
 """
@@ -25,16 +22,13 @@ import warnings
 from ase_sheet.analysis.report import analyze
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
-from ase_sheet.scenes.crescent import find_amplitude, prolong, scaled_amplitude
+from ase_sheet.scenes.crescent import find_amplitude, scaled_amplitude, similar_scene
 
 
-def measure(
-    side: int, h: float, S: float, amp: float, beta: float | None, margin: float, start=None
-):
+def measure(atoms, beta: float | None, margin: float) -> dict:
+    """Relax a scene (first matching ``beta`` if given) and measure it."""
     t0 = time.perf_counter()
-    atoms = crescent(side=side, thickness=h, separation=S, amplitude=amp)
-    if start is not None:
-        atoms.positions = start
+    amp = atoms.info["crescent"]["amplitude"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         if beta is not None:
@@ -42,12 +36,13 @@ def measure(
             amp, _ = find_amplitude(atoms, beta, log=sys.stdout, beta_options=opts)
     result = relax(atoms, fmax=1e-9, quiet=True)
     r = analyze(atoms, dent_margin=margin, tip_margin=margin)
+    scene = atoms.info["crescent"]
     if "measurement_error" in r["flags"] or not r["flags"]["crescent_found"]:
-        raise SystemExit(f"side {side}: {r['flags']}")
+        raise SystemExit(f"side {scene['side']}: {r['flags']}")
     return {
-        "side": side,
-        "h": h,
-        "S": S,
+        "side": scene["side"],
+        "h": scene["thickness"],
+        "S": scene["separation"],
         "A": amp,
         "beta": r["beta"]["beta"],
         "converged": result.converged,
@@ -55,7 +50,7 @@ def measure(
         "tip_curvature_h": r["width"]["tip_curvature_h"],
         "width_h": r["width"]["width_h"],
         "wall": time.perf_counter() - t0,
-        "positions": atoms.positions.copy(),
+        "atoms": atoms,
     }
 
 
@@ -69,11 +64,11 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     s, h = args.side, args.thickness
     amp = scaled_amplitude(h, s / 2) if args.amplitude is None else args.amplitude
-    base = measure(s, h, s / 2, amp, None, args.margin)
+    base = measure(crescent(side=s, thickness=h, separation=s / 2, amplitude=amp), None,
+                   args.margin)
     print(f"base scene: beta = {base['beta']:.4f} rad", flush=True)
-    fine_amp = 512 * amp if args.fine_amplitude is None else args.fine_amplitude
-    start = prolong(base["positions"], s)
-    fine = measure(2 * s, 2 * h, s, fine_amp, base["beta"], 2 * args.margin, start)
+    fine = similar_scene(base["atoms"], 2, amplitude=args.fine_amplitude)
+    fine = measure(fine, base["beta"], 2 * args.margin)
     rows = [base, fine]
     print(
         f"{'side':>5} {'h':>6} {'S':>5} {'A':>9} {'beta':>7} {'C_tip*h':>9} {'w/h':>8} "

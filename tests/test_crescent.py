@@ -197,3 +197,24 @@ def test_prolong_maps_a_coarse_sheet_onto_the_fine_lattice():
     np.testing.assert_allclose(np.sort(p[on_node, 2]), np.sort(2 * bent[:, 2]), atol=1e-12)
     with pytest.raises(ValueError, match="do not form a sheet"):
         prolong(coarse[:-1], 5)
+
+
+def test_restrict_undoes_prolong_and_similar_scene_scales_the_scene():
+    from ase_sheet.scenes.crescent import prolong, restrict, similar_scene
+
+    rng = np.random.default_rng(3)
+    coarse = rng.standard_normal((3 * 5 * 6 + 1, 3))
+    np.testing.assert_array_equal(restrict(prolong(coarse, 5), 10), coarse)
+    with pytest.raises(ValueError, match="even side"):
+        restrict(prolong(coarse, 5)[:10], 9)
+    atoms = crescent(**SMALL)
+    fine = similar_scene(atoms, 2)
+    a, b = atoms.info["crescent"], fine.info["crescent"]
+    assert (b["side"], b["thickness"], b["separation"]) == (40, 2 * a["thickness"], 20.0)
+    assert b["amplitude"] == pytest.approx(512 * a["amplitude"])
+    # the same shape, every length doubled: back down, it is the original state
+    np.testing.assert_allclose(restrict(fine.positions, 40), atoms.positions, atol=1e-12)
+    back = similar_scene(fine, 0.5)
+    assert back.info["crescent"]["amplitude"] == pytest.approx(a["amplitude"])
+    with pytest.raises(ValueError, match="factor"):
+        similar_scene(atoms, 3)

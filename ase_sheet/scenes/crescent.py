@@ -141,6 +141,66 @@ def prolong(coarse_positions: np.ndarray, coarse_side: int) -> np.ndarray:
     return coarse_positions[ab[:, 0]] + coarse_positions[ab[:, 1]]  # 2 * mean
 
 
+def restrict(fine_positions: np.ndarray, fine_side: int) -> np.ndarray:
+    """Positions on a hexagonal sheet of side fine_side/2 from one of fine_side: every
+    other node (twice the spacing), lengths halved to stay in the coarse lattice's
+    units.  The inverse of :func:`prolong` on the nodes both lattices share."""
+    from ..lattice import rest_positions
+
+    sf = int(fine_side)
+    if sf % 2:
+        raise ValueError(f"restrict needs an even side, got {sf}")
+
+    def codes(side: int, scale: int) -> np.ndarray:
+        flat = rest_positions({"lattice": "hexagonal", "side": side, "spacing": 1.0})
+        j = np.rint(flat[:, 1] / (math.sqrt(3) / 2)).astype(np.int64)
+        i = np.rint(flat[:, 0] - j / 2).astype(np.int64)
+        return (scale * i + sf) * (2 * sf + 1) + (scale * j + sf)
+
+    fine, coarse = codes(sf, 1), codes(sf // 2, 2)
+    if len(fine_positions) != len(fine):
+        raise ValueError(f"{len(fine_positions)} positions do not form a sheet of side {sf}")
+    order = np.argsort(fine)
+    return fine_positions[order[np.searchsorted(fine[order], coarse)]] / 2.0
+
+
+#: Amplitude factor per doubling of the sheet in lattice units at fixed xi (see
+#: :func:`similar_scene`).
+SIMILARITY_AMPLITUDE = 512.0
+
+
+def similar_scene(atoms: Atoms, factor: float, amplitude: float | None = None) -> Atoms:
+    """The same physical scene on a lattice ``factor`` (2 or 1/2) times finer: side, h
+    and S times ``factor`` in lattice units, positions prolonged or restricted from
+    ``atoms`` (the same shape in units of h), A times 512 per doubling unless given.
+
+    Why 512 (the paper's Sec. IV.A check, halving a): at fixed xi the push of a centre
+    on a sheet at distance d sums A d^-8 over the nodes near it, whose density is fixed
+    in units of a, so doubling d costs 2^8; and the force needed for the same shape
+    doubles (bending ~ h^2 over a lever arm ~ S).  A start, not an answer: match beta
+    with :func:`find_amplitude` (measured: beta 2.712 against 2.742 at side 120).
+    """
+    info = atoms.info["crescent"]
+    side = int(info["side"])
+    if factor == 2:
+        pos = prolong(atoms.positions, side)
+    elif factor == 0.5:
+        pos = restrict(atoms.positions, side)
+    else:
+        raise ValueError(f"factor must be 2 or 0.5, got {factor!r}")
+    amp = info["amplitude"] * SIMILARITY_AMPLITUDE ** math.log2(factor)
+    new = crescent(
+        side=int(round(side * factor)),
+        thickness=info["thickness"] * factor,
+        separation=info["separation"] * factor,
+        amplitude=amp if amplitude is None else amplitude,
+        xi=info["xi"],
+        k=info["k"],
+    )
+    new.positions = pos
+    return new
+
+
 def coarse_scene(scene: CrescentScene) -> CrescentScene:
     """The same scene on a lattice of twice the spacing, in its own lattice units:
     side/2, h/2, S/2 and, by the paper's rules (A ~ h^2 / S), A/2."""

@@ -14,8 +14,6 @@ from .fit import loglog_fit
 from .paper import Study
 from .store import StudyStore
 
-QUANTITIES = ("width",)  # plus one R_c entry per point choice, found in the rows
-
 
 def series_table(store: StudyStore, name: str) -> dict | None:
     """Arrays (point order) of one stored series; None if nothing is stored."""
