@@ -21,6 +21,7 @@ from __future__ import annotations
 import sys
 import time
 import warnings
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -160,6 +161,7 @@ def relax(
     log=sys.stdout,
     log_every: float = 5.0,
     quiet: bool = False,
+    blas_threads: int | None = 1,
     **options,
 ) -> RelaxResult:
     """Relax ``atoms`` in place and report what was reached.
@@ -169,13 +171,20 @@ def relax(
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
     ``traj_interval`` steps (default: every 25th Newton step, every 500th otherwise)
     plus the start and the final state with per-node energies.  Progress goes to
-    ``log`` every ``log_every`` seconds unless ``quiet``.  Extra ``options`` go to
-    the optimiser (``maxstep``, ``dt``).
+    ``log`` every ``log_every`` seconds unless ``quiet``.  ``blas_threads``: threads
+    the BLAS libraries may use meanwhile (None: leave them as they are).  Alone on 2
+    cores one thread costs nothing (0.31 vs 0.32 s per Newton step at side 60), but two
+    relaxations side by side with BLAS's default threads each ran 1.9-2.6x slower than
+    alone, and 1.0-1.2x with one (``benchmarks/bench_parallel.py``); a fixed count also
+    keeps the summation order, so a run's path does not depend on the machine's cores.
+    Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if not (fmax > 0):
         raise ValueError(f"fmax must be > 0, got {fmax!r}")
+    if blas_threads is not None and not (isinstance(blas_threads, int) and blas_threads >= 1):
+        raise ValueError(f"blas_threads must be a positive int or None, got {blas_threads!r}")
     net_tol = fmax if net_tol is None else float(net_tol)
     stream = None if quiet else log
     t0 = time.perf_counter()
@@ -189,7 +198,12 @@ def relax(
 
         traj = Trajectory(trajectory, "w", atoms)
         traj.write()
+    limits = ExitStack()
     try:
+        if blas_threads is not None:
+            from threadpoolctl import threadpool_limits
+
+            limits.enter_context(threadpool_limits(limits=blas_threads, user_api="blas"))
         plan = [(method, fmax, steps)]
         if method == "newton" and prelude is not None and prelude_fmax > fmax:
             plan.insert(0, (prelude, prelude_fmax, None))
@@ -240,6 +254,7 @@ def relax(
             atoms.get_potential_energies()  # so the last frame carries per-node energies
             traj.write()
     finally:
+        limits.close()
         if traj is not None:
             traj.close()
     converged = fmax_ok and net_ok

@@ -98,6 +98,30 @@ def test_non_convergence_is_a_status_and_a_warning():
     assert "step limit" in r.message
 
 
+def test_relax_holds_blas_to_its_threads_while_it_runs(monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    import ase_sheet.relaxation as rel
+
+    seen = []
+    run = rel._run
+
+    def spy(opt, fmax, steps):
+        seen.append({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
+        return run(opt, fmax, steps)
+
+    monkeypatch.setattr(rel, "_run", spy)
+    with threadpool_limits(limits=2, user_api="blas"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            relax(crescent(**SMALL), method="lbfgs", steps=3, quiet=True)
+            relax(crescent(**SMALL), method="lbfgs", steps=3, quiet=True, blas_threads=None)
+        after = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
+    assert seen == [{1}, {2}] and after == {2}
+    with pytest.raises(ValueError, match="blas_threads"):
+        relax(crescent(**SMALL), blas_threads=0)
+
+
 def test_fmax_alone_is_not_convergence():
     """A first-order 'converged' state still has unbalanced external forces."""
     atoms = crescent(**SMALL)

@@ -19,9 +19,17 @@ from .store import StudyStore
 
 
 def _run_one(series: Series, url: str, verbose: bool) -> list[int]:
-    # a worker's own lines (the point it is on, each point done) go to its stdout:
-    # the console for local processes, the worker log on a Dask cluster
-    return run_series(series, StudyStore(url), log=sys.stdout if verbose else None)
+    from threadpoolctl import threadpool_limits
+
+    # The executor is the parallelism: one series per core.  OpenBLAS's own threads
+    # (numpy's and SciPy's copies, 2 each here) then only fight over the cores: two
+    # points side by side took 1.9-2.6x as long as one alone, 1.0-1.2x with BLAS held
+    # to one thread (benchmarks/bench_parallel.py).  relax() does this too; here it
+    # also covers the analysis and the amplitude searches.
+    # A worker's own lines (the point it is on, each point done) go to its stdout:
+    # the console for local processes, the worker log on a Dask cluster.
+    with threadpool_limits(limits=1):
+        return run_series(series, StudyStore(url), log=sys.stdout if verbose else None)
 
 
 def _stored(store: StudyStore, names: set[str]) -> int:
