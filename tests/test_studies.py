@@ -218,3 +218,44 @@ def test_a_study_killed_midway_completes_on_restart(tmp_path):
     run_study(_mini_study(6), url, log=None)
     rows = StudyStore(url).rows("mini")
     assert [r.index for r in rows] == list(range(6))  # every point stored exactly once
+
+
+def test_study_workers_hold_blas_to_one_thread(monkeypatch, tmp_path):
+    """One series per core: a worker's BLAS threads would only fight the other
+    workers (measured 2.2-2.6x slower per point side by side), so _run_one holds
+    every BLAS library to one thread while it runs, and only then."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from ase_sheet.studies import run as run_mod
+
+    seen = []
+
+    def fake_run_series(series, store, log=None):
+        seen.append([p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"])
+        return []
+
+    monkeypatch.setattr(run_mod, "run_series", fake_run_series)
+    with threadpool_limits(limits=2, user_api="blas"):
+        run_mod._run_one(SERIES, str(tmp_path / "t.db"), False)
+        after = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+    assert seen and seen[0] and all(n == 1 for n in seen[0])
+    assert after == [2] * len(after)  # restored for the caller
+
+
+def test_a_sweep_can_start_from_another_sweeps_point():
+    """h_S35 / h_S40 start from the separation sweep's nearby point, mode for mode,
+    instead of from the seed (the seed is S = 30: a long first step)."""
+    from ase_sheet.studies.paper import Study, Sweep, paper_study
+
+    study = paper_study()
+    for mode in ("rule", "beta"):
+        s35 = study.series(study.sweep("h_S35"), mode)
+        assert s35.seed == (f"S_h0.127/{mode}", 3)
+        assert study.sweep("S_h0.127").points[3] == {"thickness": 0.127, "separation": 35.0}
+        assert study.series(study.sweep("h_S30_medium"), mode).seed == ("seed", 0)
+    names = {s.name for s in study.all_series()}
+    assert {"S_h0.127/rule", "S_h0.127/beta"} <= names  # the seeds are run by the study
+    bad = Sweep("x", "thickness", [{"thickness": 0.1, "separation": 30.0}], 2.7, None,
+                "7-8", "x", start=("S_h0.127", 3))
+    with pytest.raises(ValueError, match="start needs a given amplitude"):
+        Study("s", 60, study.reference, [bad], []).series(bad, "rule")

@@ -26,6 +26,8 @@ class Sweep:
 
     ``paper``: the paper's fitted slopes for it ({"width": .., "Rc": ..}, None if the
     paper gives none); ``figure``: which of its figures the sweep belongs to.
+    ``start``: (sweep, index): each mode's series starts from that sweep's point in
+    the same mode instead of from the seed (a closer state, so a shorter first step).
     """
 
     name: str
@@ -36,6 +38,7 @@ class Sweep:
     figure: str
     label: str
     paper: dict = field(default_factory=dict)
+    start: tuple | None = None
 
 
 @dataclass
@@ -70,6 +73,12 @@ class Study:
 
     def series(self, sweep: Sweep, mode: str) -> Series:
         solved = sweep.amplitude is None
+        if sweep.start is not None:
+            if solved:
+                raise ValueError(f"sweep {sweep.name!r}: a start needs a given amplitude")
+            seed = (f"{sweep.start[0]}/{mode}", int(sweep.start[1]))
+        else:
+            seed = (f"{sweep.name}/ref", 0) if solved else ("seed", 0)
         return Series(
             f"{sweep.name}/{mode}",
             self.side,
@@ -79,7 +88,7 @@ class Study:
             self._ref_point(),
             beta=sweep.beta,
             beta_tol=self.beta_tol,
-            seed=(f"{sweep.name}/ref", 0) if solved else ("seed", 0),
+            seed=seed,
             fmax=self.fmax,
             analysis=self.analysis,
         )
@@ -143,10 +152,12 @@ def paper_study(side: int = 60) -> Study:
               {"width": 0.609, "Rc": 0.689}),
         Sweep("S_h0.194", "separation", ss(0.194), 2.74, 1.0, "9-10", "h = 0.194",
               {"width": 0.531, "Rc": 0.709}),
+        # from the separation sweep's S = 35 and S = 41 points: a step of 2 % in h (and
+        # 2.5 % in S) instead of the seed's 17-33 % in S (53-119 s per first point)
         Sweep("h_S35", "thickness", hs(35.0), 2.74, 1.0, "11", "S = 35",
-              {"width": 0.532, "Rc": None}),
+              {"width": 0.532, "Rc": None}, start=("S_h0.127", 3)),
         Sweep("h_S40", "thickness", hs(40.0), 2.74, 1.0, "11", "S = 40",
-              {"width": 0.567, "Rc": None}),
+              {"width": 0.567, "Rc": None}, start=("S_h0.127", 5)),
     ]
     ref = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
     # the end of the longest chain (seed -> S 29 ... 41 at h .194) and the end of the

@@ -255,16 +255,19 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
     from ..analysis.report import analyze
 
     seed_atoms = seed_point = None
+    seed_history: list[dict] = []
     if series.seed is not None:
         row = store.find(*series.seed)
         if row is None:
             raise RuntimeError(f"series {series.name!r}: seed {series.seed} is not stored")
         seed_atoms = store.atoms(row)
         seed_point = _params(seed_atoms)
+        seed_history = row.data.get("amplitude_search") or []
     t0 = time.perf_counter()
     states: dict[int, Atoms] = {}
     a_ref = seed_point["amplitude"] if series.amplitude == "seed" else series.amplitude
-    slope = None
+    # d log(pi - beta) / d log A: the seed's last amplitude search, if it had one
+    slope = _secant_slope(seed_history)
     total = len(series.points)
     order = run_order(series, seed_point)
     ids: dict[int, int] = {}
@@ -313,10 +316,10 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
                 la1 = math.log(states[parent].info["crescent"]["amplitude"])
                 la0 = math.log(states[grand].info["crescent"]["amplitude"])
                 amp = math.exp(la1 + r * (la1 - la0))
-            elif parent is not None:
-                prev_amp = states[parent].info["crescent"]["amplitude"]
-                amp = prev_amp * series.rule_amplitude(point, 1) / series.rule_amplitude(
-                    series.points[parent], 1
+            elif prev is not None:  # the parent's (or seed's) A, moved by the rule
+                q = _params(prev)
+                amp = q["amplitude"] * series.rule_amplitude(point, 1) / series.rule_amplitude(
+                    q, 1
                 )
             atoms, rec = _reach(series, prev, dict(point, amplitude=amp), predicted, log)
             if "failure" not in rec:
