@@ -131,6 +131,13 @@ def _analyze(args) -> int:
                 f"warning: the crescent is {w['width']:.2f} lattice spacings wide: the tip "
                 "curvature approaches 1/a and the lattice no longer acts as a continuum"
             )
+        mixed = [k for k, ok in flags.get("crescent_line_one_sided", {}).items() if not ok]
+        if mixed:
+            print(
+                "warning: R_c " + ", ".join(mixed) + ": the chosen stretching maxima lie on "
+                "both sides of the tip (a row's maximum jumped across the plateau): "
+                "that R_c is not a circle's radius"
+            )
         rc = ", ".join(f"{k}: {v:.3f}" for k, v in result["crescent_radius"].items())
         print(
             f"R_c [a] ({rc}); top 3 % of nodes hold "

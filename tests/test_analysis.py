@@ -99,6 +99,31 @@ def test_top_share_on_a_synthetic_field():
     assert top_share(rng.permutation(e), 0.03) == pytest.approx(top_share(e, 0.03))
 
 
+def test_crescent_radius_of_a_known_ridge_and_a_row_that_jumps_sides():
+    """A stretching map whose ridge is the circle x = x0 - (R - sqrt(R^2 - y^2))
+    (Gaussian across it, so the parabolic refinement of log e is exact) gives R; a
+    brighter spot on the far side of the tip in row 2 moves that row's maximum there,
+    which the fit (|x - x0|) cannot see, so those choices say they are not one-sided."""
+    from ase_sheet.analysis.crescent import crescent_radius
+
+    atoms = hexagonal_sheet(20)
+    x, y = atoms.positions[:, 0], atoms.positions[:, 1]
+    R, x0 = 12.0, 3.0
+    ridge = x0 - (R - np.sqrt(R**2 - np.minimum(y**2, R**2)))
+    e = np.exp(-((x - ridge) ** 2) / 2.0)
+    radii = {r.choice: r for r in crescent_radius(atoms, e, tip_x=x0)}
+    for r in radii.values():
+        assert r.radius == pytest.approx(R, rel=1e-6) and r.one_sided and r.direction == -1
+    row2 = np.abs(y - 2 * np.sqrt(3) / 2) < 1e-6
+    spot = row2 & (np.abs(x - (x0 + 2.0)) < 0.6)
+    jumped = e.copy()
+    jumped[spot] = 2.0
+    radii = {r.choice: r for r in crescent_radius(atoms, jumped, tip_x=x0)}
+    assert not radii["rows 1-3"].one_sided and not radii["rows 2-4"].one_sided
+    assert radii["rows 1,3,5"].one_sided  # row 2 is not among its points
+    assert radii["rows 1,3,5"].radius == pytest.approx(R, rel=1e-6)
+
+
 @pytest.fixture
 def small_traj(small_crescent_run):
     out, code, _ = small_crescent_run

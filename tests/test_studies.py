@@ -159,6 +159,17 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     assert out["convergence"]["all_converged"]
     assert {"width", "Rc rows 1-3"} <= set(out["fits"]["h_S10/rule"])
     assert out["fits"]["h_S10/rule"]["width"]["n"] == 3
+    # the checked fits leave out exactly the flagged points
+    from ase_sheet.analysis.report import LATTICE_WIDTH
+
+    for name in ("h_S10/rule", "h_S10/beta"):
+        ms = [r.data["measurements"] for r in store.rows(name)]
+        gone = out["checked_fits"]["dropped"][name]
+        assert gone["width"] == sum(m["width"]["width"] < LATTICE_WIDTH for m in ms)
+        for c in ms[0]["crescent_radius"]:
+            assert gone[f"Rc {c}"] == sum(
+                not m["flags"]["crescent_line_one_sided"][c] for m in ms)
+    assert "### Slopes on checked points only" in text
     for f in out["figures"]:
         assert (tmp_path / "report" / "figures" / f.split("/")[-1]).stat().st_size > 1000
     # the path check: the cold start lands on the continued state

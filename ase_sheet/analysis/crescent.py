@@ -113,6 +113,10 @@ class CrescentRadius:
     points: list
     origin: list  # sheet (x, y) of the crescent line on the symmetry line
     direction: int  # +1 if the line bends towards +x from its origin, else -1
+    # every chosen point on the same side of the tip (x - x_origin of one sign), as a
+    # circle tangent at the tip must be; False when a row's maximum sits on another
+    # part of the stretching plateau (the fit takes |x - x_origin| and would not see it)
+    one_sided: bool = True
 
     def todict(self) -> dict:
         return asdict(self)
@@ -155,7 +159,9 @@ def crescent_radius(
     """R_c for several choices of the six points (three rows on each side, mirrored).
 
     The crescent line is not a circle, so R_c depends on the points; the choices are
-    explicit so that users see the spread.
+    explicit so that users see the spread.  Near the tip the stretching maximum of a
+    row can be a plateau a few a wide, so a row's maximum may jump across it: each
+    result says whether its points lie on one side of the tip (``one_sided``).
     """
     choices = ROW_CHOICES if choices is None else choices
     need = max(max(c) for c in choices.values())
@@ -167,7 +173,11 @@ def crescent_radius(
         X = np.concatenate([ly[rows], -ly[rows]])
         Y = np.concatenate([np.abs(lx[rows] - lx[0])] * 2)
         r = fit_circle_tangent(X, Y)
-        sign = 1 if np.mean(lx[rows] - lx[0]) >= 0 else -1
+        dx = lx[rows] - lx[0]
+        sign = 1 if np.mean(dx) >= 0 else -1
+        one_sided = bool(np.all(sign * dx > 0))
         pts = [[float(a), float(b)] for a, b in zip(X, Y, strict=True)]
-        out.append(CrescentRadius(name, r, pts, [float(lx[0]), float(ly[0])], sign))
+        out.append(
+            CrescentRadius(name, r, pts, [float(lx[0]), float(ly[0])], sign, one_sided)
+        )
     return out

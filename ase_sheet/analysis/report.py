@@ -96,12 +96,15 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     }
     out["crescent_radius"] = {r.choice: r.radius for r in radii}
     out["crescent_radius_points"] = {
-        r.choice: {"points": r.points, "origin": r.origin, "direction": r.direction} for r in radii
+        r.choice: {"points": r.points, "origin": r.origin, "direction": r.direction,
+                   "one_sided": r.one_sided}
+        for r in radii
     }
     out["flags"]["fit_quality_ok"] = bool(prof.quality <= 1e-2)
     # the lattice is a continuum only for curvatures << 1/a (paper Sec. III); below a
     # width of LATTICE_WIDTH spacings the tip is resolved by a handful of triangles
     out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH)
+    out["flags"]["crescent_line_one_sided"] = {r.choice: r.one_sided for r in radii}
     if h:
         out["width"]["width_h"] = prof.width / h
         out["width"]["tip_curvature_h"] = prof.c_tip * h

@@ -37,6 +37,12 @@ def series_table(store: StudyStore, name: str) -> dict | None:
     choices = list(m[0].get("crescent_radius", {}))
     out["Rc"] = {c: np.array([x.get("crescent_radius", {}).get(c, np.nan) for x in m])
                  for c in choices}
+    # a row without the flag (stored before it existed) counts as unchecked
+    out["Rc_one_sided"] = {
+        c: np.array([bool(x.get("crescent_radius_points", {}).get(c, {}).get("one_sided"))
+                     for x in m])
+        for c in choices
+    }
     return out
 
 
@@ -56,23 +62,36 @@ def _fit(x, y) -> dict | None:
     return loglog_fit(x[ok], y[ok])
 
 
-def fits(study: Study, store: StudyStore) -> dict:
+def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     """{series name: {"width": fit, "Rc <choice>": fit, ...}} against the varied
     parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
-    and choice (geometric mean, t interval)."""
+    and choice (geometric mean, t interval).
+
+    ``checked``: only the points whose measurement passed its check, both fixed
+    before any fit: widths of at least LATTICE_WIDTH a (``analyze``'s
+    ``lattice_resolved`` flag) and R_c from one-sided crescent lines
+    (``crescent_line_one_sided``); "dropped" then counts what each fit left out."""
     from scipy import stats
+
+    from ..analysis.report import LATTICE_WIDTH
 
     out: dict = {}
     pooled: dict = {}
+    dropped: dict = {}
     for sw, mode, name, t in _tables(study, store):
         x = t[sw.vary]
-        f = {"width": _fit(x, t["width"])}
+        keep = t["width"] >= LATTICE_WIDTH if checked else np.ones(len(x), bool)
+        f = {"width": _fit(x[keep], t["width"][keep])}
+        gone = {"width": int((~keep).sum())}
         for c, rc in t["Rc"].items():
-            f[f"Rc {c}"] = _fit(x, rc)
+            keep = t["Rc_one_sided"][c] if checked else np.ones(len(x), bool)
+            f[f"Rc {c}"] = _fit(x[keep], rc[keep])
+            gone[f"Rc {c}"] = int((~keep).sum())
             if abs(sw.beta - 2.74) < 0.01:
-                g = rc / (t["thickness"] * t["separation"] ** 2) ** (1 / 3)
+                g = rc[keep] / (t["thickness"][keep] * t["separation"][keep] ** 2) ** (1 / 3)
                 pooled.setdefault((mode, c), []).extend(g[np.isfinite(g) & (g > 0)])
         out[name] = f
+        dropped[name] = gone
     G = {}
     for (mode, c), g in pooled.items():
         lg = np.log(np.asarray(g))
@@ -87,19 +106,8 @@ def fits(study: Study, store: StudyStore) -> dict:
             "n": n,
         }
     out["G"] = G
-    return out
-
-
-def resolved_fits(study: Study, store: StudyStore) -> dict:
-    """Width fits on the lattice-resolved points only (width >= LATTICE_WIDTH a, the
-    threshold ``analyze`` flags with; fixed beforehand, not chosen per series)."""
-    from ..analysis.report import LATTICE_WIDTH
-
-    out = {}
-    for sw, _mode, name, t in _tables(study, store):
-        ok = t["width"] >= LATTICE_WIDTH
-        f = _fit(t[sw.vary][ok], t["width"][ok])
-        out[name] = {"fit": f, "dropped": int((~ok).sum())}
+    if checked:
+        out["dropped"] = dropped
     return out
 
 
@@ -264,9 +272,9 @@ def _ci(f, paper=None) -> str:
     return s
 
 
-def markdown(study: Study, store: StudyStore, fitted: dict, checks: list[dict],
+def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: list[dict],
              times: dict | None, files: list[str], out: Path) -> str:
-    """The report page (Markdown)."""
+    """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
     conv = _convergence(study, store)
     L = [f"# The {study.name} study: scaling of the crescent (paper Secs. IV.B-C)", ""]
     L += [
@@ -300,16 +308,24 @@ def markdown(study: Study, store: StudyStore, fitted: dict, checks: list[dict],
             f"{pw if pw is not None else '–'} | {rc} | {pr if pr is not None else '–'} |"
         )
     L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
-    res = resolved_fits(study, store)
-    if res:
+    if chk.get("dropped"):
         from ..analysis.report import LATTICE_WIDTH
 
-        L += [f"### Width slopes on lattice-resolved points only (width >= {LATTICE_WIDTH:g} a)",
-              "", "| series | slope [95 % CI] | points dropped | paper |", "|---|---|---|---|"]
+        L += ["### Slopes on checked points only",
+              "", f"Widths of at least {LATTICE_WIDTH:g} a (below it the tip is a handful of "
+              "triangles) and R_c from crescent lines whose chosen points lie on one side of "
+              "the tip (a row's stretching maximum can jump across the plateau there, which "
+              "the circle fit cannot see); both checks are fixed in `analyze`, not chosen "
+              "per series.  (n dropped) after each slope.", "",
+              "| series | width slope [95 % CI] | paper | R_c slopes per point choice | paper |",
+              "|---|---|---|---|---|"]
         for sw, _mode, name, _t in _tables(study, store):
-            r = res[name]
-            L.append(f"| {name} | {_ci(r['fit'], sw.paper.get('width'))} | {r['dropped']} | "
-                     f"{sw.paper.get('width', '–')} |")
+            f, gone = chk[name], chk["dropped"][name]
+            rc = "; ".join(f"{k[3:]}: {_ci(v, sw.paper.get('Rc'))} ({gone[k]})"
+                           for k, v in f.items() if k.startswith("Rc"))
+            L.append(f"| {name} | {_ci(f['width'], sw.paper.get('width'))} ({gone['width']}) | "
+                     f"{sw.paper.get('width', '–')} | {rc} | "
+                     f"{sw.paper.get('Rc') if sw.paper.get('Rc') is not None else '–'} |")
         L.append("")
     sens = beta_sensitivity(study, store)
     if sens:
@@ -321,10 +337,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, checks: list[dict],
         L.append("")
     if fitted.get("G"):
         L += ["## Prefactor G of R_c = G (h S^2)^(1/3) (beta ~ 2.74 sweeps)", "",
-              "| mode: point choice | G | 95 % CI | spread of log G | n |", "|---|---|---|---|---|"]
-        for k, g in fitted["G"].items():
-            L.append(f"| {k} | {g['G']:.3f} | [{g['ci'][0]:.3f}, {g['ci'][1]:.3f}] | "
-                     f"{g['spread']:.3f} | {g['n']} |")
+              "| points | mode: point choice | G | 95 % CI | spread of log G | n |",
+              "|---|---|---|---|---|---|"]
+        for label, src in (("all", fitted), ("checked", chk)):
+            for k, g in src.get("G", {}).items():
+                L.append(f"| {label} | {k} | {g['G']:.3f} | [{g['ci'][0]:.3f}, "
+                         f"{g['ci'][1]:.3f}] | {g['spread']:.3f} | {g['n']} |")
         L.append("")
     for check in checks:
         L += [f"## Path check {check['point']}: cold start against continuation", "",
@@ -342,12 +360,15 @@ def markdown(study: Study, store: StudyStore, fitted: dict, checks: list[dict],
           "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|"]
     for r in store.rows():
         m = r.data["measurements"]
-        rc = " | ".join(f"{v:.3f}" for v in m.get("crescent_radius", {}).values())
+        sided = m.get("flags", {}).get("crescent_line_one_sided", {})
+        rc = " | ".join(f"{v:.3f}" + ("" if sided.get(c) else " †")
+                        for c, v in m.get("crescent_radius", {}).items())
         L.append(f"| {r.series}#{r.index} | {r.thickness:.4g} | {r.separation:.4g} | "
                  f"{r.amplitude:.4g} | {m.get('beta', {}).get('beta', float('nan')):.4f} | "
                  f"{m.get('width', {}).get('width', float('nan')):.3f} | {rc} | "
                  f"{r.fmax_reached:.1e} | {r.wall_time:.1f} |")
-    L += ["", "## Figures", ""]
+    L += ["", "†: not one-sided (the crescent line's chosen points lie on both sides of the "
+          "tip), left out of the checked fits.", "", "## Figures", ""]
     L += [f"![{Path(f).stem}]({Path(f).relative_to(out)})" for f in files]
     return "\n".join(L) + "\n"
 
@@ -363,12 +384,13 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     out.mkdir(parents=True, exist_ok=True)
     store = StudyStore(url)
     fitted = fits(study, store)
+    chk = fits(study, store, checked=True)
     check = path_checks(study, store)
     files = figures(study, store, fitted, out / "figures")
-    text = markdown(study, store, fitted, check, times, files, out)
+    text = markdown(study, store, fitted, chk, check, times, files, out)
     (out / "report.md").write_text(text)
     results = {"fits": fitted, "path_checks": check, "times": times,
-               "resolved_fits": resolved_fits(study, store),
+               "checked_fits": chk,
                "beta_sensitivity": beta_sensitivity(study, store),
                "convergence": _convergence(study, store), "figures": files}
     (out / "results.json").write_text(json.dumps(results, indent=2))
