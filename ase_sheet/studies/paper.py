@@ -52,7 +52,10 @@ class Study:
     checks: list  # [{"sweep": name, "index": i}, ...]: points re-run from a cold start
     analysis: dict = field(default_factory=dict)
     fmax: float = 1e-9
-    beta_tol: float = 0.003
+    # 0.003 rad left states of two runs up to 2.4 % apart in width (d ln w / d ln(pi -
+    # beta) ~ -2); 0.001 costs 13 more trials over 42 points (~10 % of a study) and
+    # moved no width slope by more than 0.013 (docs/paper_study.md)
+    beta_tol: float = 0.001
 
     @property
     def seed(self) -> Series:
