@@ -180,7 +180,12 @@ def _study(args) -> int:
     try:
         if not args.report_only:
             print(f"study {args.name!r}: side {study.side}, results in {db}", flush=True)
-            times = run(study, db, executor=executor)
+            try:
+                times = run(study, db, executor=executor)
+            except RuntimeError as exc:  # a point not reached, or a store of another study
+                print(f"study stopped: {exc}\n(every point finished is stored in {db})",
+                      file=sys.stderr)
+                return 1
             times["workers"] = (
                 f"Dask ({args.dask})" if args.dask else (args.workers or os.cpu_count())
             )

@@ -64,6 +64,14 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
         store.save(
             store.atoms(rows[0]), "h-small", 0, rows[0].data["measurements"], rows[0].data["relax"]
         )
+    # the same names with another amplitude rule, or a fixed beta the stored states do
+    # not have, are another study: refused, not mixed in
+    other = Series(**{**SERIES.todict(), "amplitude": 0.2})
+    with pytest.raises(RuntimeError, match="the rule gives"):
+        run_series(other, store, log=None)
+    fixed = Series(**{**SERIES.todict(), "mode": "beta", "beta": rows[0].beta + 0.01})
+    with pytest.raises(RuntimeError, match="not within"):
+        run_series(fixed, store, log=None)
 
 
 def test_series_rejects_bad_definitions():
@@ -270,3 +278,30 @@ def test_a_sweep_can_start_from_another_sweeps_point():
                 "7-8", "x", start=("S_h0.127", 3))
     with pytest.raises(ValueError, match="start needs a given amplitude"):
         Study("s", 60, study.reference, [bad], []).series(bad, "rule")
+
+
+def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path):
+    from ase_sheet.studies.run import run_study
+
+    url = str(tmp_path / "f.db")
+    pts = _mini_study(2)[0].points
+    opts = {"analysis": {"dent_margin": 1.0, "tip_margin": 2.0}, **SMALL}
+    run_series(Series("a", 20, pts[:1], **opts), StudyStore(url), log=None)
+    broken = Series("a", 20, pts, **{**opts, "amplitude": 0.2})  # not the stored study
+    fine = Series("b", 20, pts[:1], **{**opts, "amplitude": "seed"}, seed=("a", 0))
+    orphan = Series("c", 20, pts[1:], **opts, seed=("a", 1))
+    lines = []
+
+    class Log:
+        def write(self, text):
+            lines.append(text)
+
+        def flush(self):
+            pass
+
+    with pytest.raises(RuntimeError, match="2 series did not complete") as err:
+        run_study([broken, fine, orphan], url, log=Log(), poll=0.5)
+    assert "a: series 'a'" in str(err.value) and "the rule gives" in str(err.value)
+    assert "c: not run, its seed ('a', 1) was never stored" in str(err.value)
+    assert any("series a FAILED" in t for t in lines)
+    assert [r.index for r in StudyStore(url).rows("b")] == [0]  # b ran on and is stored

@@ -47,7 +47,9 @@ def run_study(
 
     A series whose seed is another series' point is submitted once that point is
     stored, so one call runs a whole study in dependency order (list order among
-    the ready ones); the executor does the scheduling.
+    the ready ones); the executor does the scheduling.  A series that fails is
+    reported at once and the others run on (what they compute is stored); at the end
+    a RuntimeError lists every series that failed or never got its seed.
     """
     names = [s.name for s in series]
     if len(set(names)) != len(names):
@@ -66,6 +68,7 @@ def run_study(
     start = _stored(store, wanted)
     futures: dict = {}
     last = (start, t0)
+    failed: dict[str, BaseException] = {}
     try:
         while waiting or any(not f.done() for f in futures):
             for s in [s for s in waiting if s.seed is None or store.find(*s.seed) is not None]:
@@ -73,12 +76,17 @@ def run_study(
                 waiting.remove(s)
             running = {f for f in futures if not f.done()}
             if not running and waiting:
-                raise RuntimeError(
-                    "seeds never stored for: " + ", ".join(f"{s.name} ({s.seed})" for s in waiting)
-                )
+                break  # their seeds will never be stored
             done, _ = wait(running, timeout=poll, return_when=FIRST_COMPLETED)
             for f in done:
-                f.result()  # a failed series raises here, with its traceback
+                exc = f.exception()
+                if exc is not None and futures[f] not in failed:
+                    # say it now; the series that do not need it run on, so nothing
+                    # they compute is lost
+                    failed[futures[f]] = exc
+                    if log:
+                        log.write(f"study: series {futures[f]} FAILED: {exc}\n")
+                        log.flush()
             n = _stored(store, wanted)
             # a line when a point lands, else once a minute
             if log and (n != last[0] or time.perf_counter() - last[1] >= 60):
@@ -88,6 +96,10 @@ def run_study(
                 eta = f"{(total - n) / rate:.0f} s" if rate > 0 else "?"
                 log.write(f"study: {n}/{total} points stored, {el:.0f} s elapsed, ETA {eta}\n")
                 log.flush()
+        if failed or waiting:
+            lines = [f"{n}: {e}" for n, e in failed.items()]
+            lines += [f"{s.name}: not run, its seed {s.seed} was never stored" for s in waiting]
+            raise RuntimeError(f"{len(lines)} series did not complete:\n  " + "\n  ".join(lines))
         return {futures[f]: f.result() for f in futures}
     finally:
         if own:

@@ -279,6 +279,7 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             states[i] = store.atoms(row)
             if a_ref is None and i == series.reference_index():
                 a_ref = float(row.amplitude)
+            _check_stored(series, row, point, a_ref)
             if log:
                 log.write(f"[{series.name}] point {i} stored already ({n_done}/{total})\n")
             continue
@@ -340,6 +341,28 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
         states[i] = atoms
         _report(log, series, i, measurements, rec, n_done, total, t0)
     return [ids[i] for i in range(total)]
+
+
+def _check_stored(series: Series, row, point: dict, a_ref: float | None) -> None:
+    """A stored point must be the one this series would compute: resuming a store made
+    with other settings (a changed grid, rule or beta tolerance) would otherwise mix
+    two studies without a word."""
+    why = None
+    if not (math.isclose(row.thickness, point["thickness"], rel_tol=1e-9)
+            and math.isclose(row.separation, point["separation"], rel_tol=1e-9)):
+        why = f"it is h={row.thickness:g}, S={row.separation:g}"
+    elif series.mode == "rule" and a_ref is not None and not math.isclose(
+            row.amplitude, series.rule_amplitude(point, a_ref), rel_tol=1e-9):
+        why = (f"its A={row.amplitude:.6g}, the rule gives "
+               f"{series.rule_amplitude(point, a_ref):.6g}")
+    elif series.mode == "beta" and not (
+            abs(row.get("beta", math.nan) - series.beta) <= series.beta_tol):
+        why = f"its beta {row.get('beta')} is not within {series.beta_tol} of {series.beta}"
+    if why:
+        raise RuntimeError(
+            f"series {series.name!r}: the stored point {row.index} is not this series' "
+            f"point {point} ({why}); use a new store (--db) for a different study"
+        )
 
 
 def _reach(series, prev, target, predicted, log):
