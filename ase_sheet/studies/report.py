@@ -168,8 +168,11 @@ def _style(mode):
 
 
 def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[str]:
-    """Figs. 7-11 (log-log with fits) and beta along every series, as PNGs in ``out``."""
+    """Figs. 7-11 (log-log with fits, points that fail their measurement check
+    crossed) and beta along every series, as PNGs in ``out``."""
     import matplotlib
+
+    from ..analysis.report import LATTICE_WIDTH
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -191,6 +194,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
         if not sweeps:
             continue
         fig, ax = plt.subplots(figsize=(6.0, 4.4))
+        marked = False
         for k, sw in enumerate(sweeps):
             color = f"C{k}"
             for mode in ("rule", "beta"):
@@ -200,8 +204,10 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                 if q == "Rc":
                     choice = choice or next(iter(t["Rc"]))
                     y, key = t["Rc"][choice], f"Rc {choice}"
+                    failed = ~t["Rc_one_sided"][choice]
                 else:
                     y, key = t["width"], "width"
+                    failed = ~(t["width"] >= LATTICE_WIDTH)
                 x = t[vary]
                 f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
                 lab = f"{sw.label}, {mode}"
@@ -213,6 +219,12 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                             lw=0.8, **{"ls": _style(mode)["ls"]})
                 ax.plot(x, y, "o" if mode == "beta" else "s", color=color, ls="none",
                         mfc=_style(mode).get("mfc", color), label=lab)
+                if failed.any():
+                    ax.plot(x[failed], y[failed], "kx", ms=9, ls="none",
+                            label=None if marked else "check failed (" + (
+                                "not one-sided" if q == "Rc" else f"width < {LATTICE_WIDTH:g} a"
+                            ) + ")")
+                    marked = True
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel({"thickness": "h / a", "separation": "S / a"}[vary])
@@ -392,6 +404,7 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     results = {"fits": fitted, "path_checks": check, "times": times,
                "checked_fits": chk,
                "beta_sensitivity": beta_sensitivity(study, store),
-               "convergence": _convergence(study, store), "figures": files}
+               "convergence": _convergence(study, store),
+               "figures": [str(Path(f).relative_to(out)) for f in files]}
     (out / "results.json").write_text(json.dumps(results, indent=2))
     return results
