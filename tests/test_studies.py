@@ -305,3 +305,44 @@ def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path):
     assert "c: not run, its seed ('a', 1) was never stored" in str(err.value)
     assert any("series a FAILED" in t for t in lines)
     assert [r.index for r in StudyStore(url).rows("b")] == [0]  # b ran on and is stored
+
+
+def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
+    """advance(): a failed step is retried from the previous state, then split at its
+    log-midpoint, recursively.  A stand-in relaxation that only succeeds for steps of
+    at most 7 % in h (the bookkeeping, not the physics) checks the splitting."""
+    import math
+    from types import SimpleNamespace
+
+    from ase_sheet.scenes import crescent
+    from ase_sheet.studies import series as series_mod
+
+    calls = []
+
+    def fake_relax(atoms, fmax):
+        h = atoms.info["crescent"]["thickness"]
+        ok = abs(math.log(h / atoms.info["reached_h"])) <= 0.07
+        calls.append((round(atoms.info["reached_h"], 5), round(h, 5), ok))
+        if ok:
+            atoms.info["reached_h"] = h
+        result = SimpleNamespace(converged=ok, message="" if ok else "not converged",
+                                 todict=lambda: {"converged": ok})
+        return result, SimpleNamespace(found=True, message="")
+
+    monkeypatch.setattr(series_mod, "_relax", fake_relax)
+    prev = crescent(side=10, thickness=0.1, separation=5.0, amplitude=0.1)
+    prev.info["reached_h"] = 0.1
+    target = {"thickness": 0.12, "separation": 5.0, "amplitude": 0.1}
+    atoms, rec = series_mod.advance(prev, target, 1e-9)
+    assert "failure" not in rec and atoms.info["reached_h"] == pytest.approx(0.12)
+    assert atoms.info["crescent"]["thickness"] == pytest.approx(0.12)
+    # 0.1 -> 0.12 (18 %) fails, so do its halves (9 %); the quarters (4.6 %) go
+    ok_steps = [(a, b) for a, b, ok in calls if ok]
+    assert len(ok_steps) == 4
+    hs = [0.1] + [b for _, b in ok_steps]
+    assert all(abs(math.log(b / a)) <= 0.07 for a, b in zip(hs[:-1], hs[1:], strict=True))
+    assert rec["substeps"] == len(calls)
+    # with no splitting allowed the step fails and says why
+    prev.info["reached_h"] = 0.1
+    _, rec = series_mod.advance(prev, target, 1e-9, depth=0)
+    assert rec["failure"] == "not converged"
