@@ -126,6 +126,12 @@ def _analyze(args) -> int:
             f"beta = {b['beta']:.4f} rad; tip curvature {w['tip_curvature']:.4f} /a, "
             f"width {w['width']:.3f} a; max |b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}"
         )
+        if not flags.get("sharp_tip", True):
+            print(
+                f"warning: no sharp tip (|C_tip| is {w['tip_prominence']:.1f}x the median "
+                "|C_par| along the line): this converged state is not a crescent, and its "
+                "'width' and R_c measure nothing"
+            )
         if not flags.get("lattice_resolved", True):
             print(
                 f"warning: the crescent is {w['width']:.2f} lattice spacings wide: the tip "
@@ -144,7 +150,8 @@ def _analyze(args) -> int:
             f"{100 * result['stretching']['top3_share']:.1f} % of the stretching energy"
         )
     print("wrote " + ", ".join([str(json_path), *figures]))
-    ok = flags["converged"] and flags["crescent_found"] and "measurement_error" not in flags
+    ok = (flags["converged"] and flags["crescent_found"] and "measurement_error" not in flags
+          and flags.get("sharp_tip", True))
     return 0 if ok else 1
 
 

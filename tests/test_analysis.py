@@ -99,6 +99,22 @@ def test_top_share_on_a_synthetic_field():
     assert top_share(rng.permutation(e), 0.03) == pytest.approx(top_share(e, 0.03))
 
 
+def test_tip_prominence_tells_a_sharp_tip_from_a_smooth_bend():
+    from ase_sheet.analysis.crescent import TIP_PROMINENCE, CurvatureProfile, tip_prominence
+
+    s = np.linspace(-30, 30, 61)
+
+    def prof(c):
+        tip = int(np.argmin(c))
+        return CurvatureProfile(s, s, c, c * 0, c * 0, tip, float(c[tip]), 1 / abs(c[tip]), 0.0)
+
+    w = 5.0  # a crescent: a Lorentzian peak of width w on a 1/r background
+    sharp = -1 / w / (1 + (s / w) ** 2) - 0.01 / (1 + np.abs(s))
+    smooth = -0.01 * (1 + 0.5 * np.cos(s / 20))  # a gently bent sheet, no tip
+    assert tip_prominence(prof(sharp)) > TIP_PROMINENCE > tip_prominence(prof(smooth))
+    assert tip_prominence(prof(smooth)) == pytest.approx(1.5 / 1.36, rel=0.1)
+
+
 def test_crescent_radius_of_a_known_ridge_and_a_row_that_jumps_sides():
     """A stretching map whose ridge is the circle x = x0 - (R - sqrt(R^2 - y^2))
     (Gaussian across it, so the parabolic refinement of log e is exact) gives R; a
@@ -143,6 +159,7 @@ def test_relaxed_small_crescent_measurements(small_traj):
     # beta fit's kink agrees with the curvature tip to within the tip region
     assert -10.0 < w["tip_x"] < 10.0
     assert abs(w["tip_x"] - r["beta"]["tip_x"]) < 2.0
+    assert r["flags"]["sharp_tip"] and r["width"]["tip_prominence"] >= 10
     for v in r["crescent_radius"].values():
         assert np.isfinite(v) and v > 0
     assert len(r["crescent_radius"]) >= 3

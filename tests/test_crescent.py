@@ -242,3 +242,25 @@ def test_restrict_undoes_prolong_and_similar_scene_scales_the_scene():
     assert back.info["crescent"]["amplitude"] == pytest.approx(a["amplitude"])
     with pytest.raises(ValueError, match="factor"):
         similar_scene(atoms, 3)
+
+
+def test_span_keeps_the_outer_centres_where_they_are_on_a_larger_sheet():
+    import math
+
+    from ase_sheet.scenes.crescent import set_scene, similar_scene
+
+    paper = crescent(side=20, thickness=0.102, separation=10.0, amplitude=0.1)
+    assert "span" not in paper.info["crescent"]  # default: the paper's placement
+    y20 = 20 * math.sqrt(3) / 4
+    big = crescent(side=30, thickness=0.102, separation=10.0, amplitude=0.1, span=y20)
+    def centres(atoms):
+        return np.array([p["kwargs"]["center"] for p in atoms.calc.parameters.potentials])
+
+    np.testing.assert_allclose(centres(big), centres(paper))  # same scene, larger sheet
+    assert centres(crescent(side=30, separation=10.0, amplitude=0.1))[0, 1] > y20
+    set_scene(big, amplitude=0.2)  # a continuation step keeps it
+    assert big.info["crescent"]["span"] == y20
+    np.testing.assert_allclose(centres(big), centres(paper))
+    assert similar_scene(big, 2).info["crescent"]["span"] == 2 * y20
+    with pytest.raises(ValueError, match="span"):
+        crescent(side=20, separation=10.0, amplitude=0.1, span=20.0)

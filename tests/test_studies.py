@@ -150,6 +150,9 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
         + [(f"h_S10/{m}", i) for m in ("rule", "beta") for i in range(3)]
     )
     assert all(r.converged and r.crescent for r in rows)
+    # every continued state kept its tip (a predictor had once thrown a fixed-beta step
+    # onto a tipless branch with the target beta: width 145 a)
+    assert all(r.data["measurements"]["flags"]["sharp_tip"] for r in rows)
     target = study.sweeps[0].beta
     beta_rows = store.rows("h_S10/beta")
     assert all(abs(r.beta - target) <= study.beta_tol for r in beta_rows)
@@ -173,10 +176,12 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     for name in ("h_S10/rule", "h_S10/beta"):
         ms = [r.data["measurements"] for r in store.rows(name)]
         gone = out["checked_fits"]["dropped"][name]
-        assert gone["width"] == sum(m["width"]["width"] < LATTICE_WIDTH for m in ms)
+        assert gone["width"] == sum(
+            m["width"]["width"] < LATTICE_WIDTH or not m["flags"]["sharp_tip"] for m in ms)
         for c in ms[0]["crescent_radius"]:
             assert gone[f"Rc {c}"] == sum(
-                not m["flags"]["crescent_line_one_sided"][c] for m in ms)
+                not (m["flags"]["crescent_line_one_sided"][c] and m["flags"]["sharp_tip"])
+                for m in ms)
     assert "### Slopes on checked points only" in text
     for f in out["figures"]:
         assert (tmp_path / "report" / "figures" / f.split("/")[-1]).stat().st_size > 1000
@@ -333,7 +338,7 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
     prev = crescent(side=10, thickness=0.1, separation=5.0, amplitude=0.1)
     prev.info["reached_h"] = 0.1
     target = {"thickness": 0.12, "separation": 5.0, "amplitude": 0.1}
-    atoms, rec = series_mod.advance(prev, target, 1e-9)
+    atoms, rec = series_mod.advance(prev, target, 1e-9, tip_margin=None)
     assert "failure" not in rec and atoms.info["reached_h"] == pytest.approx(0.12)
     assert atoms.info["crescent"]["thickness"] == pytest.approx(0.12)
     # 0.1 -> 0.12 (18 %) fails, so do its halves (9 %); the quarters (4.6 %) go
@@ -344,5 +349,5 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
     assert rec["substeps"] == len(calls)
     # with no splitting allowed the step fails and says why
     prev.info["reached_h"] = 0.1
-    _, rec = series_mod.advance(prev, target, 1e-9, depth=0)
+    _, rec = series_mod.advance(prev, target, 1e-9, depth=0, tip_margin=None)
     assert rec["failure"] == "not converged"

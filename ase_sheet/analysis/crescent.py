@@ -15,6 +15,13 @@ from ase import Atoms
 from ..lattice import rest_positions
 from .curvature import triangle_curvatures
 
+#: A crescent's tip is a sharp curvature peak on the line of symmetry: |C_tip| over the
+#: median |C_par| along the line was 27-816 for the 87 crescent states of the paper
+#: study (27 for the broadest, width 36 a) and 1.9-3.0 for converged states without a
+#: tip (cold starts at S = 41 and on a side-90 sheet, a side-20 fixed-beta step).
+#: Below this the "width" is not a crescent's.
+TIP_PROMINENCE = 10.0
+
 
 @dataclass
 class CurvatureProfile:
@@ -81,6 +88,22 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
         width=float(1.0 / abs(cpar[tip])),
         quality=curv.quality(),
     )
+
+
+def tip_prominence(prof: CurvatureProfile) -> float:
+    """|C_tip| over the median |C_par| along the line of symmetry: large for a crescent
+    (a sharp curvature peak at the tip), of order 1 for a smoothly bent sheet."""
+    c = np.abs(prof.c_par[np.isfinite(prof.c_par)])
+    return float(abs(prof.c_tip) / np.median(c)) if len(c) else float("nan")
+
+
+def has_sharp_tip(atoms: Atoms, exclude: float = 4.0) -> bool:
+    """Whether a relaxed sheet's symmetry line has a crescent tip (``tip_prominence``
+    >= TIP_PROMINENCE); ``exclude``: the dent margin (a) of :func:`curvature_profile`."""
+    try:
+        return tip_prominence(curvature_profile(atoms, exclude=exclude)) >= TIP_PROMINENCE
+    except (ValueError, np.linalg.LinAlgError):
+        return False
 
 
 def top_share(energies: np.ndarray, fraction: float = 0.03) -> float:

@@ -42,7 +42,13 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     of the thickness h, as the paper plots them."""
     from ..newton import net_external_force
     from ..scenes.crescent import check_crescent
-    from .crescent import crescent_radius, curvature_profile, top_share
+    from .crescent import (
+        TIP_PROMINENCE,
+        crescent_radius,
+        curvature_profile,
+        tip_prominence,
+        top_share,
+    )
     from .profile import deformation_angle
 
     atoms = load_state(source, frame)
@@ -83,11 +89,13 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         # an unrelaxed or unusual state: say what failed instead of a wrong number
         out["flags"]["measurement_error"] = str(exc)
         return out
+    prominence = tip_prominence(prof)
     out["width"] = {
         "tip_curvature": prof.c_tip,
         "width": prof.width,
         "tip_x": float(prof.x[prof.tip]),
         "fit_quality_max_b2_b3": prof.quality,
+        "tip_prominence": prominence,
     }
     out["beta"] = beta.todict()
     out["stretching"] = {
@@ -104,6 +112,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     # the lattice is a continuum only for curvatures << 1/a (paper Sec. III); below a
     # width of LATTICE_WIDTH spacings the tip is resolved by a handful of triangles
     out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH)
+    out["flags"]["sharp_tip"] = bool(prominence >= TIP_PROMINENCE)
     out["flags"]["crescent_line_one_sided"] = {r.choice: r.one_sided for r in radii}
     if h:
         out["width"]["width_h"] = prof.width / h

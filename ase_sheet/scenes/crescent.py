@@ -37,6 +37,9 @@ class CrescentScene:
     amplitude: float = 1.0
     xi: float = 1.0
     k: float = 1.0
+    # distance of the outer centres from the symmetry line; None: the paper's
+    # side * sqrt(3) / 4 (Sec. III), which moves them when the sheet grows
+    span: float | None = None
 
     @property
     def J(self) -> float:
@@ -44,7 +47,8 @@ class CrescentScene:
 
     def centers(self) -> np.ndarray:
         """(6, 3) potential centres in the paper's order."""
-        s, y = self.separation, self.side * math.sqrt(3.0) / 4.0
+        s = self.separation
+        y = self.side * math.sqrt(3.0) / 4.0 if self.span is None else self.span
         return np.array(
             [(s, y, 0), (s, 0, 0), (s, -y, 0), (-s, y, 0), (-s, 0, 0), (-s, -y, 0)], float
         )
@@ -63,7 +67,10 @@ class CrescentScene:
         ]
 
     def todict(self) -> dict:
-        return {**asdict(self), "J": self.J}
+        d = {**asdict(self), "J": self.J}
+        if d["span"] is None:  # the paper's placement: stored states stay as they were
+            del d["span"]
+        return d
 
 
 def scaled_amplitude(thickness: float, separation: float, reference: dict | None = None) -> float:
@@ -196,6 +203,7 @@ def similar_scene(atoms: Atoms, factor: float, amplitude: float | None = None) -
         amplitude=amp if amplitude is None else amplitude,
         xi=info["xi"],
         k=info["k"],
+        span=None if info.get("span") is None else info["span"] * factor,
     )
     new.positions = pos
     return new
@@ -211,6 +219,7 @@ def coarse_scene(scene: CrescentScene) -> CrescentScene:
         scene.amplitude / 2,
         scene.xi,
         scene.k,
+        None if scene.span is None else scene.span / 2,
     )
 
 
@@ -227,6 +236,7 @@ def crescent(
     min_side: int = 16,
     quiet: bool = True,
     cone: dict | None = None,
+    span: float | None = None,
 ) -> Atoms:
     """The crescent scene, ready to relax (lattice units).
 
@@ -237,7 +247,9 @@ def crescent(
     for an expensive scene; needs an even side) or ``"dents"`` (the paper's start:
     only the nodes near the centres moved; it relaxes to the symmetric, crescent-free
     state, kept for tests).  ``cone``: keyword arguments for :func:`cone_guess`.
-    ``pin`` fixes x of the centre node (the soft rigid x-translation).
+    ``pin`` fixes x of the centre node (the soft rigid x-translation).  ``span``:
+    distance (a) of the outer centres from the symmetry line (default: the paper's
+    side sqrt(3)/4); fix it to grow the sheet around an unchanged scene.
     Scene parameters are in ``atoms.info["crescent"]``.
     """
     from ..calculator import SheetCalculator
@@ -248,7 +260,10 @@ def crescent(
         raise ValueError(f"amplitude must be > 0, got {amplitude!r}")
     if not (0 < separation < side):
         raise ValueError(f"separation must lie inside the sheet (0 < S < side = {side})")
-    scene = CrescentScene(side, thickness, separation, float(amplitude), xi, k)
+    if span is not None and not (0 < span < side * math.sqrt(3.0) / 2):
+        raise ValueError(f"span must lie inside the sheet (0 < span < {side}*sqrt(3)/2)")
+    scene = CrescentScene(side, thickness, separation, float(amplitude), xi, k,
+                          None if span is None else float(span))
     atoms = hexagonal_sheet(side)
     pos = atoms.positions
     if start == "cone" or (start == "coarse" and (side % 2 or side // 2 < min_side)):
@@ -268,6 +283,7 @@ def crescent(
             pin=pin,
             min_side=min_side,
             quiet=quiet,
+            span=c.span,
         )
         relax(coarse, fmax=1e-7, quiet=quiet)
         pos = prolong(coarse.positions, c.side)
@@ -360,6 +376,7 @@ def set_scene(
         float(info["amplitude"] if amplitude is None else amplitude),
         info["xi"],
         info["k"],
+        info.get("span"),
     )
     if isinstance(atoms.calc, SheetCalculator):
         atoms.calc.set(thickness=scene.thickness, potentials=scene.potentials())
@@ -391,11 +408,15 @@ def find_amplitude(
     Measured here (h = 0.102, S = 30): pi - beta grows roughly like A^0.05-0.1, so A
     spans decades for a few tenths of a radian.  Each trial relaxes from the previous
     relaxed state; the next A is a secant step in (log A, log(pi - beta)), starting from
-    ``exponent``.  Stops when |beta - target| <= ``tol``; returns (A, history) with one
-    dict per trial (A, beta, energy, converged).  ``beta_options`` go to
+    ``exponent``.  A trial that loses the crescent's sharp tip (``has_sharp_tip``: a
+    tipless branch can have the target beta) is not measured: the search returns to
+    the last A that kept it and halves the step.  Stops when |beta - target| <= ``tol``;
+    returns (A, history) with one dict per trial (A, beta (None for a tipless trial),
+    energy, converged).  ``beta_options`` go to
     :func:`~ase_sheet.analysis.deformation_angle` (its margins are a measurement
     choice: use the same ones when comparing scenes).  Raises RuntimeError if it fails.
     """
+    from ..analysis.crescent import has_sharp_tip
     from ..analysis.profile import deformation_angle
     from ..relaxation import relax
 
@@ -405,12 +426,28 @@ def find_amplitude(
     amp = float(atoms.info["crescent"]["amplitude"])
     target = math.log(math.pi - beta)
     slope = exponent
+    margin = (beta_options or {}).get("dent_margin", 4.0)
+    good = None  # (A, positions) of the last trial that kept the crescent's tip
     for _ in range(max_iter):
         set_amplitude(atoms, amp)
         res = relax(atoms, fmax=fmax, quiet=True, **relax_options)
         check = check_crescent(atoms)
         if not check.found:
             raise RuntimeError(f"find_amplitude: at A = {amp:.4g}: {check.message}")
+        if not has_sharp_tip(atoms, exclude=margin):
+            # a tipless branch can have the same beta: step back towards the last
+            # A that kept the tip instead of measuring this one
+            history.append({"amplitude": amp, "beta": None, "energy": res.energy,
+                            "converged": res.converged, "sharp_tip": False})
+            if log is not None:
+                log.write(f"  A = {amp:.5g}: no sharp tip, halving the step\n")
+            if good is None:
+                raise RuntimeError(f"find_amplitude: at A = {amp:.4g} the sheet has no "
+                                   "sharp tip (not a crescent)")
+            amp = math.sqrt(amp * good[0])
+            atoms.positions = good[1]
+            continue
+        good = (amp, atoms.positions.copy())
         b = deformation_angle(atoms, **(beta_options or {})).beta
         history.append(
             {"amplitude": amp, "beta": b, "energy": res.energy, "converged": res.converged}
@@ -421,14 +458,14 @@ def find_amplitude(
             log.flush()
         if abs(b - beta) <= tol:
             return amp, history
-        if len(history) >= 2:
-            h0, h1 = history[-2], history[-1]
+        measured = [t for t in history if t["beta"] is not None]
+        if len(measured) >= 2:
+            h0, h1 = measured[-2], measured[-1]
             dy = math.log(math.pi - h1["beta"]) - math.log(math.pi - h0["beta"])
             dx = math.log(h1["amplitude"]) - math.log(h0["amplitude"])
             if dx != 0 and dy / dx > 1e-3:
                 slope = dy / dx
         step = (target - math.log(math.pi - b)) / slope
         amp = amp * math.exp(float(np.clip(step, -math.log(30.0), math.log(30.0))))
-    raise RuntimeError(
-        f"find_amplitude: beta {history[-1]['beta']:.4f} after {max_iter} trials, target {beta}"
-    )
+    last = [t["beta"] for t in history if t["beta"] is not None][-1]
+    raise RuntimeError(f"find_amplitude: beta {last:.4f} after {max_iter} trials, target {beta}")

@@ -37,7 +37,8 @@ def series_table(store: StudyStore, name: str) -> dict | None:
     choices = list(m[0].get("crescent_radius", {}))
     out["Rc"] = {c: np.array([x.get("crescent_radius", {}).get(c, np.nan) for x in m])
                  for c in choices}
-    # a row without the flag (stored before it existed) counts as unchecked
+    # a row without a flag (stored before it existed) counts as unchecked
+    out["sharp_tip"] = np.array([bool(x.get("flags", {}).get("sharp_tip")) for x in m])
     out["Rc_one_sided"] = {
         c: np.array([bool(x.get("crescent_radius_points", {}).get(c, {}).get("one_sided"))
                      for x in m])
@@ -67,9 +68,9 @@ def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
     and choice (geometric mean, t interval).
 
-    ``checked``: only the points whose measurement passed its check, both fixed
-    before any fit: widths of at least LATTICE_WIDTH a (``analyze``'s
-    ``lattice_resolved`` flag) and R_c from one-sided crescent lines
+    ``checked``: only the points whose measurement passed its checks, all fixed
+    before any fit: a sharp tip (``analyze``'s ``sharp_tip``), widths of at least
+    LATTICE_WIDTH a (``lattice_resolved``) and R_c from one-sided crescent lines
     (``crescent_line_one_sided``); "dropped" then counts what each fit left out."""
     from scipy import stats
 
@@ -80,11 +81,12 @@ def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     dropped: dict = {}
     for sw, mode, name, t in _tables(study, store):
         x = t[sw.vary]
-        keep = t["width"] >= LATTICE_WIDTH if checked else np.ones(len(x), bool)
+        tip = t["sharp_tip"] if checked else np.ones(len(x), bool)
+        keep = tip & (t["width"] >= LATTICE_WIDTH) if checked else tip
         f = {"width": _fit(x[keep], t["width"][keep])}
         gone = {"width": int((~keep).sum())}
         for c, rc in t["Rc"].items():
-            keep = t["Rc_one_sided"][c] if checked else np.ones(len(x), bool)
+            keep = tip & t["Rc_one_sided"][c] if checked else tip
             f[f"Rc {c}"] = _fit(x[keep], rc[keep])
             gone[f"Rc {c}"] = int((~keep).sum())
             if abs(sw.beta - 2.74) < 0.01:
@@ -158,8 +160,11 @@ def path_checks(study: Study, store: StudyStore) -> list[dict]:
         rel = {k: (b[k] / a[k] - 1) if a[k] and b[k] is not None else None
                for k in a if k not in ("fmax", "wall_time")}
         da = np.abs(store.atoms(cold).positions - store.atoms(warm).positions).max()
+        tips = [bool(r.data["measurements"].get("flags", {}).get("sharp_tip"))
+                for r in (cold, warm)]
         out.append({"point": f"{c['sweep']}#{c['index']}", "cold": a, "continued": b,
-                    "relative_difference": rel, "max_displacement": float(da)})
+                    "relative_difference": rel, "max_displacement": float(da),
+                    "sharp_tip": {"cold": tips[0], "continued": tips[1]}})
     return out
 
 
@@ -204,10 +209,10 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                 if q == "Rc":
                     choice = choice or next(iter(t["Rc"]))
                     y, key = t["Rc"][choice], f"Rc {choice}"
-                    failed = ~t["Rc_one_sided"][choice]
+                    failed = ~(t["Rc_one_sided"][choice] & t["sharp_tip"])
                 else:
                     y, key = t["width"], "width"
-                    failed = ~(t["width"] >= LATTICE_WIDTH)
+                    failed = ~((t["width"] >= LATTICE_WIDTH) & t["sharp_tip"])
                 x = t[vary]
                 f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
                 lab = f"{sw.label}, {mode}"
@@ -222,8 +227,8 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                 if failed.any():
                     ax.plot(x[failed], y[failed], "kx", ms=9, ls="none",
                             label=None if marked else "check failed (" + (
-                                "not one-sided" if q == "Rc" else f"width < {LATTICE_WIDTH:g} a"
-                            ) + ")")
+                                "no tip or not one-sided" if q == "Rc"
+                                else f"no tip or width < {LATTICE_WIDTH:g} a") + ")")
                     marked = True
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -321,10 +326,13 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         )
     L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
     if chk.get("dropped"):
+        from ..analysis.crescent import TIP_PROMINENCE
         from ..analysis.report import LATTICE_WIDTH
 
         L += ["### Slopes on checked points only",
-              "", f"Widths of at least {LATTICE_WIDTH:g} a (below it the tip is a handful of "
+              "", "States with a sharp tip (|C_tip| at least "
+              f"{TIP_PROMINENCE:g}x the median |C_par| on the line), widths of at least "
+              f"{LATTICE_WIDTH:g} a (below it the tip is a handful of "
               "triangles) and R_c from crescent lines whose chosen points lie on one side of "
               "the tip (a row's stretching maximum can jump across the plateau there, which "
               "the circle fit cannot see); both checks are fixed in `analyze`, not chosen "
@@ -366,21 +374,28 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
             L.append(f"| {k} | {a:.6g} | {b:.6g} | {v:+.1e} |" if v is not None
                      else f"| {k} | {a} | {b} | n/a |")
         L += ["", f"Largest node displacement between the two states: "
-              f"{check['max_displacement']:.1e} a.", ""]
+              f"{check['max_displacement']:.1e} a."]
+        tips = check.get("sharp_tip", {})
+        if not all(tips.values()):
+            L += ["", "Sharp tip (a crescent): " + ", ".join(
+                f"{k} {'yes' if v else 'NO'}" for k, v in tips.items()) + "."]
+        L.append("")
     L += ["## Points", "", "| series | h | S | A | beta | width | " +
           " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | wall s |",
           "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|"]
     for r in store.rows():
         m = r.data["measurements"]
         sided = m.get("flags", {}).get("crescent_line_one_sided", {})
+        tipless = "" if m.get("flags", {}).get("sharp_tip") else " (no tip)"
         rc = " | ".join(f"{v:.3f}" + ("" if sided.get(c) else " †")
                         for c, v in m.get("crescent_radius", {}).items())
         L.append(f"| {r.series}#{r.index} | {r.thickness:.4g} | {r.separation:.4g} | "
                  f"{r.amplitude:.4g} | {m.get('beta', {}).get('beta', float('nan')):.4f} | "
-                 f"{m.get('width', {}).get('width', float('nan')):.3f} | {rc} | "
+                 f"{m.get('width', {}).get('width', float('nan')):.3f}{tipless} | {rc} | "
                  f"{r.fmax_reached:.1e} | {r.wall_time:.1f} |")
     L += ["", "†: not one-sided (the crescent line's chosen points lie on both sides of the "
-          "tip), left out of the checked fits.", "", "## Figures", ""]
+          "tip); (no tip): no sharp curvature peak on the line, not a crescent.  Both are "
+          "left out of the checked fits.", "", "## Figures", ""]
     L += [f"![{Path(f).stem}]({Path(f).relative_to(out)})" for f in files]
     return "\n".join(L) + "\n"
 

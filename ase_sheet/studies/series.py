@@ -152,11 +152,17 @@ def advance(
     start: np.ndarray | None = None,
     depth: int = 4,
     log=None,
+    tip_margin: float | None = 4.0,
 ) -> tuple[Atoms, dict]:
     """Relax ``target`` (thickness, separation, amplitude) starting from ``start``
     positions (default: ``previous``'s).  A failed step is retried from ``previous``,
-    then split at its (log-)midpoint, up to ``depth`` times.  Returns the new atoms and
+    then split at its (log-)midpoint, up to ``depth`` times.  A step fails if it does
+    not converge, loses the potentials (``check_crescent``) or, unless ``tip_margin``
+    is None, ends without a sharp tip (``has_sharp_tip`` with that dent margin, a): a
+    predictor can throw the sheet onto a tipless branch.  Returns the new atoms and
     the relax record (``substeps``: relaxations used; ``failure`` if it failed)."""
+    from ..analysis.crescent import has_sharp_tip
+
     t0 = time.perf_counter()
     subs = 0
     for pos in ([start] if start is not None else []) + [previous.positions]:
@@ -166,11 +172,14 @@ def advance(
         set_scene(atoms, target["thickness"], target["separation"], target["amplitude"])
         result, check = _relax(atoms, fmax)
         subs += 1
-        if result.converged and check.found:
+        tip = tip_margin is None or not (result.converged and check.found) or has_sharp_tip(
+            atoms, exclude=tip_margin)
+        if result.converged and check.found and tip:
             rec = dict(result.todict(), substeps=subs, wall_time=time.perf_counter() - t0)
             rec["predictor"] = pos is start
             return atoms, rec
-    why = check.message if not check.found else result.message
+    why = (check.message if not check.found else result.message if not result.converged
+           else "no sharp tip: the sheet left the crescent branch")
     if depth == 0:
         rec = dict(result.todict(), substeps=subs, failure=why)
         return atoms, rec
@@ -185,10 +194,10 @@ def advance(
             f"  step failed ({why}); splitting at h={mid['thickness']:.4g} "
             f"S={mid['separation']:.4g} A={mid['amplitude']:.4g}\n"
         )
-    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log)
+    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log, tip_margin=tip_margin)
     if "failure" in r1:
         return half, r1
-    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log)
+    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log, tip_margin=tip_margin)
     r2["substeps"] += subs + r1["substeps"]
     r2["wall_time"] = time.perf_counter() - t0
     return atoms, r2
@@ -233,6 +242,7 @@ def _solve_beta(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict
 
 def _secant_slope(history: list[dict]) -> float | None:
     """d log(pi - beta) / d log A from the last two trials (None if undefined)."""
+    history = [t for t in history if t.get("beta") is not None]  # tipless trials: no beta
     if len(history) < 2:
         return None
     h0, h1 = history[-2], history[-1]
@@ -368,7 +378,8 @@ def _check_stored(series: Series, row, point: dict, a_ref: float | None) -> None
 def _reach(series, prev, target, predicted, log):
     if prev is None:
         return _cold(series, target)
-    return advance(prev, target, series.fmax, start=predicted, log=log)
+    return advance(prev, target, series.fmax, start=predicted, log=log,
+                   tip_margin=series.analysis.get("dent_margin", 4.0))
 
 
 def _report(log, series, i, measurements, rec, n_done, total, t0) -> None:
