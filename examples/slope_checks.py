@@ -13,7 +13,9 @@ within 0.001 rad, by continuation from the reference point) on the study's sheet
   fine sweep starts from the coarse reference state scaled by two (``similar_scene``)
   with its amplitude solved for the same beta.  ~6 minutes on one core.
 * ``size``: the same spacing on a larger sheet (``--large`` side, the boundary
-  farther from the crescent), from its own cold start.  ~10 minutes on one core.
+  farther from the crescent) with the six centres where they are on the study's
+  sheet (``span``; the paper's placement would move the outer ones out with the
+  side), from its own cold start.
 
 States go to ``--db`` (shared by both checks; a rerun resumes).  Prints width / h per
 point, the slopes with 95 % intervals and how converged each state is.
@@ -37,10 +39,22 @@ BETA = 2.743
 THICKNESSES = (0.0803, 0.102, 0.1295)  # the study's grid around the reference h
 
 
-def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
-    """The reference scene on the halved lattice, beta matched, stored as fine/seed#0."""
+def _store_seed(store: StudyStore, name: str, atoms, history, t0: float, mode: str,
+                margin: float) -> None:
     from ase_sheet.analysis.report import analyze
     from ase_sheet.relaxation import ConvergenceWarning, relax
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
+        result = relax(atoms, fmax=1e-9, quiet=True)
+    rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
+    opts = {"tip_margin": margin, "dent_margin": margin}
+    store.save(atoms, name, 0, analyze(atoms, **opts), rec, history, mode)
+
+
+def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
+    """The reference scene on the halved lattice, beta matched, stored as fine/seed#0."""
+    from ase_sheet.relaxation import ConvergenceWarning
     from ase_sheet.scenes.crescent import find_amplitude, similar_scene
 
     t0 = time.perf_counter()
@@ -52,9 +66,22 @@ def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
         warnings.simplefilter("ignore", ConvergenceWarning)
         _, history = find_amplitude(atoms, BETA, tol=0.001, fmax=1e-9, log=sys.stdout,
                                     beta_options=opts)
-        result = relax(atoms, fmax=1e-9, quiet=True)  # already there: one evaluation
-    rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
-    store.save(atoms, "fine/seed", 0, analyze(atoms, **opts), rec, history, "beta")
+    _store_seed(store, "fine/seed", atoms, history, t0, "beta", margin)
+
+
+def large_seed(store: StudyStore, name: str, side: int, large: int, margin: float) -> tuple:
+    """The reference scene on a ``large`` sheet, the centres where they are on ``side``
+    (``span``), from its cold start; stored as name#0."""
+    from ase_sheet.scenes import crescent
+
+    if store.find(name, 0) is None:
+        print(f"reference scene on side {large} (centres as on side {side}), cold start ...",
+              flush=True)
+        t0 = time.perf_counter()
+        atoms = crescent(side=large, thickness=0.102, separation=30.0, amplitude=1.0,
+                         span=side * math.sqrt(3) / 4)
+        _store_seed(store, name, atoms, [], t0, "rule", margin)
+    return (name, 0)
 
 
 def table(store: StudyStore, name: str, scale: float) -> dict:
@@ -65,6 +92,8 @@ def table(store: StudyStore, name: str, scale: float) -> dict:
         "beta": np.array([r.beta for r in rows]),
         "fmax": np.array([r.fmax_reached for r in rows]),
         "converged": all(r.converged for r in rows),
+        "tip": np.array([bool(r.data["measurements"]["flags"].get("sharp_tip"))
+                         for r in rows]),
         "wall": sum(r.wall_time for r in rows),
     }
 
@@ -88,10 +117,11 @@ def cold_seed(store: StudyStore, name: str, side: int, margin: float) -> tuple:
 
 def report(store: StudyStore, tabs: dict) -> bool:
     print(f"\nfixed beta {BETA} (tol 0.001), S = 30 a; h in units of the study's a")
-    print(f"{'sheet':>18} {'h':>7} {'beta':>7} {'width/h':>8} {'fmax':>8}")
+    print(f"{'sheet':>18} {'h':>7} {'beta':>7} {'width/h':>8} {'fmax':>8} sharp tip")
     for lab, t in tabs.items():
-        for h, b, w, f in zip(t["h"], t["beta"], t["w_h"], t["fmax"], strict=True):
-            print(f"{lab:>18} {h:7.4f} {b:7.4f} {w:8.2f} {f:8.1e}")
+        for h, b, w, f, tip in zip(t["h"], t["beta"], t["w_h"], t["fmax"], t["tip"],
+                                   strict=True):
+            print(f"{lab:>18} {h:7.4f} {b:7.4f} {w:8.2f} {f:8.1e} {'yes' if tip else 'NO'}")
     print()
     slopes = []
     for lab, t in tabs.items():
@@ -104,7 +134,10 @@ def report(store: StudyStore, tabs: dict) -> bool:
     change = ", ".join(f"{100 * (y / x - 1):+.1f} %" for x, y in zip(ta["w_h"], tb["w_h"],
                                                                       strict=True))
     print(f"width/h changes by {change}; the slope by {b - a:+.3f}")
-    return all(t["converged"] for t in tabs.values()) and math.isfinite(b - a)
+    if not all(t["tip"].all() for t in tabs.values()):
+        print("NOT a comparison of crescents: some states have no sharp tip (see the table)")
+    return (all(t["converged"] and t["tip"].all() for t in tabs.values())
+            and math.isfinite(b - a))
 
 
 def main(argv=None) -> int:
@@ -127,8 +160,9 @@ def main(argv=None) -> int:
     else:
         if args.large <= side:
             ap.error("--large must exceed --side")
-        name = f"large{args.large}"
-        sweep(store, name, args.large, 1.0, m, cold_seed(store, f"{name}/seed", args.large, m))
+        name = f"large{args.large}_span"
+        sweep(store, name, args.large, 1.0, m,
+              large_seed(store, f"{name}/seed", side, args.large, m))
         tabs[f"side {args.large}"] = table(store, name, 1.0)
     return 0 if report(store, tabs) else 1
 
