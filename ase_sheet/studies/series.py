@@ -8,8 +8,9 @@ steps), which
 roughly halves the Newton iterations (measured at side 60: 21 -> 10 for an h step,
 28 -> 11 for an S step).  A series starts from a stored seed state (another series'
 point) or, without one, from a cold start; the chain runs outward from the point
-nearest the seed.  A step that fails (not converged, or the crescent lost) is retried
-without the predictor, then split in two with the midpoint relaxed first.  Points
+nearest the seed.  A step that fails (not converged, the crescent lost, or no sharp
+tip left) is retried without the predictor, then split in two with the midpoint
+relaxed first.  Points
 already stored are skipped (their states still seed the next point), so an
 interrupted series resumes.
 
@@ -172,14 +173,14 @@ def advance(
         set_scene(atoms, target["thickness"], target["separation"], target["amplitude"])
         result, check = _relax(atoms, fmax)
         subs += 1
-        tip = tip_margin is None or not (result.converged and check.found) or has_sharp_tip(
-            atoms, exclude=tip_margin)
-        if result.converged and check.found and tip:
+        tipless = (result.converged and check.found and tip_margin is not None
+                   and not has_sharp_tip(atoms, exclude=tip_margin))
+        if result.converged and check.found and not tipless:
             rec = dict(result.todict(), substeps=subs, wall_time=time.perf_counter() - t0)
             rec["predictor"] = pos is start
             return atoms, rec
-    why = (check.message if not check.found else result.message if not result.converged
-           else "no sharp tip: the sheet left the crescent branch")
+    why = ("no sharp tip: the sheet left the crescent branch" if tipless
+           else check.message if not check.found else result.message)
     if depth == 0:
         rec = dict(result.todict(), substeps=subs, failure=why)
         return atoms, rec
