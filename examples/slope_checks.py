@@ -15,7 +15,7 @@ within 0.001 rad, by continuation from the reference point) on the study's sheet
 * ``size``: the same spacing on a larger sheet (``--large`` side, the boundary
   farther from the crescent) with the six centres where they are on the study's
   sheet (``span``; the paper's placement would move the outer ones out with the
-  side), from its own cold start.  ~8 minutes on one core at side 90.
+  side), from its own cold start.  ~8 minutes on one core at side 90, ~15 at 120.
 
 States go to ``--db`` (shared by both checks; a rerun resumes).  Prints width / h per
 point, the slopes with 95 % intervals and how converged each state is.
