@@ -99,7 +99,10 @@ def run_study(
         if failed or waiting:
             lines = [f"{n}: {e}" for n, e in failed.items()]
             lines += [f"{s.name}: not run, its seed {s.seed} was never stored" for s in waiting]
-            raise RuntimeError(f"{len(lines)} series did not complete:\n  " + "\n  ".join(lines))
+            first = next(iter(failed.values()), None)  # its traceback rides along
+            raise RuntimeError(
+                f"{len(lines)} series did not complete:\n  " + "\n  ".join(lines)
+            ) from first
         return {futures[f]: f.result() for f in futures}
     finally:
         if own:
