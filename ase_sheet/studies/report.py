@@ -335,7 +335,7 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
               f"{LATTICE_WIDTH:g} a (below it the tip is a handful of "
               "triangles) and R_c from crescent lines whose chosen points lie on one side of "
               "the tip (a row's stretching maximum can jump across the plateau there, which "
-              "the circle fit cannot see); both checks are fixed in `analyze`, not chosen "
+              "the circle fit cannot see); the checks are fixed in `analyze`, not chosen "
               "per series.  (n dropped) after each slope.", "",
               "| series | width slope [95 % CI] | paper | R_c slopes per point choice | paper |",
               "|---|---|---|---|---|"]
