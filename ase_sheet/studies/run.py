@@ -69,24 +69,34 @@ def run_study(
     futures: dict = {}
     last = (start, t0)
     failed: dict[str, BaseException] = {}
+    seen: set = set()
+
+    def collect() -> None:
+        # every future that has finished since the last look, however fast it was
+        for f in [f for f in futures if f.done() and f not in seen]:
+            seen.add(f)
+            exc = f.exception()
+            if exc is not None:
+                # say it now; the series that do not need it run on, so nothing
+                # they compute is lost
+                failed[futures[f]] = exc
+                if log:
+                    log.write(f"study: series {futures[f]} FAILED: {exc}\n")
+                    log.flush()
+
     try:
-        while waiting or any(not f.done() for f in futures):
+        while True:
+            collect()
             for s in [s for s in waiting if s.seed is None or store.find(*s.seed) is not None]:
                 futures[executor.submit(_run_one, s, url, log is not None)] = s.name
                 waiting.remove(s)
             running = {f for f in futures if not f.done()}
-            if not running and waiting:
-                break  # their seeds will never be stored
-            done, _ = wait(running, timeout=poll, return_when=FIRST_COMPLETED)
-            for f in done:
-                exc = f.exception()
-                if exc is not None and futures[f] not in failed:
-                    # say it now; the series that do not need it run on, so nothing
-                    # they compute is lost
-                    failed[futures[f]] = exc
-                    if log:
-                        log.write(f"study: series {futures[f]} FAILED: {exc}\n")
-                        log.flush()
+            if not running:
+                if any(store.find(*s.seed) is not None for s in waiting):
+                    continue  # a seed landed just now: submit its series
+                collect()
+                break  # all done; whatever still waits will never get its seed
+            wait(running, timeout=poll, return_when=FIRST_COMPLETED)
             n = _stored(store, wanted)
             # a line when a point lands, else once a minute
             if log and (n != last[0] or time.perf_counter() - last[1] >= 60):
