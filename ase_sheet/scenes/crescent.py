@@ -10,7 +10,7 @@ starts above that centre.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 from ase import Atoms
@@ -65,6 +65,12 @@ class CrescentScene:
             RepulsivePotential(c, a, xi=self.xi)
             for c, a in zip(self.centers(), self.amplitudes(), strict=True)
         ]
+
+    @classmethod
+    def from_info(cls, info: dict) -> CrescentScene:
+        """The scene of ``atoms.info["crescent"]`` (extra keys such as J ignored; a
+        state stored before ``span`` existed has the paper's placement)."""
+        return cls(**{f.name: info[f.name] for f in fields(cls) if f.name in info})
 
     def todict(self) -> dict:
         d = {**asdict(self), "J": self.J}
@@ -212,14 +218,13 @@ def similar_scene(atoms: Atoms, factor: float, amplitude: float | None = None) -
 def coarse_scene(scene: CrescentScene) -> CrescentScene:
     """The same scene on a lattice of twice the spacing, in its own lattice units:
     side/2, h/2, S/2 and, by the paper's rules (A ~ h^2 / S), A/2."""
-    return CrescentScene(
-        scene.side // 2,
-        scene.thickness / 2,
-        scene.separation / 2,
-        scene.amplitude / 2,
-        scene.xi,
-        scene.k,
-        None if scene.span is None else scene.span / 2,
+    return replace(
+        scene,
+        side=scene.side // 2,
+        thickness=scene.thickness / 2,
+        separation=scene.separation / 2,
+        amplitude=scene.amplitude / 2,
+        span=None if scene.span is None else scene.span / 2,
     )
 
 
@@ -368,16 +373,9 @@ def set_scene(
     built if the atoms have none (e.g. after ``atoms.copy()``)."""
     from ..calculator import SheetCalculator
 
-    info = atoms.info["crescent"]
-    scene = CrescentScene(
-        info["side"],
-        float(info["thickness"] if thickness is None else thickness),
-        float(info["separation"] if separation is None else separation),
-        float(info["amplitude"] if amplitude is None else amplitude),
-        info["xi"],
-        info["k"],
-        info.get("span"),
-    )
+    scene = CrescentScene.from_info(atoms.info["crescent"])
+    new = {"thickness": thickness, "separation": separation, "amplitude": amplitude}
+    scene = replace(scene, **{k: float(v) for k, v in new.items() if v is not None})
     if isinstance(atoms.calc, SheetCalculator):
         atoms.calc.set(thickness=scene.thickness, potentials=scene.potentials())
     else:
