@@ -39,22 +39,10 @@ BETA = 2.743
 THICKNESSES = (0.0803, 0.102, 0.1295)  # the study's grid around the reference h
 
 
-def _store_seed(store: StudyStore, name: str, atoms, history, t0: float, mode: str,
-                margin: float) -> None:
-    from ase_sheet.analysis.report import analyze
-    from ase_sheet.relaxation import ConvergenceWarning, relax
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        result = relax(atoms, fmax=1e-9, quiet=True)
-    rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
-    opts = {"tip_margin": margin, "dent_margin": margin}
-    store.save(atoms, name, 0, analyze(atoms, **opts), rec, history, mode)
-
-
 def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
     """The reference scene on the halved lattice, beta matched, stored as fine/seed#0."""
-    from ase_sheet.relaxation import ConvergenceWarning
+    from ase_sheet.analysis.report import analyze
+    from ase_sheet.relaxation import ConvergenceWarning, relax
     from ase_sheet.scenes.crescent import find_amplitude, similar_scene
 
     t0 = time.perf_counter()
@@ -63,25 +51,12 @@ def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
     print(f"fine reference (side {2 * side}) from the coarse state scaled by two ...",
           flush=True)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
+        warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
         _, history = find_amplitude(atoms, BETA, tol=0.001, fmax=1e-9, log=sys.stdout,
                                     beta_options=opts)
-    _store_seed(store, "fine/seed", atoms, history, t0, "beta", margin)
-
-
-def large_seed(store: StudyStore, name: str, side: int, large: int, margin: float) -> tuple:
-    """The reference scene on a ``large`` sheet, the centres where they are on ``side``
-    (``span``), from its cold start; stored as name#0."""
-    from ase_sheet.scenes import crescent
-
-    if store.find(name, 0) is None:
-        print(f"reference scene on side {large} (centres as on side {side}), cold start ...",
-              flush=True)
-        t0 = time.perf_counter()
-        atoms = crescent(side=large, thickness=0.102, separation=30.0, amplitude=1.0,
-                         span=side * math.sqrt(3) / 4)
-        _store_seed(store, name, atoms, [], t0, "rule", margin)
-    return (name, 0)
+        result = relax(atoms, fmax=1e-9, quiet=True)  # already there: one evaluation
+    rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
+    store.save(atoms, "fine/seed", 0, analyze(atoms, **opts), rec, history, "beta")
 
 
 def table(store: StudyStore, name: str, scale: float) -> dict:
@@ -108,10 +83,12 @@ def sweep(store: StudyStore, name: str, side: int, scale: float, margin: float,
     run_series(s, store)  # the reference point (the seed's) is solved for beta first
 
 
-def cold_seed(store: StudyStore, name: str, side: int, margin: float) -> tuple:
+def cold_seed(store: StudyStore, name: str, side: int, margin: float,
+              span: float | None = None) -> tuple:
+    """The reference scene relaxed from its cold start on ``side``, stored as name#0."""
     ref = {"thickness": 0.102, "separation": 30.0}
     opts = {"tip_margin": margin, "dent_margin": margin}
-    run_series(Series(name, side, [ref], "rule", 1.0, ref, analysis=opts), store)
+    run_series(Series(name, side, [ref], "rule", 1.0, ref, analysis=opts, span=span), store)
     return (name, 0)
 
 
@@ -161,8 +138,9 @@ def main(argv=None) -> int:
         if args.large <= side:
             ap.error("--large must exceed --side")
         name = f"large{args.large}_span"
-        sweep(store, name, args.large, 1.0, m,
-              large_seed(store, f"{name}/seed", side, args.large, m))
+        # the centres where they are on the study's sheet, not the paper's side*sqrt(3)/4
+        seed = cold_seed(store, f"{name}/seed", args.large, m, span=side * math.sqrt(3) / 4)
+        sweep(store, name, args.large, 1.0, m, seed)
         tabs[f"side {args.large}"] = table(store, name, 1.0)
     return 0 if report(store, tabs) else 1
 

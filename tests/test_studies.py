@@ -72,6 +72,9 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
     fixed = Series(**{**SERIES.todict(), "mode": "beta", "beta": rows[0].beta + 0.01})
     with pytest.raises(RuntimeError, match="not within"):
         run_series(fixed, store, log=None)
+    moved = Series(**{**SERIES.todict(), "span": 7.0})  # a cold start of another scene
+    with pytest.raises(RuntimeError, match="span"):
+        run_series(moved, store, log=None)
 
 
 def test_series_rejects_bad_definitions():

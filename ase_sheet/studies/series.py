@@ -48,7 +48,9 @@ class Series:
     ``reference`` (dict with thickness, separation); None solves it there for ``beta``;
     "seed" takes the seed state's A (a seed stored at the reference point).
     ``beta``, ``beta_tol`` (rad): the fixed deformation angle and its tolerance.
-    ``seed``: (series, index) of a stored state to start from; None = cold start.
+    ``seed``: (series, index) of a stored state to start from; None = cold start, with
+    ``span`` (the outer centres' distance from the symmetry line, see ``crescent``;
+    a continued state keeps its seed's).
     """
 
     name: str
@@ -62,6 +64,7 @@ class Series:
     seed: tuple | None = None
     fmax: float = 1e-9
     analysis: dict = field(default_factory=dict)  # options for analyze()
+    span: float | None = None  # a cold start's outer-centre distance (crescent())
 
     def __post_init__(self):
         if not self.points:
@@ -213,6 +216,7 @@ def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
         thickness=target["thickness"],
         separation=target["separation"],
         amplitude=target["amplitude"],
+        span=series.span,
     )
     result, check = _relax(atoms, series.fmax)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0)
@@ -369,6 +373,8 @@ def _check_stored(series: Series, row, point: dict, a_ref: float | None) -> None
     elif series.mode == "beta" and not (
             abs(row.get("beta", math.nan) - series.beta) <= series.beta_tol):
         why = f"its beta {row.get('beta')} is not within {series.beta_tol} of {series.beta}"
+    elif series.seed is None and row.data["measurements"]["scene"].get("span") != series.span:
+        why = f"its centres' span is {row.data['measurements']['scene'].get('span')}"
     if why:
         raise RuntimeError(
             f"series {series.name!r}: the stored point {row.index} is not this series' "
