@@ -5,7 +5,7 @@ modes, fits with 95 % intervals, Figs. 7-11 and a report beside the paper's numb
 
 The same as ``ase-sheet study paper``.  Results go to an ase.db (``OUT/study.db``,
 one row per relaxed state; ``ase db OUT/study.db`` lists them); running it again skips
-the stored points, so an interrupted run resumes.  Measured: 5.5 minutes on 2 cores
+the stored points, so an interrupted run resumes.  Measured: 5.5-6.7 minutes on 2 cores (five runs)
 (docs/paper_study.md).
 """
 
