@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -98,6 +100,12 @@ class SheetCalculator(Calculator):
 
         Setting one of ``J`` / ``thickness`` clears the other.
         """
+        unknown = sorted(set(kwargs) - set(self.default_parameters))
+        if unknown:
+            raise TypeError(
+                f"SheetCalculator got unknown parameter(s) {unknown}; "
+                f"it takes {sorted(self.default_parameters)}"
+            )
         if kwargs.get("thickness") is not None and "J" not in kwargs:
             kwargs["J"] = None
         if kwargs.get("J") is not None and "thickness" not in kwargs:
@@ -129,17 +137,22 @@ class SheetCalculator(Calculator):
     def _validate(p: dict) -> None:
         if (p.get("J") is None) == (p.get("thickness") is None):
             raise ValueError("give exactly one of J and thickness")
-        k = np.atleast_1d(np.asarray(p["k"], dtype=float))
+        k = _numbers("k", p["k"])
         if not np.all(np.isfinite(k)) or np.any(k < 0):
-            raise ValueError("k must be finite and >= 0")
+            raise ValueError(f"k must be finite and >= 0, got {p['k']!r}")
         if p.get("J") is not None:
-            J = np.atleast_1d(np.asarray(p["J"], dtype=float))
+            J = _numbers("J", p["J"])
             if not np.all(np.isfinite(J)) or np.any(J < 0):
-                raise ValueError("J must be finite and >= 0")
+                raise ValueError(f"J must be finite and >= 0, got {p['J']!r}")
         else:
             h = p["thickness"]
-            if not (np.isscalar(h) and np.isfinite(h) and h > 0):
-                raise ValueError(f"thickness must be a positive number, got {h!r}")
+            if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (
+                math.isfinite(h) and h > 0
+            ):
+                raise ValueError(f"thickness must be a positive number (a), got {h!r}")
+            if not np.all(k > 0):
+                # J = k h^2 / 8 would silently be 0: a sheet with no bending stiffness
+                raise ValueError("thickness needs k > 0 (J = k h^2 / 8); give J instead")
 
     @property
     def J(self) -> np.ndarray:
@@ -263,7 +276,10 @@ class SheetCalculator(Calculator):
             self.results = {}
             self._positions = None
             _checked_positions(atoms)
-            raise FloatingPointError(f"energy is not finite ({energy}); the state is degenerate")
+            raise FloatingPointError(
+                f"energy is not finite ({energy}); the state is degenerate: "
+                + _degenerate(pos, self._topo)
+            )
         self.results["energy"] = energy
         self.results["free_energy"] = energy
         self.results["forces"] = forces
@@ -376,6 +392,16 @@ class SheetCalculator(Calculator):
         return (self.get_hessian(atoms) @ v.ravel()).reshape(v.shape)
 
 
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` as a float array, or a ValueError that names the parameter."""
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}")
+    try:
+        return np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}") from None
+
+
 def _same(desc: dict | None, ref: dict) -> bool:
     if desc is None:
         return False
@@ -386,6 +412,23 @@ def _same(desc: dict | None, ref: dict) -> bool:
     if desc.get("lattice") == "hexagonal":
         return desc["side"] == ref["side"] and desc["spacing"] == ref["spacing"]
     return np.array_equal(desc["triangles"], ref["triangles"])
+
+
+def _degenerate(pos: np.ndarray, topo: Topology) -> str:
+    """Which nodes make a state degenerate: coincident ends of a bond, or the corners
+    of a triangle with no area (its normal, and so its hinges, undefined)."""
+    d = np.linalg.norm(pos[topo.bonds[:, 1]] - pos[topo.bonds[:, 0]], axis=1)
+    tri = topo.triangles
+    n = np.cross(pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]])
+    area = np.linalg.norm(n, axis=1)
+    parts = []
+    if np.any(d == 0):
+        pairs = topo.bonds[d == 0][:10].tolist()
+        parts.append(f"coincident nodes {pairs}")
+    if np.any(area == 0):
+        corners = tri[area == 0][:10].tolist()
+        parts.append(f"triangles with zero area at nodes {corners}")
+    return "; ".join(parts) or "no coincident nodes or flat triangles found"
 
 
 def _checked_positions(atoms: Atoms) -> np.ndarray:

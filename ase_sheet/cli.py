@@ -2,7 +2,7 @@
 ``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file),
 ``ase-sheet study paper`` (the scaling study: store, fits, figures, report).
 
-    ase-sheet crescent [--side 60 --thickness 0.102 --separation 30]
+    ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
                        [--amplitude A | --beta B] [--method newton] [--fmax 1e-9]
                        [--start cone] [-o crescent.traj] [--quiet]
 
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -24,6 +25,7 @@ def _crescent(args) -> int:
     import warnings
 
     from . import __version__
+    from .analysis.crescent import has_sharp_tip
     from .analysis.profile import deformation_angle
     from .relaxation import ConvergenceWarning, relax
     from .scenes.crescent import check_crescent, crescent, find_amplitude
@@ -43,19 +45,27 @@ def _crescent(args) -> int:
             f"crescent: side {args.side} ({len(atoms)} nodes), h = {args.thickness} a, "
             f"S = {args.separation} a, A = {scene['amplitude']:.5g}, method {args.method}\n"
         )
-    history = None
+    history, search_error = None, None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
         if args.beta is not None:
             if log:
                 log.write(f"finding A for beta = {args.beta} rad by continuation\n")
-            amp, history = find_amplitude(
-                atoms, args.beta, fmax=max(args.fmax, 1e-7), method=args.method, log=log
-            )
+            try:
+                amp, history = find_amplitude(
+                    atoms, args.beta, fmax=max(args.fmax, 1e-7), method=args.method, log=log
+                )
+            except RuntimeError as exc:  # reported; the state reached is still written
+                search_error = str(exc)
         result = relax(
             atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet
         )
     check = check_crescent(atoms)
+    if check.found and not has_sharp_tip(atoms):
+        # the same test as ``analyze``'s sharp_tip flag, so the two never disagree
+        check.found = False
+        check.message = ("no crescent: the state is asymmetric but its line of symmetry "
+                         "has no sharp tip (a smoothly bent sheet)")
     beta, beta_error = None, None
     if check.found:
         try:
@@ -71,6 +81,7 @@ def _crescent(args) -> int:
         "beta_error": beta_error,
         "energy_split": atoms.calc.get_energy_split(atoms),
         "amplitude_search": history,
+        "amplitude_search_error": search_error,
         "trajectory": str(out),
     }
     json_path = out.with_suffix(".json")
@@ -81,6 +92,8 @@ def _crescent(args) -> int:
         f"net force {max(abs(v) for v in result.net_force):.2e}, "
         f"{result.steps} steps, {result.wall_time:.1f} s"
     )
+    if search_error:
+        print(f"amplitude search failed: {search_error}")
     print(f"crescent: {check.message}")
     if beta is not None:
         print(f"beta = {beta.beta:.4f} rad (tip at x = {beta.tip_x:.2f} a)")
@@ -92,19 +105,23 @@ def _crescent(args) -> int:
         f"bending {split['bending']:.6e}, potential {split['potential']:.6e})"
     )
     print(f"wrote {out} and {json_path}")
-    return 0 if (result.converged and check.found) else 1
+    return 0 if (result.converged and check.found and not search_error) else 1
 
 
 def _analyze(args) -> int:
-    from .analysis.report import analyze, to_json, write_figures
+    from .analysis.report import StateError, analyze, to_json, write_figures
 
     path = Path(args.trajectory)
     if not path.exists():
         print(f"no such file: {path}", file=sys.stderr)
         return 2
-    result = analyze(
-        path, frame=args.frame, tip_margin=args.tip_margin, dent_margin=args.dent_margin
-    )
+    try:
+        result = analyze(
+            path, frame=args.frame, tip_margin=args.tip_margin, dent_margin=args.dent_margin
+        )
+    except StateError as exc:
+        print(f"ase-sheet analyze: {exc}", file=sys.stderr)
+        return 2
     stem = path.with_suffix("")
     if args.frame != -1:
         stem = stem.with_name(f"{stem.name}_frame{args.frame}")
@@ -213,18 +230,49 @@ def _study(args) -> int:
     return 0 if conv["all_converged"] else 1
 
 
+#: Smallest hexagon side the CLI accepts: below it the six potentials (xi = 1 a) and
+#: the measurement margins (4 a) leave no crescent to measure.
+MIN_SIDE = 10
+
+
+def _checked(kind, test, what):
+    """An argparse ``type``: ``kind(text)``, refused (exit 2, option named) unless
+    ``test(value)``."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if not test(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+_positive = _checked(float, lambda v: math.isfinite(v) and v > 0, "a positive number")
+_side = _checked(int, lambda v: v >= MIN_SIDE, f"an integer >= {MIN_SIDE}")
+_count = _checked(int, lambda v: v >= 1, "an integer >= 1")
+_beta = _checked(float, lambda v: 0 < v < math.pi, "an angle in (0, pi) rad")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("crescent", help="relax the isolated-crescent scene (paper Sec. III)")
-    c.add_argument("--side", type=int, default=60, help="hexagon side in lattice spacings")
-    c.add_argument("--thickness", type=float, default=0.102, help="h in lattice units")
-    c.add_argument("--separation", type=float, default=30.0, help="S in lattice units")
+    c.add_argument("--side", type=_side, default=60, help="hexagon side in lattice spacings")
+    c.add_argument("--thickness", type=_positive, default=0.102, help="h in lattice units")
+    c.add_argument("--separation", type=_positive, default=None,
+                   help="S in lattice units, 0 < S < side (default side/2: the paper's 30 "
+                   "at side 60)")
     g = c.add_mutually_exclusive_group()
-    g.add_argument("--amplitude", type=float, default=None, help="A (default: paper's rules)")
-    g.add_argument("--beta", type=float, default=None, help="find A for this beta (rad)")
+    g.add_argument("--amplitude", type=_positive, default=None,
+                   help="A in k a^10 (default: the paper's rules, A = h^2/0.102^2 * 30/S)")
+    g.add_argument("--beta", type=_beta, default=None, help="find A for this beta (rad)")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
-    c.add_argument("--fmax", type=float, default=1e-9, help="force tolerance (k a)")
+    c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
     c.add_argument("--start", default="cone", choices=["cone", "coarse", "dents"])
     c.add_argument("-o", "--output", default="crescent.traj")
     c.add_argument("--quiet", action="store_true")
@@ -238,11 +286,17 @@ def main(argv=None) -> int:
     st.add_argument("name", choices=["paper", "mini"], help="paper: Secs. IV.B-C; mini: CI size")
     st.add_argument("--db", default=None, help="ase.db file or URL (default OUT/study.db)")
     st.add_argument("--out", default=None, help="report folder (default NAME_study)")
-    st.add_argument("--side", type=int, default=None, help="override the sheet side")
-    st.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    st.add_argument("--side", type=_side, default=None, help="override the sheet side")
+    st.add_argument("--workers", type=_count, default=None, help="processes (default: cores)")
     st.add_argument("--dask", default=None, help="scheduler address, or 'local' (LocalCluster)")
     st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
     args = ap.parse_args(argv)
+    if args.command == "crescent":
+        if args.separation is None:
+            args.separation = args.side / 2
+        elif not args.separation < args.side:
+            c.error(f"argument --separation: must lie inside the sheet (S < side = "
+                    f"{args.side}), got {args.separation:g}")
     if args.command == "study":
         return _study(args)
     if args.command == "crescent":

@@ -16,6 +16,10 @@ from ase.optimize.optimize import Optimizer
 
 from .constraints import MirrorSymmetry
 
+#: Relative energy change below which an energy difference is taken as round-off: a
+#: sum of ~1e4-1e5 terms, each good to a few ulp, is good to ~1e-12 of its size.
+ROUNDOFF = 1e-11
+
 
 def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     """P (3N, n): symmetric, constraint-respecting displacements dx = P dq.
@@ -108,7 +112,9 @@ class SheetNewton(Optimizer):
     ``maxstep`` caps the largest node displacement of a step (length units);
     ``net_tol`` (default: fmax) is the extra criterion on the net external force
     (term forces plus the pin reaction).  Counters after a run: ``force_calls``,
-    ``factorizations``, ``cg_iterations``, ``rejected``; ``radius`` is Delta.
+    ``factorizations``, ``cg_iterations``, ``rejected``, ``gradient_judged`` (steps whose
+energy change was below round-off, :data:`ROUNDOFF`, and so were judged by the
+gradients instead); ``radius`` is Delta.
     """
 
     defaults = {**Optimizer.defaults, "maxstep": 2.0}
@@ -147,6 +153,7 @@ class SheetNewton(Optimizer):
         self.factorizations = 0
         self.cg_iterations = 0
         self.rejected = 0
+        self.gradient_judged = 0
         self.t_hessian = 0.0
         self.t_factor = 0.0
 
@@ -272,8 +279,18 @@ class SheetNewton(Optimizer):
             atoms.set_positions((x0 + dx).reshape(-1, 3))
             self.force_calls += 1
             e1 = atoms.get_potential_energy()
-            if e1 <= e0 + 1e-13 * max(abs(e0), 1e-300) and pred < 0:
-                rho = (e1 - e0) / pred
+            ared = e1 - e0
+            if max(abs(ared), abs(pred)) <= ROUNDOFF * max(abs(e0), abs(e1)):
+                # the energy difference is round-off: judge the step by the gradients,
+                # (g0 + g1).p / 2 (trapezoidal rule, exact for a quadratic energy)
+                g1 = -(self.PT @ atoms.get_forces(apply_constraint=False).ravel())
+                ared = 0.5 * float((g + g1) @ p)
+                self.gradient_judged += 1
+                ok = ared <= 0.0
+            else:
+                ok = e1 <= e0 + 1e-13 * max(abs(e0), 1e-300)
+            if ok and pred < 0:
+                rho = ared / pred
                 if rho > 0.75 and boundary:
                     self.radius *= self.grow
                 elif rho < 0.25:

@@ -42,6 +42,9 @@ class RelaxResult:
 
     method: str
     converged: bool
+    #: "converged", "stalled", "diverged", "degenerate", "step limit", "line search"
+    #: (SciPy CG gave up) or "not converged" (fmax reached, net force not balanced)
+    status: str
     fmax_ok: bool
     net_ok: bool
     fmax: float
@@ -87,17 +90,30 @@ class Diverged(RuntimeError):
     """The relaxation produced non-finite energies or forces, or nodes ran away."""
 
 
+class Stalled(RuntimeError):
+    """Neither the energy nor the largest force improved over a window of steps."""
+
+
 class _Guard:
     """Stops a run whose state is no longer finite or has run away (a FIRE or MD
     step far too large): otherwise NaN forces compare false against fmax and the
-    optimiser runs to its step limit."""
+    optimiser runs to its step limit.  Also stops a run that makes no progress: no
+    energy decrease beyond round-off and no new lowest fmax for ``window`` steps
+    (an L-BFGS run on a sheet whose nodes had fallen into an attractive well once
+    ran its 10^6 steps).  Keeps the last finite positions, so a step into a
+    degenerate state can be undone."""
 
-    def __init__(self, atoms: Atoms):
+    def __init__(self, atoms: Atoms, window: int):
         self.atoms = atoms
         pos = atoms.positions
         self.scale = 1e3 * max(float(np.ptp(pos, axis=0).max()), 1.0)
         self.center = pos.mean(axis=0)
         self.step = 0
+        self.window = window
+        self.good = pos.copy()
+        self.best_e = np.inf
+        self.best_f = np.inf
+        self.last_progress = 0
 
     def __call__(self) -> None:
         self.step += 1
@@ -109,6 +125,48 @@ class _Guard:
             raise Diverged(
                 f"diverged: a node moved {far:.3g} a from the sheet after step {self.step}"
             )
+        self.good = self.atoms.positions.copy()
+        f = float(np.abs(self.atoms.get_forces()).max())
+        progress = False
+        if e < self.best_e - 1e-12 * abs(e):
+            self.best_e, progress = e, True
+        if f < 0.999 * self.best_f:
+            self.best_f, progress = f, True
+        if progress:
+            self.last_progress = self.step
+        elif self.step - self.last_progress >= self.window:
+            raise Stalled(
+                f"stalled: no energy or force progress over {self.window} steps "
+                f"(energy {e:.10e}, fmax {f:.2e}, step {self.step})"
+            )
+
+
+def convergence_of(atoms: Atoms, fmax: float | None = None, net_tol: float | None = None) -> dict:
+    """Is this state converged?  Judged from the state itself: its largest constrained
+    force and its net external force, against ``fmax`` / ``net_tol`` (default: the
+    targets of the ``atoms.info["relaxation"]`` record if there is one, else relax()'s
+    default 1e-9 k a).  A record that does not describe this state (its fmax differs
+    from the state's: the positions moved since) is reported, never trusted.
+
+    Returns {"converged", "fmax", "net_force", "target_fmax", "target_net", "note"}.
+    """
+    record = atoms.info.get("relaxation") or {}
+    if fmax is None:
+        fmax = float(record.get("target_fmax", 1e-9))
+    if net_tol is None:
+        net_tol = float(record.get("target_net", fmax))
+    f = float(np.abs(atoms.get_forces()).max())
+    net = float(np.abs(net_external_force(atoms)).max())
+    converged = f <= fmax and net <= net_tol
+    if not record:
+        note = "judged from the state (no relaxation record)"
+    elif abs(float(record.get("fmax", np.nan)) - f) > 1e-6 * max(f, 1e-300) + 1e-15:
+        note = (f"judged from the state; its relaxation record is stale (record fmax "
+                f"{record.get('fmax'):.2e}, state {f:.2e}): the positions moved since")
+    else:
+        note = f"judged from the state; matches its relaxation record ({record.get('method')})"
+    return {"converged": bool(converged), "fmax": f, "net_force": net,
+            "target_fmax": fmax, "target_net": net_tol, "note": note}
 
 
 def _evaluations(atoms: Atoms) -> int:
@@ -130,7 +188,8 @@ def make_optimizer(method: str, atoms: Atoms, **kw):
         return SciPyFminCG(atoms, logfile=None, alpha=1.0)
     if method == "newton":
         return SheetNewton(
-            atoms, logfile=None, maxstep=kw.get("maxstep", 1.0), net_tol=kw.get("net_tol")
+            atoms, logfile=None, maxstep=kw.get("maxstep", 1.0), net_tol=kw.get("net_tol"),
+            max_cg=kw.get("max_cg", 40),
         )
     raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
@@ -143,9 +202,28 @@ def _run(opt, fmax: float, steps: int) -> str:
         opt.run(fmax=fmax, steps=steps)
     except OptimizerConvergenceError as exc:
         return f"SciPy CG stopped: line search failed ({exc})"
+    except FloatingPointError as exc:  # the calculator met a degenerate state
+        return f"degenerate: {exc}"
     except RuntimeError as exc:
         return str(exc)
     return ""
+
+
+#: Options each method's optimiser takes through ``relax(**options)``.
+OPTIONS = {"newton": {"maxstep", "max_cg"}, "lbfgs": {"maxstep"}, "fire": {"dt", "maxstep"},
+           "cg": set()}
+
+#: Default stall windows (steps without energy or force progress).
+STALL_WINDOW = {"newton": 50, "lbfgs": 2000, "fire": 5000, "cg": 2000}
+
+
+def _status(message: str, converged: bool) -> str:
+    if converged:
+        return "converged"
+    for word in ("diverged", "degenerate", "stalled", "step limit", "line search"):
+        if word in message:
+            return word
+    return "not converged"
 
 
 def relax(
@@ -162,6 +240,7 @@ def relax(
     log_every: float = 5.0,
     quiet: bool = False,
     blas_threads: int | None = 1,
+    stall_window: int | None = None,
     **options,
 ) -> RelaxResult:
     """Relax ``atoms`` in place and report what was reached.
@@ -177,10 +256,28 @@ def relax(
     relaxations side by side with BLAS's default threads each ran 1.9-2.6x slower than
     alone, and 1.0-1.2x with one (``benchmarks/bench_parallel.py``); a fixed count also
     keeps the summation order, so a run's path does not depend on the machine's cores.
-    Extra ``options`` go to the optimiser (``maxstep``, ``dt``).
+    ``stall_window``: steps without progress (no energy decrease beyond round-off, no
+    new lowest fmax) after which a stage stops with status "stalled" (default per
+    method, :data:`STALL_WINDOW`).  Extra ``options`` go to the optimiser (``maxstep``,
+    ``dt``, ``max_cg``; :data:`OPTIONS`); any other keyword is a TypeError.
+
+    Never raises for what happens during the run: a diverged, degenerate (a collapsed
+    triangle: non-finite energy), stalled or step-limited run returns with
+    ``converged=False``, its ``status`` and ``message``, the last finite state in
+    ``atoms``, and a :class:`ConvergenceWarning`.
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    unknown = sorted(set(options) - OPTIONS[method])
+    if unknown:
+        raise TypeError(
+            f"relax() got unknown option(s) {unknown} for method {method!r}; "
+            f"it passes on {sorted(OPTIONS[method]) or 'none'}"
+        )
+    if prelude is not None and prelude not in METHODS:
+        raise ValueError(f"prelude must be one of {METHODS} or None, got {prelude!r}")
+    if stall_window is not None and not (isinstance(stall_window, int) and stall_window >= 1):
+        raise ValueError(f"stall_window must be a positive int or None, got {stall_window!r}")
     if not (fmax > 0):
         raise ValueError(f"fmax must be > 0, got {fmax!r}")
     if blas_threads is not None and not (isinstance(blas_threads, int) and blas_threads >= 1):
@@ -214,13 +311,16 @@ def relax(
             opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
             opt.attach(progress)
-            opt.attach(_Guard(atoms))
+            guard = _Guard(atoms, stall_window or STALL_WINDOW[stage_method])
+            opt.attach(guard)
             if traj is not None:
                 # ~0.5 MB per frame at side 60: keep files to tens of MB by default
                 interval = traj_interval or (25 if stage_method == "newton" else 500)
                 opt.attach(traj.write, interval=interval)
             ts = time.perf_counter()
             why = _run(opt, stage_fmax, stage_steps)
+            if why.startswith(("degenerate", "diverged")):
+                atoms.positions = guard.good  # the last finite state, not the broken one
             if not why and opt.nsteps >= stage_steps:
                 why = f"step limit ({stage_steps}) reached"
             progress(force=True)
@@ -267,6 +367,7 @@ def relax(
     result = RelaxResult(
         method=method if len(stages) < 2 else f"{stages[0]['method']}+{method}",
         converged=converged,
+        status=_status(message, converged),
         fmax_ok=fmax_ok,
         net_ok=net_ok,
         fmax=f,

@@ -68,8 +68,9 @@ class RepulsivePotential(ExternalTerm):
         c = np.array(center, dtype=float)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise ValueError(f"center must be 3 finite numbers, got {center!r}")
-        if not np.isfinite(amplitude):
-            raise ValueError(f"amplitude must be finite, got {amplitude!r}")
+        if not (np.isfinite(amplitude) and amplitude >= 0):
+            # A < 0 is an attractive well (nodes fall into it and pile up): not this term
+            raise ValueError(f"amplitude must be finite and >= 0, got {amplitude!r}")
         if not (np.isfinite(xi) and xi > 0):
             raise ValueError(f"xi must be > 0, got {xi!r}")
         c.flags.writeable = False

@@ -30,18 +30,46 @@ def small_loaded(rng):
     return atoms
 
 
+#: The shared small scene: side 20, S = 10 a, A = 0.003 (h = 0.102): a crescent with a
+#: sharp tip 3.4 a from the nearest centre, 3.9 a wide, relaxed in ~1.5 s; every
+#: analysis default applies to it.
+SMALL = dict(side=20, separation=10.0, amplitude=0.003)
+SMALL_ARGS = ["--side", "20", "--separation", "10", "--amplitude", "0.003"]
+
+
 @pytest.fixture(scope="session")
 def small_crescent_run(tmp_path_factory):
-    """``ase-sheet crescent`` on the small scene (side 20, S = 10, A = 0.1), once per
-    session: (trajectory path, exit code, printed text)."""
+    """``ase-sheet crescent`` on the small scene, once per session: (trajectory path,
+    exit code, printed text).  Its last frame is the session's one cold relaxation of
+    the small scene: :func:`small_relaxed` reads it back."""
     import contextlib
     import io
 
     from ase_sheet.cli import main
 
     out = tmp_path_factory.mktemp("cres") / "c.traj"
-    args = ["crescent", "--side", "20", "--separation", "10", "--amplitude", "0.1"]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        code = main([*args, "-o", str(out), "--quiet"])
+        code = main(["crescent", *SMALL_ARGS, "-o", str(out), "--quiet"])
     return out, code, buf.getvalue()
+
+
+@pytest.fixture(scope="session")
+def _small_relaxed_state(small_crescent_run):
+    out, code, _ = small_crescent_run
+    assert code == 0
+    import json
+
+    import ase.io
+
+    return ase.io.read(out), json.loads(out.with_suffix(".json").read_text())["relaxation"]
+
+
+@pytest.fixture
+def small_relaxed(_small_relaxed_state):
+    """A fresh copy of the relaxed small scene with a live calculator, and its
+    relaxation summary (a dict of :class:`~ase_sheet.relaxation.RelaxResult`)."""
+    from ase_sheet.analysis.report import load_state
+
+    atoms, record = _small_relaxed_state
+    return load_state(atoms), dict(record)

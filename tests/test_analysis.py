@@ -150,8 +150,7 @@ def small_traj(small_crescent_run):
 def test_relaxed_small_crescent_measurements(small_traj):
     from ase_sheet.analysis.report import analyze
 
-    # the small scene puts the tip ~2 a from a centre: narrow margins
-    r = analyze(small_traj, dent_margin=1.0, tip_margin=2.0)
+    r = analyze(small_traj)
     assert r["flags"]["converged"] and r["flags"]["crescent_found"]
     w = r["width"]
     assert 0 < w["width"] < 20 and w["tip_curvature"] < 0
@@ -175,10 +174,6 @@ def test_cli_analyze_in_a_fresh_process(small_traj):
         "ase_sheet.cli",
         "analyze",
         str(small_traj),
-        "--dent-margin",
-        "1",
-        "--tip-margin",
-        "2",
     ]
     out = subprocess.run(cmd, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr

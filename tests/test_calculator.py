@@ -51,9 +51,17 @@ def test_energy_split_and_per_node_energies(small_loaded):
     np.add.at(ref, topo.bonds[:, 0], es / 2)
     np.add.at(ref, topo.bonds[:, 1], es / 2)
     np.testing.assert_allclose(calc.get_stretching_energies(atoms), ref, rtol=1e-12)
-    # each potential's net force is the sum of its pushes
+    # each potential's net force is the sum of its pushes on the nodes, here from the
+    # formula directly: U = A / (d^8 + xi^8), F_i = 8 A d^6 (r_i - c) / (d^8 + xi^8)^2
     tf = calc.get_term_forces(atoms)
-    assert tf.shape == (2, 3) and np.abs(tf).max() > 0
+    assert tf.shape == (2, 3)
+    for got, term in zip(tf, calc.terms, strict=True):
+        r = atoms.positions - term.center
+        d2 = (r**2).sum(axis=1)
+        push = 8 * term.amplitude * d2[:, None] ** 3 * r / (d2**4 + term.xi**8)[:, None] ** 2
+        np.testing.assert_allclose(got, push.sum(axis=0), rtol=1e-12, atol=1e-14)
+    # and the two terms' pushes plus the elastic forces (which sum to zero) are the total
+    np.testing.assert_allclose(tf.sum(axis=0), atoms.get_forces().sum(axis=0), atol=1e-12)
 
 
 def test_parameter_change_invalidates_results(small_loaded):

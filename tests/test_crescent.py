@@ -12,14 +12,37 @@ from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
 from ase_sheet.scenes.crescent import PUSH, check_crescent, scaled_amplitude
 
-SMALL = dict(side=20, separation=10.0, amplitude=0.1)
+from conftest import SMALL
+
+#: Two relaxed states are the same minimum when their energies agree to this (relative)
+#: and no node differs by more than SAME_POSITION a.  Two starts of the small scene
+#: agree to ~1e-14 in energy and ~1e-6 a in positions (fmax 1e-9 over the softest
+#: mode); the neighbours these must reject differ by ~1 % in energy (other crescent
+#: positions on the lattice) or by O(1) a at an equal energy (the mirror-image crescent).
+SAME_ENERGY = 1e-10
+SAME_POSITION = 1e-5
 
 
-@pytest.fixture(scope="module")
-def relaxed_small():
-    atoms = crescent(**SMALL)
-    result = relax(atoms, fmax=1e-9, quiet=True)
-    return atoms, result
+def same_state(a, b) -> tuple[bool, float, float]:
+    """(same, relative energy difference, largest node distance) of two states."""
+    ea, eb = a.get_potential_energy(), b.get_potential_energy()
+    de = abs(ea - eb) / abs(ea)
+    dx = float(np.abs(a.positions - b.positions).max())
+    return de <= SAME_ENERGY and dx <= SAME_POSITION, de, dx
+
+
+def mirror_image(atoms):
+    """The state mapped by (x, y, z) -> (-x, y, -z), which leaves the forcing (and so
+    the energy) unchanged: a crescent pointing the other way."""
+    from ase_sheet.analysis.report import load_state
+    from ase_sheet.lattice import rest_positions
+
+    flat = np.round(rest_positions(atoms.info["ase_sheet"])[:, :2], 6) + 0.0
+    index = {(x, y): i for i, (x, y) in enumerate(flat.tolist())}
+    image = [index[(-x + 0.0, y)] for x, y in flat.tolist()]
+    img = load_state(atoms)
+    img.positions = atoms.positions[image] * [-1.0, 1.0, -1.0]
+    return img
 
 
 @pytest.mark.parametrize("side,sep", [(20, 10.0), (60, 30.0)])
@@ -51,27 +74,47 @@ def test_scene_geometry_and_scaling_rules():
         crescent(side=20, separation=10.0, amplitude=-1.0)
 
 
-def test_newton_relaxes_small_scene_to_1e_9(relaxed_small):
-    atoms, r = relaxed_small
-    assert r.converged and r.fmax_ok and r.net_ok
-    assert r.fmax <= 1e-9
-    assert np.abs(r.net_force).max() <= 1e-9
+def test_newton_relaxes_small_scene_to_1e_9(small_relaxed):
+    atoms, r = small_relaxed
+    assert r["converged"] and r["fmax_ok"] and r["net_ok"] and r["status"] == "converged"
+    assert r["fmax"] <= 1e-9
+    assert np.abs(r["net_force"]).max() <= 1e-9
+    assert np.abs(atoms.get_forces()).max() == pytest.approx(r["fmax"], rel=1e-6)
     assert atoms.constraints[0].max_asymmetry(atoms.positions) == 0.0
     check = check_crescent(atoms)
     assert check.found, check.message
-    assert r.method == "lbfgs+newton"
+    assert r["method"] == "lbfgs+newton"
 
 
-def test_two_starts_reach_the_same_state(relaxed_small):
-    atoms, r = relaxed_small
+def test_two_starts_reach_the_same_state(small_relaxed):
+    atoms, _ = small_relaxed
     other = crescent(**SMALL, cone=dict(slope=0.08, dent=1.0))
     assert not np.allclose(other.positions, crescent(**SMALL).positions)
     r2 = relax(other, fmax=1e-9, quiet=True)
     assert r2.converged
-    assert r2.energy == pytest.approx(r.energy, rel=1e-2)  # the paper's 1 % check
-    f1 = atoms.calc.get_term_forces(atoms)[:, 2]
-    f2 = other.calc.get_term_forces(other)[:, 2]
-    np.testing.assert_allclose(f2, f1, rtol=1e-2)
+    same, de, dx = same_state(atoms, other)
+    assert same, (de, dx)
+    np.testing.assert_allclose(
+        other.calc.get_term_forces(other), atoms.calc.get_term_forces(atoms), rtol=1e-6, atol=1e-9
+    )
+
+
+def test_same_state_tells_neighbouring_minima_apart(small_relaxed):
+    """The criterion of the test above rejects (a) the mirror-image crescent, a minimum
+    of exactly the same energy, and (b) the minimum of a scene whose A is 1 % larger
+    (energies ~0.3 % apart, well inside the 1 % an energy-only check allowed)."""
+    atoms, _ = small_relaxed
+    img = mirror_image(atoms)
+    # the image is a minimum too (the forcing is invariant), at the same energy
+    assert np.abs(img.get_forces()).max() <= 1e-8
+    assert img.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
+    same, de, dx = same_state(atoms, img)
+    assert not same and dx > 0.1
+    near = crescent(**{**SMALL, "amplitude": 1.01 * SMALL["amplitude"]})
+    near.positions = atoms.positions
+    assert relax(near, fmax=1e-9, quiet=True).converged
+    same, de, dx = same_state(atoms, near)
+    assert not same and 1e-4 < de < 1e-2, de
 
 
 def test_symmetric_start_is_detected_and_reported():
@@ -122,15 +165,22 @@ def test_relax_holds_blas_to_its_threads_while_it_runs(monkeypatch):
         relax(crescent(**SMALL), blas_threads=0)
 
 
-def test_fmax_alone_is_not_convergence():
-    """A first-order 'converged' state still has unbalanced external forces."""
+def test_fmax_alone_is_not_convergence(small_relaxed):
+    """CG stopped at fmax 1e-5: every node is below fmax, yet the potentials' net force
+    is over 10x fmax and the energy over 1 % above the minimum (measured 5.9e-4 and
+    7.4 %), with nodes 0.1 a or more from where they end (measured 1.5 a)."""
+    ref, _ = small_relaxed
     atoms = crescent(**SMALL)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         r = relax(atoms, method="cg", fmax=1e-5, quiet=True)
-    assert r.fmax_ok
-    assert not r.net_ok and not r.converged
+    assert r.fmax_ok and r.fmax <= 1e-5
+    assert not r.net_ok and not r.converged and r.status == "not converged"
     assert "do not balance" in r.message
+    assert np.abs(r.net_force).max() > 10 * 1e-5
+    e_min = ref.get_potential_energy()
+    assert (r.energy - e_min) / e_min > 1e-2
+    assert np.abs(atoms.positions - ref.positions).max() > 0.1
 
 
 def test_newton_and_cg_agree_on_a_clamped_disc():
@@ -156,14 +206,14 @@ def test_newton_and_cg_agree_on_a_clamped_disc():
 
 
 @pytest.mark.slow
-def test_cg_run_long_reaches_the_newton_state(relaxed_small):
-    atoms, r = relaxed_small
+def test_cg_run_long_reaches_the_newton_state(small_relaxed):
+    atoms, r = small_relaxed
     other = crescent(**SMALL)
     relax(other, method="lbfgs", fmax=1e-4, quiet=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         rc = relax(other, method="cg", fmax=1e-8, quiet=True)
-    assert rc.energy == pytest.approx(r.energy, rel=1e-6)
+    assert rc.energy == pytest.approx(r["energy"], rel=1e-6)
 
 
 READ_BACK = """

@@ -12,7 +12,7 @@ from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
 from ase_sheet.scenes.crescent import check_crescent
 
-SMALL = {"side": 20, "separation": 10.0, "amplitude": 0.1}
+from conftest import SMALL
 
 
 def _relax(atoms, **kw):
@@ -46,12 +46,11 @@ def test_fire_with_a_step_far_too_large_is_reported():
     assert "step limit" in r.message or "diverged" in r.message
 
 
-def test_cg_asked_for_less_than_round_off_says_why_it_stopped():
-    atoms = crescent(**SMALL)
-    _relax(atoms, fmax=1e-10)
+def test_cg_asked_for_less_than_round_off_says_why_it_stopped(small_relaxed):
+    atoms, _ = small_relaxed
     r = _relax(atoms, method="cg", fmax=1e-16)
-    assert not r.converged
-    assert "line search" in r.message or "step limit" in r.message
+    assert not r.converged and r.status in ("line search", "stalled", "step limit")
+    assert "line search" in r.message or "stalled" in r.message or "step limit" in r.message
 
 
 def test_a_separation_outside_the_sheet_range_is_caught():
@@ -59,18 +58,19 @@ def test_a_separation_outside_the_sheet_range_is_caught():
         crescent(side=20, separation=25.0)
 
 
-def test_a_thin_sheet_is_flagged_as_lattice_limited():
+def test_a_thin_sheet_is_flagged_as_lattice_limited(small_relaxed):
+    """Negative control: h = 0.02 a makes a crescent well under 3 a wide (the width
+    goes like h: measured 0.49 a); positive control: the shared small scene (h = 0.102 a) is
+    3.9 a wide, and its measured tip region spans several triangles."""
     atoms = crescent(**{**SMALL, "thickness": 0.02})
     r = _relax(atoms, fmax=1e-9)
     assert r.converged
-    m = analyze(atoms, dent_margin=1.0, tip_margin=2.0)
-    assert m["flags"]["crescent_found"]
-    assert m["width"]["width"] < 3.0 and m["flags"]["lattice_resolved"] is False
-    # the standard small scene is wider only by a little; the flag follows the width
-    atoms = crescent(**SMALL)
-    _relax(atoms, fmax=1e-9)
-    m = analyze(atoms, dent_margin=1.0, tip_margin=2.0)
-    assert m["flags"]["lattice_resolved"] == (m["width"]["width"] >= 3.0)
+    m = analyze(atoms)
+    assert m["flags"]["crescent_found"] and m["flags"]["sharp_tip"]
+    assert m["width"]["width"] < 1.5 and m["flags"]["lattice_resolved"] is False
+    wide, _ = small_relaxed
+    m = analyze(wide)
+    assert 3.5 < m["width"]["width"] < 4.5 and m["flags"]["lattice_resolved"] is True
 
 
 def test_an_unpinned_sheet_that_slides_away_is_caught_by_the_check():

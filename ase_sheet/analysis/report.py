@@ -18,21 +18,59 @@ from ase import Atoms
 LATTICE_WIDTH = 3.0
 
 
+class StateError(ValueError):
+    """A file or frame that holds no usable sheet state (the message names it)."""
+
+
 def load_state(source, frame: int = -1) -> Atoms:
-    """Atoms with a live SheetCalculator from an Atoms or a .traj path."""
+    """Atoms with a live SheetCalculator from an Atoms or a .traj path.
+
+    Raises :class:`StateError` naming the file and frame for a file ASE cannot read
+    (truncated, corrupted, not a trajectory), a frame that is not an ase_sheet sheet,
+    or positions that are non-finite or absurd (a corrupted frame can decode to ~1e306).
+    """
     from ..calculator import SheetCalculator
+    from ..lattice import INFO_KEY, Topology
 
     if isinstance(source, Atoms):
+        where = "this state"
         atoms = source.copy()
         params = source.calc.parameters if source.calc is not None else None
     else:
         import ase.io
 
-        atoms = ase.io.read(str(source), index=frame)
+        where = f"{source}, frame {frame}"
+        try:
+            atoms = ase.io.read(str(source), index=frame)
+        except Exception as exc:  # ASE raises many types for a damaged file
+            raise StateError(
+                f"cannot read {where}: {type(exc).__name__}: {exc} "
+                "(truncated, corrupted or not a trajectory)"
+            ) from exc
+        if isinstance(atoms, list):
+            raise StateError(f"{where}: one frame is needed, not a slice")
         params = atoms.calc.parameters if atoms.calc is not None else None
-    if not params:
-        raise ValueError("no calculator parameters with this state: cannot rebuild the energy")
-    atoms.calc = SheetCalculator.from_parameters(params)
+    if INFO_KEY not in atoms.info:
+        raise StateError(f"{where} is not an ase_sheet sheet (no '{INFO_KEY}' topology "
+                         "in atoms.info)")
+    if not params or not ({"J", "thickness"} & set(params)):
+        raise StateError(f"{where}: no SheetCalculator parameters with this state: "
+                         "cannot rebuild the energy")
+    pos = atoms.positions
+    if not np.all(np.isfinite(pos)):
+        bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
+        raise StateError(f"{where}: positions are NaN or inf at nodes {bad[:10].tolist()}")
+    topo = Topology.from_atoms(atoms)
+    with np.errstate(over="ignore", invalid="ignore"):
+        length = np.linalg.norm(pos[topo.bonds[:, 1]] - pos[topo.bonds[:, 0]], axis=1)
+    worst = float(np.max(length / topo.rest_lengths))
+    if not worst < 1e6:
+        raise StateError(f"{where}: a bond is {worst:.3g} times its rest length: the frame "
+                         "is corrupted (or the state exploded)")
+    try:
+        atoms.calc = SheetCalculator.from_parameters(params)
+    except (TypeError, ValueError) as exc:
+        raise StateError(f"{where}: its calculator parameters are not usable: {exc}") from exc
     return atoms
 
 
@@ -40,7 +78,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
     curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
     of the thickness h, as the paper plots them."""
-    from ..newton import net_external_force
+    from ..relaxation import convergence_of
     from ..scenes.crescent import check_crescent
     from .crescent import (
         TIP_PROMINENCE,
@@ -54,26 +92,24 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     atoms = load_state(source, frame)
     scene = atoms.info.get("crescent", {})
     h = scene.get("thickness")
-    forces = atoms.get_forces()
-    fmax = float(np.abs(forces).max())
-    net = net_external_force(atoms)
+    conv = convergence_of(atoms)
     record = atoms.info.get("relaxation")
     check = check_crescent(atoms)
     out: dict = {
         "units": {"length": "a", "curvature": "1/a", "energy": "k a^2", "angle": "rad"},
         "scene": scene,
         "state": {
-            "fmax": fmax,
-            "net_force": float(np.abs(net).max()),
+            "fmax": conv["fmax"],
+            "net_force": conv["net_force"],
+            "target_fmax": conv["target_fmax"],
+            "target_net": conv["target_net"],
             "energy": float(atoms.get_potential_energy()),
             "energy_split": atoms.calc.get_energy_split(atoms),
             "relaxation": record,
         },
         "flags": {
-            "converged": bool(record["converged"]) if record else False,
-            "converged_note": "from the relaxation record"
-            if record
-            else "no relaxation record in this frame (an intermediate frame): not converged",
+            "converged": conv["converged"],
+            "converged_note": conv["note"],
             "crescent_found": check.found,
             "crescent_message": check.message,
         },

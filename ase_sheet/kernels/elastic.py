@@ -90,7 +90,12 @@ def elastic_energy_forces(
         vz = normals[t2, 2]
         f = ux * vx + uy * vy + uz * vz
         jh = J[h * jstride]
-        e = jh * (1.0 - f)
+        # 1 - u.v = |u - v|^2 / 2 for unit vectors: without the cancellation of 1 - f,
+        # which loses every digit of a small angle's energy (theta^2 / 2 below eps)
+        wx = ux - vx
+        wy = uy - vy
+        wz = uz - vz
+        e = 0.5 * jh * (wx * wx + wy * wy + wz * wz)
         e_bend += e
         c1 = jh * normals[t1, 3]
         c2 = jh * normals[t2, 3]
