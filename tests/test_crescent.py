@@ -7,12 +7,11 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import SMALL
 
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
 from ase_sheet.scenes.crescent import PUSH, check_crescent, scaled_amplitude
-
-from conftest import SMALL
 
 #: Two relaxed states are the same minimum when their energies agree to this (relative)
 #: and no node differs by more than SAME_POSITION a.  Two starts of the small scene
