@@ -196,9 +196,9 @@ def _study(args) -> int:
             client = distributed.Client(args.dask)
         executor = client.get_executor()
     elif args.workers:
-        from concurrent.futures import ProcessPoolExecutor
+        from .studies.run import process_pool
 
-        executor = ProcessPoolExecutor(max_workers=args.workers)
+        executor = process_pool(args.workers)
     times = None
     times_file = out / "run_times.json"
     try:
@@ -258,7 +258,9 @@ _count = _checked(int, lambda v: v >= 1, "an integer >= 1")
 _beta = _checked(float, lambda v: 0 < v < math.pi, "an angle in (0, pi) rad")
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
+    """The command line, validated (argparse exits with 2 and names a bad option) and
+    with the crescent's defaults filled in (S = side / 2)."""
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("crescent", help="relax the isolated-crescent scene (paper Sec. III)")
@@ -297,6 +299,11 @@ def main(argv=None) -> int:
         elif not args.separation < args.side:
             c.error(f"argument --separation: must lie inside the sheet (S < side = "
                     f"{args.side}), got {args.separation:g}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     if args.command == "study":
         return _study(args)
     if args.command == "crescent":

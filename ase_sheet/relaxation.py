@@ -283,6 +283,10 @@ def relax(
     if blas_threads is not None and not (isinstance(blas_threads, int) and blas_threads >= 1):
         raise ValueError(f"blas_threads must be a positive int or None, got {blas_threads!r}")
     net_tol = fmax if net_tol is None else float(net_tol)
+    try:
+        atoms.get_potential_energy()
+    except FloatingPointError as exc:  # bad input, not something the run met
+        raise ValueError(f"the start state is degenerate: {exc}") from None
     stream = None if quiet else log
     t0 = time.perf_counter()
     atoms.info.pop("relaxation", None)  # a stale record must not ride on new frames

@@ -32,6 +32,30 @@ def _run_one(series: Series, url: str, verbose: bool) -> list[int]:
         return run_series(series, StudyStore(url), log=sys.stdout if verbose else None)
 
 
+def _exit_with_parent(poll: float = 0.5) -> None:
+    """Worker initializer: end this process when its parent dies.  A killed parent
+    (SIGKILL, a lost terminal) runs no clean-up, and a worker in the middle of a series
+    would otherwise relax on for minutes, orphaned, writing into the store."""
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll)
+            if os.getppid() != parent:  # re-parented: the parent is gone
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def process_pool(workers: int | None = None) -> ProcessPoolExecutor:
+    """A local process pool whose workers exit when this process dies (default: one
+    worker per core)."""
+    return ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1,
+                               initializer=_exit_with_parent)
+
+
 def _stored(store: StudyStore, names: set[str]) -> int:
     return sum(store.db.count(series=n) for n in names)
 
@@ -62,7 +86,7 @@ def run_study(
             raise ValueError(f"series {s.name!r}: seed {s.seed} is neither stored nor run here")
     own = executor is None
     if own:
-        executor = ProcessPoolExecutor(max_workers=min(len(series), os.cpu_count() or 1))
+        executor = process_pool(min(len(series), os.cpu_count() or 1))
     t0 = time.perf_counter()
     wanted = set(names)
     start = _stored(store, wanted)
