@@ -3,7 +3,7 @@
 ``ase-sheet study paper`` (the scaling study: store, fits, figures, report).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
-                       [--amplitude A | --beta B] [--method newton] [--fmax 1e-9]
+                       [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
                        [--start cone] [-o crescent.traj] [--quiet]
 
 Writes the trajectory and a JSON summary next to it (``crescent.json``), prints beta,
@@ -269,10 +269,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     c.add_argument("--separation", type=_positive, default=None,
                    help="S in lattice units, 0 < S < side (default side/2: the paper's 30 "
                    "at side 60)")
-    g = c.add_mutually_exclusive_group()
-    g.add_argument("--amplitude", type=_positive, default=None,
-                   help="A in k a^10 (default: the paper's rules, A = h^2/0.102^2 * 30/S)")
-    g.add_argument("--beta", type=_beta, default=None, help="find A for this beta (rad)")
+    c.add_argument("--amplitude", type=_positive, default=None,
+                   help="A in k a^10 (default: the paper's rules, A = h^2/0.102^2 * 30/S); "
+                   "with --beta, where the search starts")
+    c.add_argument("--beta", type=_beta, default=None,
+                   help="find A for this beta (rad) by continuation")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
     c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
     c.add_argument("--start", default="cone", choices=["cone", "coarse", "dents"])

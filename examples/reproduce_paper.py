@@ -2,10 +2,12 @@
 modes, fits with 95 % intervals, Figs. 7-11 and a report beside the paper's numbers.
 
     python examples/reproduce_paper.py [--out docs/paper_study] [--dask local|ADDRESS]
+    python examples/reproduce_paper.py --mini --out mini_study    # the CI-size miniature
 
-The same as ``ase-sheet study paper``.  Results go to an ase.db (``OUT/study.db``,
-one row per relaxed state; ``ase db OUT/study.db`` lists them); running it again skips
-the stored points, so an interrupted run resumes.  Measured: 5.5-6.7 minutes on 2 cores (five runs)
+The same as ``ase-sheet study paper`` (``ase-sheet study mini`` with ``--mini``); other
+options pass through.  Results go to an ase.db (``OUT/study.db``, one row per relaxed
+state; ``ase db OUT/study.db`` lists them); running it again skips the stored points,
+so an interrupted run resumes.  Measured: 5.5-6.7 minutes on 2 cores (five runs)
 (docs/paper_study.md).
 """
 
@@ -13,10 +15,19 @@ from __future__ import annotations
 
 import sys
 
-from ase_sheet.cli import main
+from ase_sheet.cli import main as cli
+
+
+def main(argv=None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    name = "paper"
+    if "--mini" in args:
+        args.remove("--mini")
+        name = "mini"
+    if "--out" not in args:
+        args = ["--out", f"{name}_study", *args]
+    return cli(["study", name, *args])
+
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    if "--out" not in args:
-        args = ["--out", "paper_study", *args]
-    sys.exit(main(["study", "paper", *args]))
+    sys.exit(main())

@@ -2,6 +2,8 @@
 
     python examples/slope_checks.py lattice [--side 60] [--db slope_checks.db]
     python examples/slope_checks.py size [--side 60] [--large 90] [--db slope_checks.db]
+    python examples/slope_checks.py size --side 20 --large 24 --separation 10 \
+        --amplitude 0.003 --beta 2.62 --thicknesses 0.095 0.102 --db tiny.db   # seconds
 
 The scaling study finds width ~ h^0.9-1.0 at fixed beta where the paper has h^0.475
 (docs/paper_study.md).  Both checks relax the medium-deformation thickness sweep
@@ -39,7 +41,8 @@ BETA = 2.743
 THICKNESSES = (0.0803, 0.102, 0.1295)  # the study's grid around the reference h
 
 
-def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
+def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float,
+              beta: float = BETA) -> None:
     """The reference scene on the halved lattice, beta matched, stored as fine/seed#0."""
     from ase_sheet.analysis.report import analyze
     from ase_sheet.relaxation import ConvergenceWarning, relax
@@ -52,7 +55,7 @@ def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float) -> None:
           flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        _, history = find_amplitude(atoms, BETA, tol=0.001, fmax=1e-9, log=sys.stdout,
+        _, history = find_amplitude(atoms, beta, tol=0.001, fmax=1e-9, log=sys.stdout,
                                     beta_options=opts)
         result = relax(atoms, fmax=1e-9, quiet=True)  # already there: one evaluation
     rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
@@ -74,26 +77,28 @@ def table(store: StudyStore, name: str, scale: float) -> dict:
 
 
 def sweep(store: StudyStore, name: str, side: int, scale: float, margin: float,
-          seed: tuple) -> None:
-    """The three-point fixed-beta sweep on ``side`` (h, S times ``scale``) from ``seed``."""
-    ref = {"thickness": 0.102 * scale, "separation": 30.0 * scale}
-    pts = [{"thickness": h * scale, "separation": 30.0 * scale} for h in THICKNESSES]
-    s = Series(name, side, pts, "beta", "seed", ref, beta=BETA, beta_tol=0.001, seed=seed,
+          seed: tuple, S: float = 30.0, beta: float = BETA,
+          thicknesses: tuple = THICKNESSES) -> None:
+    """The fixed-beta sweep on ``side`` (h, S times ``scale``) from ``seed``."""
+    ref = {"thickness": 0.102 * scale, "separation": S * scale}
+    pts = [{"thickness": h * scale, "separation": S * scale} for h in thicknesses]
+    s = Series(name, side, pts, "beta", "seed", ref, beta=beta, beta_tol=0.001, seed=seed,
                analysis={"tip_margin": margin * scale, "dent_margin": margin * scale})
     run_series(s, store)  # the reference point (the seed's) is solved for beta first
 
 
 def cold_seed(store: StudyStore, name: str, side: int, margin: float,
-              span: float | None = None) -> tuple:
+              span: float | None = None, S: float = 30.0, amplitude: float = 1.0) -> tuple:
     """The reference scene relaxed from its cold start on ``side``, stored as name#0."""
-    ref = {"thickness": 0.102, "separation": 30.0}
+    ref = {"thickness": 0.102, "separation": S}
     opts = {"tip_margin": margin, "dent_margin": margin}
-    run_series(Series(name, side, [ref], "rule", 1.0, ref, analysis=opts, span=span), store)
+    run_series(Series(name, side, [ref], "rule", amplitude, ref, analysis=opts, span=span),
+               store)
     return (name, 0)
 
 
-def report(store: StudyStore, tabs: dict) -> bool:
-    print(f"\nfixed beta {BETA} (tol 0.001), S = 30 a; h in units of the study's a")
+def report(store: StudyStore, tabs: dict, beta: float = BETA, S: float = 30.0) -> bool:
+    print(f"\nfixed beta {beta} (tol 0.001), S = {S:g} a; h in units of the study's a")
     print(f"{'sheet':>18} {'h':>7} {'beta':>7} {'width/h':>8} {'fmax':>8} sharp tip")
     for lab, t in tabs.items():
         for h, b, w, f, tip in zip(t["h"], t["beta"], t["w_h"], t["fmax"], t["tip"],
@@ -124,25 +129,35 @@ def main(argv=None) -> int:
     ap.add_argument("--large", type=int, default=90, help="the larger sheet's side (size)")
     ap.add_argument("--db", default="slope_checks.db")
     ap.add_argument("--margin", type=float, default=4.0, help="tip/dent margins (study a)")
+    ap.add_argument("--separation", type=float, default=30.0, help="S (study a)")
+    ap.add_argument("--amplitude", type=float, default=1.0, help="the cold seed's A")
+    ap.add_argument("--beta", type=float, default=BETA, help="the fixed beta (rad)")
+    ap.add_argument("--thicknesses", type=float, nargs="+", default=list(THICKNESSES),
+                    help="h of the sweep (study a); must include 0.102, the reference")
     args = ap.parse_args(argv)
-    side, m = args.side, args.margin
+    if 0.102 not in args.thicknesses:
+        ap.error("--thicknesses must include the reference h = 0.102")
+    side, m, S, beta = args.side, args.margin, args.separation, args.beta
+    hs = tuple(args.thicknesses)
     store = StudyStore(args.db)
-    sweep(store, "base", side, 1.0, m, cold_seed(store, "base/seed", side, m))
+    seed = cold_seed(store, "base/seed", side, m, S=S, amplitude=args.amplitude)
+    sweep(store, "base", side, 1.0, m, seed, S, beta, hs)
     tabs = {f"side {side}": table(store, "base", 1.0)}
     if args.check == "lattice":
         if store.find("fine/seed", 0) is None:
-            fine_seed(store, store.find("base", THICKNESSES.index(0.102)), side, 2 * m)
-        sweep(store, "fine", 2 * side, 2.0, m, ("fine/seed", 0))
+            fine_seed(store, store.find("base", hs.index(0.102)), side, 2 * m, beta)
+        sweep(store, "fine", 2 * side, 2.0, m, ("fine/seed", 0), S, beta, hs)
         tabs[f"side {2 * side}, a/2"] = table(store, "fine", 2.0)
     else:
         if args.large <= side:
             ap.error("--large must exceed --side")
         name = f"large{args.large}_span"
         # the centres where they are on the study's sheet, not the paper's side*sqrt(3)/4
-        seed = cold_seed(store, f"{name}/seed", args.large, m, span=side * math.sqrt(3) / 4)
-        sweep(store, name, args.large, 1.0, m, seed)
+        seed = cold_seed(store, f"{name}/seed", args.large, m, span=side * math.sqrt(3) / 4,
+                         S=S, amplitude=args.amplitude)
+        sweep(store, name, args.large, 1.0, m, seed, S, beta, hs)
         tabs[f"side {args.large}"] = table(store, name, 1.0)
-    return 0 if report(store, tabs) else 1
+    return 0 if report(store, tabs, beta, S) else 1
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 measured: the Python version of ``ase-sheet crescent && ase-sheet analyze``.
 
     python examples/standard_crescent.py [-o standard.traj]
+    python examples/standard_crescent.py --side 20 --separation 10 --amplitude 0.003  # seconds
 
 About 3 minutes on 2 cores.  Writes the trajectory, ``standard_analysis.json`` and the
 three figures next to it, and prints the measurements with the state's convergence.
@@ -19,8 +20,12 @@ from ase_sheet.analysis.report import analyze, to_json, write_figures
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default="standard.traj")
+    ap.add_argument("--side", type=int, default=60)
+    ap.add_argument("--separation", type=float, default=30.0, help="S (a)")
+    ap.add_argument("--amplitude", type=float, default=1.0, help="A (k a^10)")
     args = ap.parse_args(argv)
-    atoms = crescent()  # side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
+    # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
+    atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
     result = relax(atoms, fmax=1e-9, trajectory=args.output)
     print(
         f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, {result.wall_time:.0f} s"

@@ -25,12 +25,12 @@ def test_loglog_fit_recovers_a_power_law_and_its_interval():
     assert np.isnan(loglog_fit([1.0, 2.0], [1.0, 2.0])["slope_ci"][0])
 
 
-SMALL = {"amplitude": 0.1, "reference": {"thickness": 0.102, "separation": 10.0}}
+# the shared small scene (tests/conftest.py): a crescent at every analysis default
+SMALL = {"amplitude": 0.003, "reference": {"thickness": 0.102, "separation": 10.0}}
 SERIES = Series(
     name="h-small",
     side=20,
     points=[{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12)],
-    analysis={"dent_margin": 1.0, "tip_margin": 2.0},
     **SMALL,
 )
 
@@ -43,7 +43,7 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
     assert [r.index for r in rows] == [0, 1, 2]
     assert all(r.converged and r.crescent for r in rows)
     assert [r.thickness for r in rows] == [0.102, 0.11, 0.12]
-    rule = [0.1 * (h / 0.102) ** 2 for h in (0.102, 0.11, 0.12)]
+    rule = [0.003 * (h / 0.102) ** 2 for h in (0.102, 0.11, 0.12)]
     assert [r.amplitude for r in rows] == pytest.approx(rule)
     # continuation: the later points needed far fewer iterations than the cold start
     steps = [r.data["relax"]["steps"] for r in rows]
@@ -97,15 +97,14 @@ def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path):
     """amplitude=None solves A_ref for beta at the reference point; 'seed' reuses it."""
     ref = {"thickness": 0.102, "separation": 10.0}
     store = StudyStore(tmp_path / "r.db")
-    cold = Series("seed", 20, [ref], amplitude=0.1, reference=ref,
-                  analysis={"dent_margin": 1.0, "tip_margin": 2.0})
+    cold = Series("seed", 20, [ref], amplitude=0.003, reference=ref)
     run_series(cold, store, log=None)
-    target = 2.46  # the seed has 2.4407: A must move
+    target = 2.64  # the seed has 2.6208: A must move
     solve = Series("ref", 20, [ref], mode="beta", amplitude=None, reference=ref, beta=target,
                    beta_tol=0.003, seed=("seed", 0), analysis=cold.analysis)
     run_series(solve, store, log=None)
     row = store.find("ref", 0)
-    assert abs(row.beta - target) <= 0.003 and row.amplitude < 0.1
+    assert abs(row.beta - target) <= 0.003 and row.amplitude < 0.003
     assert len(row.data["amplitude_search"]) >= 2 and row.mode == "beta"
     pts = [ref, {"thickness": 0.11, "separation": 10.0}]
     rule = Series("rule", 20, pts, amplitude="seed", reference=ref, beta=target,
@@ -130,22 +129,24 @@ def test_run_order_goes_outward_from_the_seed():
 
 def _mini_study(n: int = 3):
     pts = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12, 0.13, 0.14, 0.15)[:n]]
-    return [Series("mini", 20, pts, analysis={"dent_margin": 1.0, "tip_margin": 2.0}, **SMALL)]
+    return [Series("mini", 20, pts, **SMALL)]
 
 
 def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     """The miniature study (side 20, three thicknesses, one sweep in both modes) on a
     Dask LocalCluster, its report, and a second run on local processes that finds
     everything stored."""
-    distributed = pytest.importorskip("distributed")
+    pytest.importorskip("distributed")
+    from examples.reproduce_paper import main
     from ase_sheet.studies.paper import mini_study, run
     from ase_sheet.studies.report import write_report
 
     study = mini_study()
     url = str(tmp_path / "mini.db")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster:
-        with distributed.Client(cluster) as client:
-            run(study, url, executor=client.get_executor(), log=None)
+    # the command line (= `ase-sheet study mini --dask local`), through the example
+    assert main(["--mini", "--out", str(tmp_path / "cli"), "--db", url, "--dask", "local",
+                 "--workers", "2"]) == 0
+    assert (tmp_path / "cli" / "report.md").stat().st_size > 1000
     store = StudyStore(url)
     rows = store.rows()
     assert sorted((r.series, r.index) for r in rows) == sorted(
@@ -293,7 +294,7 @@ def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path):
 
     url = str(tmp_path / "f.db")
     pts = _mini_study(2)[0].points
-    opts = {"analysis": {"dent_margin": 1.0, "tip_margin": 2.0}, **SMALL}
+    opts = dict(SMALL)
     run_series(Series("a", 20, pts[:1], **opts), StudyStore(url), log=None)
     broken = Series("a", 20, pts, **{**opts, "amplitude": 0.2})  # not the stored study
     fine = Series("b", 20, pts[:1], **{**opts, "amplitude": "seed"}, seed=("a", 0))

@@ -173,10 +173,10 @@ def mini_study(side: int = 20) -> Study:
     """A miniature of the study for tests and CI: side 20, S = 10, three thicknesses,
     one sweep (both modes).  Physics at this size is not the paper's."""
     pts = [{"thickness": h, "separation": 10.0} for h in (0.092, 0.102, 0.113)]
-    sweeps = [Sweep("h_S10", "thickness", pts, 2.44, 0.1, "7-8", "S = 10 (mini)", {})]
-    ref = {"thickness": 0.102, "separation": 10.0, "amplitude": 0.1}
+    sweeps = [Sweep("h_S10", "thickness", pts, 2.62, 0.003, "7-8", "S = 10 (mini)", {})]
+    ref = {"thickness": 0.102, "separation": 10.0, "amplitude": 0.003}
     return Study("mini", side, ref, sweeps, [{"sweep": "h_S10", "index": 2}],
-                 analysis={"dent_margin": 1.0, "tip_margin": 2.0}, beta_tol=0.005)
+                 beta_tol=0.0005)
 
 
 STUDIES = {"paper": paper_study, "mini": mini_study}

@@ -1,0 +1,100 @@
+"""Every example runs: at a tiny size in the fast tier, at a small size in the slow one.
+
+The fast runs check that each script's path works end to end and that what it prints
+is what it measured (its return value or output files); the slow runs check physics at
+sizes where it is meaningful."""
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+from conftest import SMALL, SMALL_ARGS
+
+from ase_sheet.cli import main as cli
+
+
+def run(main, argv):
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        out = main(argv)
+    return out, buf.getvalue()
+
+
+def test_indenter_example(tmp_path):
+    from examples.indenter import main
+
+    out, text = run(main, ["--radius", "6", "-o", str(tmp_path / "i.traj")])
+    assert out["converged"] and out["fmax"] <= 1e-5
+    # the indenter pushes the centre down, and the sheet pushes back as hard
+    assert out["deflection"] > 0 and out["indenter_force"] < 0
+    assert (tmp_path / "i.traj").stat().st_size > 0 and "centre deflection" in text
+
+
+def test_standard_crescent_example_at_a_small_size(tmp_path, small_relaxed):
+    from examples.standard_crescent import main
+
+    traj = tmp_path / "s.traj"
+    r, text = run(main, ["-o", str(traj), *SMALL_ARGS])
+    ref, _ = small_relaxed
+    # the same scene as the shared one, the same state
+    assert r["state"]["energy"] == pytest.approx(ref.get_potential_energy(), rel=1e-10)
+    assert r["flags"]["converged"] and r["flags"]["sharp_tip"]
+    assert f"width {r['width']['width']:.2f} a" in text
+    for name in ("curvature", "stretching", "sheet"):
+        assert (tmp_path / f"s_{name}.png").stat().st_size > 1000
+
+
+def test_crescent_beta_finds_the_amplitude(tmp_path, capsys):
+    out = tmp_path / "b.traj"
+    target = 2.60  # the small scene has 2.6208 at A = 0.003: A must grow
+    code = cli(["crescent", *SMALL_ARGS, "--beta", str(target), "-o", str(out), "--quiet"])
+    assert code == 0
+    summary = json.loads(out.with_suffix(".json").read_text())
+    history = summary["amplitude_search"]
+    assert len(history) >= 2 and summary["amplitude_search_error"] is None
+    assert abs(summary["beta"]["beta"] - target) <= 0.005  # find_amplitude's tolerance
+    assert summary["scene"]["amplitude"] > SMALL["amplitude"]
+    assert f"beta = {summary['beta']['beta']:.4f}" in capsys.readouterr().out
+
+
+def test_lattice_spacing_example_at_a_tiny_size():
+    from examples.lattice_spacing import main
+
+    _, text = run(main, ["--side", "20", "--amplitude", str(SMALL["amplitude"])])
+    rows = [line.split() for line in text.splitlines() if line.strip().startswith(("20 ", "40 "))]
+    assert [r[0] for r in rows] == ["20", "40"]
+    betas = [float(r[4]) for r in rows]
+    assert abs(betas[1] - betas[0]) <= 0.005  # the doubled scene was matched in beta
+    assert "tip curvature in 1/h changes by" in text
+
+
+def test_slope_checks_example_at_a_tiny_size(tmp_path):
+    from examples.slope_checks import main
+
+    argv = ["lattice", "--side", "20", "--separation", "10", "--amplitude", "0.003",
+            "--beta", "2.62", "--thicknesses", "0.102", "0.11", "--db", str(tmp_path / "s.db")]
+    code, text = run(main, argv)
+    assert code == 0, text
+    table = [line.split() for line in text.splitlines() if line.strip().startswith("side")
+             and "yes" in line]
+    assert len(table) == 4  # two thicknesses on each lattice, every one a sharp tip
+    assert all(abs(float(r[-4]) - 2.62) <= 0.001 for r in table)  # beta held
+    assert "width ~ h^s on side 20" in text and "width ~ h^s on side 40, a/2" in text
+    # a rerun resumes from the store: nothing recomputed, the same report
+    code2, text2 = run(main, argv)
+    assert code2 == 0 and text2.split("fixed beta")[1] == text.split("fixed beta")[1]
+
+
+@pytest.mark.slow
+def test_examples_at_a_small_size(tmp_path):
+    """Each example at a size where its physics means something (minutes)."""
+    from examples.indenter import main as indenter
+    from examples.lattice_spacing import main as lattice
+
+    out, _ = run(indenter, ["-o", str(tmp_path / "i.traj")])  # the default disc
+    assert out["converged"] and out["deflection"] > 0
+    _, text = run(lattice, ["--side", "30", "--amplitude", "0.02"])
+    change = float(text.split("changes by")[1].split("%")[0])
+    assert np.isfinite(change)
