@@ -137,9 +137,9 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     Dask LocalCluster, its report, and a second run on local processes that finds
     everything stored."""
     pytest.importorskip("distributed")
-    from examples.reproduce_paper import main
     from ase_sheet.studies.paper import mini_study, run
     from ase_sheet.studies.report import write_report
+    from examples.reproduce_paper import main
 
     study = mini_study()
     url = str(tmp_path / "mini.db")
