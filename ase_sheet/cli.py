@@ -1,6 +1,7 @@
 """Command line: ``ase-sheet crescent`` (relax a crescent scene) and
 ``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file),
-``ase-sheet study paper`` (the scaling study: store, fits, figures, report).
+``ase-sheet study paper`` (the scaling study: store, fits, figures, report),
+``ase-sheet compare a.db b.db`` (two stores state by state).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
                        [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
@@ -172,6 +173,22 @@ def _analyze(args) -> int:
     return 0 if ok else 1
 
 
+def _compare(args) -> int:
+    from .studies.compare import compare_stores, format_comparison
+
+    for url in (args.a, args.b):
+        if "://" not in url and not Path(url).exists():
+            print(f"ase-sheet compare: no such store: {url}", file=sys.stderr)
+            return 2
+    c = compare_stores(args.a, args.b)
+    print(format_comparison(c, args.a, args.b))
+    if args.energy_tol is None and args.position_tol is None:
+        return 0 if c.identical() else 1
+    ok = c.within(args.energy_tol or 0.0, args.position_tol or 0.0)
+    print(f"within energy {args.energy_tol or 0:g} and position {args.position_tol or 0:g} a: {ok}")
+    return 0 if ok else 1
+
+
 def _study(args) -> int:
     from .studies.paper import STUDIES, run
     from .studies.report import write_report
@@ -293,6 +310,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     st.add_argument("--workers", type=_count, default=None, help="processes (default: cores)")
     st.add_argument("--dask", default=None, help="scheduler address, or 'local' (LocalCluster)")
     st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
+    cmp_ = sub.add_parser("compare", help="compare two study stores state by state")
+    cmp_.add_argument("a", help="ase.db file or URL")
+    cmp_.add_argument("b", help="ase.db file or URL")
+    cmp_.add_argument("--energy-tol", type=_positive, default=None,
+                      help="relative energy difference allowed (default: none, bit for bit)")
+    cmp_.add_argument("--position-tol", type=_positive, default=None,
+                      help="node displacement allowed, a (default: none, bit for bit)")
     args = ap.parse_args(argv)
     if args.command == "crescent":
         if args.separation is None:
@@ -311,6 +335,8 @@ def main(argv=None) -> int:
         return _crescent(args)
     if args.command == "analyze":
         return _analyze(args)
+    if args.command == "compare":
+        return _compare(args)
     return 2  # pragma: no cover
 
 

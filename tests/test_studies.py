@@ -355,3 +355,38 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
     prev.info["reached_h"] = 0.1
     _, rec = series_mod.advance(prev, target, 1e-9, depth=0, tip_margin=None)
     assert rec["failure"] == "not converged"
+
+
+def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, capsys):
+    """Positive control: a store against a copy of itself is bit-identical.  Negative
+    control: one node moved by 1e-7 a in one of two points is found, with its point."""
+    from ase_sheet.analysis.report import analyze
+    from ase_sheet.cli import main
+    from ase_sheet.studies.compare import compare_stores
+
+    atoms, record = small_relaxed
+    m = analyze(atoms)
+
+    def store(path, shift):
+        s = StudyStore(path)
+        for i, dz in enumerate((0.0, shift)):
+            state = atoms.copy()
+            state.calc = atoms.calc
+            state.positions[7, 2] += dz
+            e = state.get_potential_energy()
+            s.save(state, "x", i, m, {**record, "energy": e})
+        return str(path)
+
+    a, a2 = store(tmp_path / "a.db", 0.0), store(tmp_path / "a2.db", 0.0)
+    b = store(tmp_path / "b.db", 1e-7)
+    assert compare_stores(a, a2).identical()
+    c = compare_stores(a, b)
+    assert not c.identical() and c.n_common == 2
+    assert c.max_position == pytest.approx(1e-7, rel=1e-6) and c.worst["position"] == "x#1"
+    assert 0 < c.max_energy < 1e-9
+    assert main(["compare", a, a2]) == 0
+    assert main(["compare", a, b]) == 1
+    assert main(["compare", a, b, "--position-tol", "1e-6", "--energy-tol", "1e-9"]) == 0
+    out = capsys.readouterr().out
+    assert "largest node displacement:          1.000e-07 a (x#1)" in out
+    assert main(["compare", a, str(tmp_path / "missing.db")]) == 2
