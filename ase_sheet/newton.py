@@ -122,9 +122,9 @@ gradients instead); ``radius`` is Delta.
     shrink = 0.25  # ... after a poor or rejected step
     # A poor step also refreshes the preconditioner.  False refreshes it only when CG
     # needs many iterations: measured on the standard scene from its cone start,
-    # 140 -> 33 factorisations and a Newton phase of 140-180 s -> 92 s, but the different
-    # path can end in a neighbouring local minimum (~1 % lower energy at side 20), so
-    # the default keeps the behaviour the tests and docs were measured with.
+    # 140 -> 33 factorisations and a Newton phase of 140-180 s -> 92 s, but a different
+    # path can end in another local minimum, so the default keeps the path the published
+    # states were computed with (docs/paper_study.md).
     refactor_on_poor_step = True
 
     def __init__(

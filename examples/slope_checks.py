@@ -110,7 +110,9 @@ def report(store: StudyStore, tabs: dict, beta: float = BETA, S: float = 30.0) -
         fit = loglog_fit(t["h"], t["w_h"] * t["h"])
         slopes.append(fit["slope"])
         lo, hi = fit["slope_ci"]
-        print(f"width ~ h^s on {lab}: s = {fit['slope']:.3f} [{lo:.3f}, {hi:.3f}] "
+        ci = (f"[{lo:.3f}, {hi:.3f}] ({fit['dof']} dof)" if fit["dof"] >= 1
+              else f"(n {fit['n']}: no interval)")
+        print(f"width ~ h^s on {lab}: s = {fit['slope']:.3f} {ci} "
               f"(all converged: {t['converged']}, {t['wall']:.0f} core-s)")
     (a, b), (ta, tb) = slopes, tabs.values()
     change = ", ".join(f"{100 * (y / x - 1):+.1f} %" for x, y in zip(ta["w_h"], tb["w_h"],

@@ -15,6 +15,7 @@ def test_loglog_fit_recovers_a_power_law_and_its_interval():
     assert f["slope"] == pytest.approx(0.5, abs=1e-12)
     assert f["prefactor"] == pytest.approx(3.0, rel=1e-12)
     assert f["slope_ci"][0] == pytest.approx(0.5) and f["slope_ci"][1] == pytest.approx(0.5)
+    assert f["n"] == 5 and f["dof"] == 3
     rng = np.random.default_rng(1)
     noisy = y * np.exp(rng.normal(scale=0.05, size=len(x)))
     g = loglog_fit(noisy * 0 + x, noisy)

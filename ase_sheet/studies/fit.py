@@ -7,10 +7,11 @@ import numpy as np
 
 def loglog_fit(x, y, confidence: float = 0.95) -> dict:
     """Least-squares line through (log x, log y): slope p, prefactor G, their
-    ``confidence`` intervals (Student t with n - 2 degrees of freedom) and n.
+    ``confidence`` intervals (Student t with n - 2 degrees of freedom), n and ``dof``
+    (= n - 2: a three-point slope has one, and its t factor is 12.7 at 95 %).
 
-    Needs at least three positive points; with exactly two the intervals are
-    undefined (NaN) and so reported.
+    Needs at least two positive points; with exactly two (no degree of freedom) the
+    intervals are undefined (NaN) and so reported.
     """
     from scipy import stats
 
@@ -34,5 +35,6 @@ def loglog_fit(x, y, confidence: float = 0.95) -> dict:
         "prefactor_ci": [float(np.exp(fit.intercept - dlg)), float(np.exp(fit.intercept + dlg))],
         "r2": float(fit.rvalue**2),
         "n": n,
+        "dof": n - 2,
         "confidence": confidence,
     }

@@ -218,7 +218,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                 lab = f"{sw.label}, {mode}"
                 if f:
                     lo, hi = f["slope_ci"]
-                    lab += f": {f['slope']:.3f} [{lo:.3f}, {hi:.3f}]"
+                    lab += f": {f['slope']:.3f} [{lo:.3f}, {hi:.3f}], {f['dof']} dof"
                     xx = np.geomspace(x.min(), x.max(), 20)
                     ax.plot(xx, f["prefactor"] * xx ** f["slope"], color=color,
                             lw=0.8, **{"ls": _style(mode)["ls"]})
@@ -283,7 +283,10 @@ def _ci(f, paper=None) -> str:
     if not f:
         return "n/a"
     lo, hi = f["slope_ci"]
-    s = f"{f['slope']:.3f} [{lo:.3f}, {hi:.3f}]"
+    dof = f.get("dof", f["n"] - 2)
+    if dof < 1:
+        return f"{f['slope']:.3f} (n {f['n']}: no interval)"
+    s = f"{f['slope']:.3f} [{lo:.3f}, {hi:.3f}] ({dof} dof)"
     if paper is not None:
         s += " (contains)" if lo <= paper <= hi else ""
     return s
@@ -300,7 +303,8 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         f"{'all' if conv['all_converged'] else 'NOT all'} {conv['n']} states converged"
         + (f"; not: {', '.join(conv['not_converged'])}" if conv.get("not_converged") else "")
         + ").  Slopes are log-log least-squares fits with 95 % confidence intervals "
-        "(Student t); `rule` = the paper's amplitude rules (A ~ h^2, A ~ 1/S), "
+        "(Student t with n - 2 degrees of freedom, given as dof: with few points the "
+        "interval is wide because t is large, 12.7 at 1 dof, 4.3 at 2); `rule` = the paper's amplitude rules (A ~ h^2, A ~ 1/S), "
         "`beta` = A solved at every point for the sweep's fixed beta "
         f"(tolerance {study.beta_tol} rad).",
         "",
