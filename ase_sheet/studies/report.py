@@ -304,7 +304,8 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         + (f"; not: {', '.join(conv['not_converged'])}" if conv.get("not_converged") else "")
         + ").  Slopes are log-log least-squares fits with 95 % confidence intervals "
         "(Student t with n - 2 degrees of freedom, given as dof: with few points the "
-        "interval is wide because t is large, 12.7 at 1 dof, 4.3 at 2); `rule` = the paper's amplitude rules (A ~ h^2, A ~ 1/S), "
+        "interval is wide because t is large, 12.7 at 1 dof, 4.3 at 2); "
+        "`rule` = the paper's amplitude rules (A ~ h^2, A ~ 1/S), "
         "`beta` = A solved at every point for the sweep's fixed beta "
         f"(tolerance {study.beta_tol} rad).",
         "",
