@@ -7,7 +7,7 @@ modes, fits with 95 % intervals, Figs. 7-11 and a report beside the paper's numb
 The same as ``ase-sheet study paper`` (``ase-sheet study mini`` with ``--mini``); other
 options pass through.  Results go to an ase.db (``OUT/study.db``, one row per relaxed
 state; ``ase db OUT/study.db`` lists them); running it again skips the stored points,
-so an interrupted run resumes.  Measured: 5.5-6.7 minutes on 2 cores (five runs)
+so an interrupted run resumes.  Measured: 5.3-6.7 minutes on 2 cores (seven runs)
 (docs/paper_study.md).
 """
 

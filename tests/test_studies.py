@@ -368,13 +368,16 @@ def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, 
     atoms, record = small_relaxed
     m = analyze(atoms)
 
-    def store(path, shift):
+    def store(path, shift, scale=1.0):
         s = StudyStore(path)
         for i, dz in enumerate((0.0, shift)):
             state = atoms.copy()
             state.calc = atoms.calc
             state.positions[7, 2] += dz
             e = state.get_potential_energy()
+            if i == 1:
+                state.info["crescent"] = {**state.info["crescent"],
+                                          "amplitude": scale * state.info["crescent"]["amplitude"]}
             s.save(state, "x", i, m, {**record, "energy": e})
         return str(path)
 
@@ -391,3 +394,8 @@ def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, 
     out = capsys.readouterr().out
     assert "largest node displacement:          1.000e-07 a (x#1)" in out
     assert main(["compare", a, str(tmp_path / "missing.db")]) == 2
+    # a point whose scene moved (A solved to another value) is compared apart
+    d = compare_stores(a, store(tmp_path / "d.db", 1e-7, scale=1 + 1e-6))
+    assert d.max_position == 0.0 and d.max_scene == pytest.approx(1e-6, rel=1e-6)
+    assert d.moved["n"] == 1 and d.moved["position"] == pytest.approx(1e-7, rel=1e-6)
+    assert not d.identical() and not d.within(1e-9, 1e-8) and d.within(1e-9, 1e-6)

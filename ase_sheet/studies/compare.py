@@ -1,8 +1,11 @@
 """Compare two result stores state by state: are two runs of a study the same states?
 
-For every point (series, index) in either store: the relative difference of the stored
-energies, the largest node displacement between the stored positions (a), and the
-differences of the measured beta and width; points only one store holds are listed.
+For every point (series, index) in either store: the largest relative difference of its
+scene parameters (h, S, A), the relative difference of the stored energies, the largest
+node displacement between the stored positions (a), and the differences of the
+measured beta and width; points only one store holds are listed.  States are compared
+separately where the scenes are equal and where they moved (a fixed-beta point's A is
+solved, so a round-off change of the state moves A a little and with it the state).
 This is the evidence behind a claim such as "identical states" (docs/paper_study.md).
 """
 
@@ -28,15 +31,21 @@ class Comparison:
     max_width: float  # relative
     worst: dict  # (series#index) of each maximum
     rows: list  # one dict per common point
+    max_scene: float = 0.0  # largest relative change of h, S or A
+    moved: dict | None = None  # the same maxima over the points whose scene moved
 
     def identical(self) -> bool:
-        """Bit for bit: the same points, the same energies and positions."""
-        return (not self.only_a and not self.only_b and self.max_energy == 0.0
-                and self.max_position == 0.0)
+        """Bit for bit: the same points, scenes, energies and positions."""
+        return (not self.only_a and not self.only_b and self.max_scene == 0.0
+                and self.max_energy == 0.0 and self.max_position == 0.0)
 
     def within(self, energy: float, position: float) -> bool:
-        return (not self.only_a and not self.only_b and self.max_energy <= energy
-                and self.max_position <= position)
+        """Every point in both stores, and (over all points) energies and positions
+        within the given differences."""
+        worst_e = max(self.max_energy, (self.moved or {}).get("energy", 0.0))
+        worst_x = max(self.max_position, (self.moved or {}).get("position", 0.0))
+        return (not self.only_a and not self.only_b and worst_e <= energy
+                and worst_x <= position)
 
 
 def compare_stores(url_a: str, url_b: str) -> Comparison:
@@ -54,15 +63,21 @@ def compare_stores(url_a: str, url_b: str) -> Comparison:
         beta = (abs(rb.beta - ra.beta) if "beta" in ra and "beta" in rb else float("nan"))
         width = (abs(rb.width / ra.width - 1) if "width" in ra and "width" in rb
                  else float("nan"))
-        out.append({"point": f"{key[0]}#{key[1]}", "energy": de, "position": dx,
-                    "beta": beta, "width": width})
+        scene = max(abs(rb[k] / ra[k] - 1) if ra[k] else abs(rb[k])
+                    for k in ("thickness", "separation", "amplitude"))
+        out.append({"point": f"{key[0]}#{key[1]}", "scene": scene, "energy": de,
+                    "position": dx, "beta": beta, "width": width})
 
-    def worst(field: str) -> tuple[float, str]:
-        vals = [(r[field], r["point"]) for r in out if np.isfinite(r[field])]
+    def worst(field: str, rows: list) -> tuple[float, str]:
+        vals = [(r[field], r["point"]) for r in rows if np.isfinite(r[field])]
         top = max(vals) if vals else (0.0, "")
         return top if top[0] > 0 else (0.0, "all equal")
 
-    maxima = {f: worst(f) for f in ("energy", "position", "beta", "width")}
+    fields = ("energy", "position", "beta", "width")
+    same = [r for r in out if r["scene"] == 0.0]
+    moved = [r for r in out if r["scene"] != 0.0]
+    maxima = {f: worst(f, same) for f in fields}
+    moved_max = {f: worst(f, moved) for f in (*fields, "scene")}
     return Comparison(
         n_common=len(common),
         only_a=[f"{s}#{i}" for s, i in sorted(set(rows_a) - set(rows_b))],
@@ -73,20 +88,35 @@ def compare_stores(url_a: str, url_b: str) -> Comparison:
         max_width=maxima["width"][0],
         worst={f: m[1] for f, m in maxima.items()},
         rows=out,
+        max_scene=moved_max["scene"][0],
+        moved={"n": len(moved), **{f: m[0] for f, m in moved_max.items()},
+               "worst": {f: m[1] for f, m in moved_max.items()}},
     )
 
 
 def format_comparison(c: Comparison, url_a: str, url_b: str) -> str:
     """The comparison as the text the CLI prints."""
+    m = c.moved or {"n": 0}
     lines = [
         f"a: {url_a}",
         f"b: {url_b}",
         f"{c.n_common} points in both; only in a: {len(c.only_a)}, only in b: {len(c.only_b)}",
-        f"largest relative energy difference: {c.max_energy:.3e} ({c.worst['energy']})",
-        f"largest node displacement:          {c.max_position:.3e} a ({c.worst['position']})",
-        f"largest beta difference:            {c.max_beta:.3e} rad ({c.worst['beta']})",
-        f"largest relative width difference:  {c.max_width:.3e} ({c.worst['width']})",
+        f"{c.n_common - m['n']} points with the same scene (h, S, A equal):",
+        f"  largest relative energy difference: {c.max_energy:.3e} ({c.worst['energy']})",
+        f"  largest node displacement:          {c.max_position:.3e} a ({c.worst['position']})",
+        f"  largest beta difference:            {c.max_beta:.3e} rad ({c.worst['beta']})",
+        f"  largest relative width difference:  {c.max_width:.3e} ({c.worst['width']})",
     ]
+    if m["n"]:
+        w = m["worst"]
+        lines += [
+            f"{m['n']} points whose scene moved (largest relative change of h, S or A: "
+            f"{m['scene']:.3e}, {w['scene']}):",
+            f"  largest relative energy difference: {m['energy']:.3e} ({w['energy']})",
+            f"  largest node displacement:          {m['position']:.3e} a ({w['position']})",
+            f"  largest beta difference:            {m['beta']:.3e} rad ({w['beta']})",
+            f"  largest relative width difference:  {m['width']:.3e} ({w['width']})",
+        ]
     for name, only in (("a", c.only_a), ("b", c.only_b)):
         if only:
             lines.append(f"only in {name}: " + ", ".join(only[:20]))
