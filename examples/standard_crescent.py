@@ -3,9 +3,11 @@ measured: the Python version of ``ase-sheet crescent && ase-sheet analyze``.
 
     python examples/standard_crescent.py [-o standard.traj]
     python examples/standard_crescent.py --side 20 --separation 10 --amplitude 0.003  # seconds
+    python examples/standard_crescent.py --state crescent.traj --markdown   # measure only
 
-About 3 minutes on 2 cores.  Writes the trajectory, ``standard_analysis.json`` and the
-three figures next to it, and prints the measurements with the state's convergence.
+About 2 minutes on 2 cores.  Writes the trajectory, ``standard_analysis.json`` and the
+three figures next to it, and prints the measurements with the state's convergence;
+``--markdown`` prints them as the table of docs/standard_crescent.md.
 """
 
 from __future__ import annotations
@@ -16,6 +18,37 @@ from pathlib import Path
 from ase_sheet import crescent, relax
 from ase_sheet.analysis.report import analyze, to_json, write_figures
 
+#: The paper's values where it gives them (Sec. IV.A; beta of the medium series).
+PAPER = {"beta": "2.743 (medium series)", "top3": "~75 %", "fit": "<= 1e-2"}
+
+
+def markdown(r: dict) -> str:
+    """The measurements of ``analyze`` as a Markdown table beside the paper's."""
+    w, b, s = r["width"], r["beta"], r["state"]
+    rc = " / ".join(f"{v:.2f}" for v in r["crescent_radius"].values())
+    one = " / ".join("yes" if v else "no" for v in r["flags"]["crescent_line_one_sided"].values())
+    split = ", ".join(f"{k} {v:.4e}" for k, v in s["energy_split"].items())
+    rows = [
+        ("state", f"{'converged' if r['flags']['converged'] else 'NOT converged'}: fmax "
+                  f"{s['fmax']:.1e} k a, net force {s['net_force']:.1e}", "—"),
+        ("energy", f"{s['energy']:.10e} k a² ({split})", "—"),
+        ("deformation angle beta", f"{b['beta']:.4f} rad (fit residuals "
+         f"{b['residual_concave']:.3f} a concave, {b['residual_convex']:.3f} a convex)",
+         PAPER["beta"]),
+        ("tip curvature", f"{w['tip_curvature']:.4f} /a = {w['tip_curvature_h']:.5f} /h",
+         "— (Fig. 4)"),
+        ("width 1/abs(C_tip)", f"{w['width']:.2f} a = {w['width_h']:.1f} h", "—"),
+        ("sharp tip (abs(C_tip) / median abs(C_par))", f"{w['tip_prominence']:.0f}", "—"),
+        ("R_c, " + " / ".join(r["crescent_radius"]), f"{rc} a (one-sided: {one})", "—"),
+        ("stretching share of the top 3 % of nodes",
+         f"{100 * r['stretching']['top3_share']:.1f} %", PAPER["top3"]),
+        ("max abs(b2), abs(b3) of the curvature fits", f"{w['fit_quality_max_b2_b3']:.1e}",
+         PAPER["fit"]),
+    ]
+    lines = ["| quantity | ours | paper |", "|---|---|---|"]
+    lines += [f"| {q} | {o} | {p} |" for q, o, p in rows]
+    return "\n".join(lines)
+
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -23,17 +56,23 @@ def main(argv=None) -> dict:
     ap.add_argument("--side", type=int, default=60)
     ap.add_argument("--separation", type=float, default=30.0, help="S (a)")
     ap.add_argument("--amplitude", type=float, default=1.0, help="A (k a^10)")
+    ap.add_argument("--state", default=None, help="measure this .traj instead of relaxing")
+    ap.add_argument("--markdown", action="store_true", help="print the table of the docs")
     args = ap.parse_args(argv)
-    # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
-    atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
-    result = relax(atoms, fmax=1e-9, trajectory=args.output)
-    print(
-        f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, {result.wall_time:.0f} s"
-    )
-    r = analyze(args.output)
-    stem = Path(args.output).with_suffix("")
+    path = args.state
+    if path is None:
+        # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
+        atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
+        result = relax(atoms, fmax=1e-9, trajectory=args.output)
+        print(f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, "
+              f"{result.wall_time:.0f} s")
+        path = args.output
+    r = analyze(path)
+    stem = Path(path).with_suffix("")
     stem.with_name(stem.name + "_analysis.json").write_text(to_json(r))
     figures = write_figures(r, stem)
+    if args.markdown:
+        print(markdown(r))
     w = r["width"]
     print(
         f"beta {r['beta']['beta']:.4f} rad, tip curvature {w['tip_curvature']:.4f}/a "

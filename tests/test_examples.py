@@ -36,8 +36,11 @@ def test_standard_crescent_example_at_a_small_size(tmp_path, small_relaxed):
     from examples.standard_crescent import main
 
     traj = tmp_path / "s.traj"
-    r, text = run(main, ["-o", str(traj), *SMALL_ARGS])
+    r, text = run(main, ["-o", str(traj), *SMALL_ARGS, "--markdown"])
     ref, _ = small_relaxed
+    # the docs' table is the measurement, as printed
+    assert f"| width 1/abs(C_tip) | {r['width']['width']:.2f} a" in text
+    assert f"| energy | {r['state']['energy']:.10e} k a²" in text
     # the same scene as the shared one, the same state
     assert r["state"]["energy"] == pytest.approx(ref.get_potential_energy(), rel=1e-10)
     assert r["flags"]["converged"] and r["flags"]["sharp_tip"]

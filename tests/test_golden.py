@@ -1,0 +1,96 @@
+"""Pinned: the published numbers of the standard scene, and cross-checks too slow for CI.
+
+The golden values below are the standard crescent (side 60, h = 0.102 a, S = 30 a,
+A = 1) relaxed from its cone start with Newton to fmax 1e-9 and measured with
+``analyze``'s defaults, as produced by commit GOLDEN_COMMIT (`ase-sheet crescent` and
+`ase-sheet analyze`, docs/standard_crescent.md).  Tolerances: neighbouring minima of
+this scene differ by ~1 % in energy and by lattice spacings in tip position, and
+two runs of the same code agree to ~1e-12; so the energy is held to 1e-9 (relative)
+and every measurement to 1e-6, which a change of minimum, of the measurement or of the
+scene breaks and round-off does not.  A change that moves them is a bug until explained.
+"""
+
+import numpy as np
+import pytest
+from conftest import SMALL
+
+from ase_sheet.analysis.report import analyze
+from ase_sheet.relaxation import relax
+from ase_sheet.scenes import crescent
+
+GOLDEN_COMMIT = "f2f297e"  # 2026-12-15, session 4; docs/standard_crescent.md
+GOLDEN = {
+    "energy": 7.458138870572024e-03,  # k a^2
+    "beta": 2.7421211972373416,  # rad
+    "width": 5.882527029538183,  # a
+    "Rc_rows_2_4": 5.518276750765704,  # a
+    "top3_share": 0.6089826054615832,
+}
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def standard():
+    atoms = crescent()  # side 60, h = 0.102, S = 30, A = 1
+    result = relax(atoms, fmax=1e-9, quiet=True)
+    return atoms, result, analyze(atoms)
+
+
+def test_the_standard_scene_reproduces_its_published_numbers(standard):
+    atoms, result, m = standard
+    assert result.converged and m["flags"]["converged"] and m["flags"]["sharp_tip"]
+    got = {
+        "energy": result.energy,
+        "beta": m["beta"]["beta"],
+        "width": m["width"]["width"],
+        "Rc_rows_2_4": m["crescent_radius"]["rows 2-4"],
+        "top3_share": m["stretching"]["top3_share"],
+    }
+    assert got["energy"] == pytest.approx(GOLDEN["energy"], rel=1e-9)
+    for key in ("beta", "width", "Rc_rows_2_4", "top3_share"):
+        assert got[key] == pytest.approx(GOLDEN[key], rel=1e-6), key
+
+
+def test_the_coarse_start_reaches_the_cone_starts_state():
+    """``start="coarse"`` (relax the scene on a lattice of twice the spacing, prolong)
+    on side 40 (coarse level side 20): it must converge to a crescent; whether it is
+    the cone start's state is checked with the same-state criterion of
+    tests/test_crescent.py."""
+    from test_crescent import same_state
+
+    scene = {**SMALL, "side": 40, "separation": 20.0}
+    cone, coarse = crescent(**scene), crescent(**scene, start="coarse")
+    rc, rf = relax(cone, quiet=True), relax(coarse, quiet=True)
+    assert rc.converged and rf.converged
+    assert analyze(coarse)["flags"]["sharp_tip"]
+    same, de, dx = same_state(cone, coarse)
+    assert same, (de, dx)
+
+
+def test_the_energy_agrees_with_lammps():
+    """The same energy written for LAMMPS (bond/dihedral harmonic + fix efield/lepton,
+    benchmarks/bench_lammps.py) on the small scene's start and a perturbed state:
+    energies to 1e-12 and forces to 1e-10 relative (round-off of two codes)."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("lammps")
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from bench_lammps import Lammps
+
+    atoms = crescent(**SMALL)
+    pin = atoms.constraints[0].pin
+    lmp = Lammps(atoms, pin)
+    rng = np.random.default_rng(1)
+    for pos in (atoms.positions, atoms.positions + 0.05 * rng.standard_normal((len(atoms), 3))):
+        probe = atoms.copy()
+        probe.calc = type(atoms.calc).from_parameters(atoms.calc.parameters)
+        probe.positions = pos
+        lmp.set_positions(pos)
+        e_l, f_l = lmp.evaluate()
+        f_o = probe.get_forces(apply_constraint=False).copy()
+        f_o[pin, 0] = 0.0  # LAMMPS holds the pin's x by setforce
+        assert e_l == pytest.approx(probe.get_potential_energy(), rel=1e-12)
+        np.testing.assert_allclose(f_l, f_o, atol=1e-10 * np.abs(f_o).max())
+
