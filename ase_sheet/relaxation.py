@@ -18,6 +18,7 @@ the external forces balance: |sum of term forces + pin reaction| <= ``net_tol``
 
 from __future__ import annotations
 
+import numbers
 import sys
 import time
 import warnings
@@ -278,8 +279,11 @@ def relax(
         raise ValueError(f"prelude must be one of {METHODS} or None, got {prelude!r}")
     if stall_window is not None and not (isinstance(stall_window, int) and stall_window >= 1):
         raise ValueError(f"stall_window must be a positive int or None, got {stall_window!r}")
-    if not (fmax > 0):
-        raise ValueError(f"fmax must be > 0, got {fmax!r}")
+    for name, value in (("fmax", fmax), ("net_tol", 1.0 if net_tol is None else net_tol)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
+            raise ValueError(f"{name} must be a number > 0 (k a), got {value!r}")
+    if steps is not None and not (isinstance(steps, numbers.Integral) and steps >= 1):
+        raise ValueError(f"steps must be a positive int or None, got {steps!r}")
     if blas_threads is not None and not (isinstance(blas_threads, int) and blas_threads >= 1):
         raise ValueError(f"blas_threads must be a positive int or None, got {blas_threads!r}")
     net_tol = fmax if net_tol is None else float(net_tol)

@@ -114,6 +114,19 @@ def test_bad_values_get_clear_messages():
     with pytest.raises(ValueError, match="amplitude must be finite and >= 0"):
         RepulsivePotential((0, 0, 1), -1.0)
     assert SheetCalculator(k=0, J=1.0).parameters["k"] == 0  # k = 0 with J: pure bending
+    from ase_sheet.scenes import crescent
+
+    for kw, what in ((dict(separation=0), "separation"), (dict(thickness=0), "thickness"),
+                     (dict(thickness="0.1"), "thickness"), (dict(start="bogus"), "coarse")):
+        with pytest.raises(ValueError, match=what):
+            crescent(side=20, **{"separation": 10.0, **kw})
+    sheet = hexagonal_sheet(3)
+    sheet.calc = SheetCalculator(thickness=0.1)
+    for kw, what in ((dict(fmax="1e-9"), "fmax"), (dict(fmax=0), "fmax"),
+                     (dict(net_tol=-1.0), "net_tol"), (dict(steps=-1), "steps"),
+                     (dict(steps=2.5), "steps"), (dict(prelude="bfgs"), "prelude")):
+        with pytest.raises(ValueError, match=what):
+            relax(sheet, quiet=True, **kw)
 
 
 # ----------------------------------------------------------------- stalls, degeneracy

@@ -10,6 +10,7 @@ starts above that centre.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
@@ -259,6 +260,11 @@ def crescent(
     """
     from ..calculator import SheetCalculator
 
+    for name, value in (("thickness", thickness), ("separation", separation)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+            math.isfinite(value) and value > 0
+        ):
+            raise ValueError(f"{name} must be a positive number (a), got {value!r}")
     if amplitude is None:
         amplitude = scaled_amplitude(thickness, separation)
     if not (np.isfinite(amplitude) and amplitude > 0):
@@ -297,7 +303,7 @@ def crescent(
             near = np.hypot(pos[:, 0] - c[0], pos[:, 1] - c[1]) < 2.5
             pos[near, 2] = push * 1.0
     else:
-        raise ValueError(f"start must be 'cone' or 'dents', got {start!r}")
+        raise ValueError(f"start must be 'cone', 'coarse' or 'dents', got {start!r}")
     atoms.positions = pos
     atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
     atoms.calc = SheetCalculator(k=k, thickness=thickness, potentials=scene.potentials())
