@@ -36,8 +36,24 @@ SERIES = Series(
 )
 
 
-def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_path):
+@pytest.fixture
+def seed_row(small_relaxed):
+    """``put(url, name)`` stores the session's relaxed small scene as point 0 of series
+    ``name``: the very cold start run_series would compute there (the same scene and
+    relax() call), so these tests do not repeat it.  run_series' own cold start is
+    exercised by the mini study and the path checks."""
+    from ase_sheet.analysis.report import analyze
+
+    def put(url, name: str) -> None:
+        atoms, record = small_relaxed
+        StudyStore(url).save(atoms, name, 0, analyze(atoms), dict(record, substeps=1))
+
+    return put
+
+
+def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_path, seed_row):
     store = StudyStore(tmp_path / "study.db")
+    seed_row(tmp_path / "study.db", "h-small")
     ids = run_series(SERIES, store, log=None)
     assert len(ids) == 3
     rows = store.rows("h-small")
@@ -94,12 +110,13 @@ def test_series_rejects_bad_definitions():
         Series("x", 20, pts, mode="fast")
 
 
-def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path):
+def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path, seed_row):
     """amplitude=None solves A_ref for beta at the reference point; 'seed' reuses it."""
     ref = {"thickness": 0.102, "separation": 10.0}
     store = StudyStore(tmp_path / "r.db")
     cold = Series("seed", 20, [ref], amplitude=0.003, reference=ref)
-    run_series(cold, store, log=None)
+    seed_row(tmp_path / "r.db", "seed")
+    run_series(cold, store, log=None)  # finds its point stored
     target = 2.64  # the seed has 2.6208: A must move
     solve = Series("ref", 20, [ref], mode="beta", amplitude=None, reference=ref, beta=target,
                    beta_tol=0.003, seed=("seed", 0), analysis=cold.analysis)
@@ -200,10 +217,11 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     assert [r.id for r in StudyStore(url).rows()] == ids
 
 
-def test_study_runs_on_a_process_pool_and_resumes(tmp_path):
+def test_study_runs_on_a_process_pool_and_resumes(tmp_path, seed_row):
     from ase_sheet.studies.run import run_study
 
     url = str(tmp_path / "p.db")
+    seed_row(url, "mini")
     ids = run_study(_mini_study(), url, log=None)
     assert len(ids["mini"]) == 3
     assert run_study(_mini_study(), url, log=None) == ids  # nothing new computed
@@ -290,13 +308,13 @@ def test_a_sweep_can_start_from_another_sweeps_point():
         Study("s", 60, study.reference, [bad], []).series(bad, "rule")
 
 
-def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path):
+def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path, seed_row):
     from ase_sheet.studies.run import run_study
 
     url = str(tmp_path / "f.db")
     pts = _mini_study(2)[0].points
     opts = dict(SMALL)
-    run_series(Series("a", 20, pts[:1], **opts), StudyStore(url), log=None)
+    seed_row(url, "a")
     broken = Series("a", 20, pts, **{**opts, "amplitude": 0.2})  # not the stored study
     fine = Series("b", 20, pts[:1], **{**opts, "amplitude": "seed"}, seed=("a", 0))
     orphan = Series("c", 20, pts[1:], **opts, seed=("a", 1))
