@@ -12,6 +12,7 @@ relaxed standard scene by continuation (~minutes).
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 import warnings
@@ -156,7 +157,17 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=None)
     ap.add_argument("--full", action="store_true", help="add side-60 separation limits")
+    ap.add_argument("--budget", type=int, default=300,
+                    help="s per condition; a condition still running is stopped and says so")
     args = ap.parse_args(argv)
+
+    class OverBudget(Exception):
+        pass
+
+    def stop(signum, frame):
+        raise OverBudget(f"still running after {args.budget} s: stopped by the script's budget")
+
+    signal.signal(signal.SIGALRM, stop)
     conds = list(CONDITIONS)
     if args.full:
         from ase_sheet.scenes import crescent
@@ -171,10 +182,15 @@ def main(argv=None) -> int:
     say("|---|---|---|---|")
     for name, fn in conds:
         t = time.perf_counter()
+        signal.alarm(args.budget)
         try:
             outcome, sees = fn()
+        except OverBudget as exc:
+            outcome, sees = "not finished", str(exc)
         except Exception as exc:  # an exception is also what the user sees
             outcome, sees = "raised", f"{type(exc).__name__}: {exc}"
+        finally:
+            signal.alarm(0)
         say(f"| {name} | {outcome} | {sees.replace('|', '/')} | {time.perf_counter() - t:.1f} |")
         say.write(args.out)
     return 0

@@ -14,6 +14,10 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
+from ..calculator import SheetCalculator
+from ..lattice import INFO_KEY, Topology
+from ..relaxation import convergence_of
+
 #: Width (in lattice spacings) below which a crescent is flagged as lattice-limited.
 LATTICE_WIDTH = 3.0
 
@@ -29,9 +33,6 @@ def load_state(source, frame: int = -1) -> Atoms:
     (truncated, corrupted, not a trajectory), a frame that is not an ase_sheet sheet,
     or positions that are non-finite or absurd (a corrupted frame can decode to ~1e306).
     """
-    from ..calculator import SheetCalculator
-    from ..lattice import INFO_KEY, Topology
-
     if isinstance(source, Atoms):
         where = "this state"
         atoms = source.copy()
@@ -78,7 +79,6 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
     curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
     of the thickness h, as the paper plots them."""
-    from ..relaxation import convergence_of
     from ..scenes.crescent import check_crescent
     from .crescent import (
         TIP_PROMINENCE,
@@ -171,7 +171,6 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..lattice import Topology
 
     stem = Path(stem)
     files: list[str] = []

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 
@@ -36,8 +37,6 @@ def _exit_with_parent(poll: float = 0.5) -> None:
     """Worker initializer: end this process when its parent dies.  A killed parent
     (SIGKILL, a lost terminal) runs no clean-up, and a worker in the middle of a series
     would otherwise relax on for minutes, orphaned, writing into the store."""
-    import threading
-
     parent = os.getppid()
 
     def watch() -> None:
