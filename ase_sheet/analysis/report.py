@@ -171,7 +171,6 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
     stem = Path(stem)
     files: list[str] = []
     atoms = result.get("_atoms")
