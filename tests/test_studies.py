@@ -417,3 +417,19 @@ def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, 
     assert d.max_position == 0.0 and d.max_scene == pytest.approx(1e-6, rel=1e-6)
     assert d.moved["n"] == 1 and d.moved["position"] == pytest.approx(1e-7, rel=1e-6)
     assert not d.identical() and not d.within(1e-9, 1e-8) and d.within(1e-9, 1e-6)
+
+
+def test_a_lock_file_left_by_a_killed_writer_does_not_block_the_store(tmp_path, seed_row):
+    """A writer killed inside ase.db's locked section leaves ``<db>.lock`` behind; with
+    ASE's default lock file every later write waited for it forever (a study resumed
+    after SIGKILL hung).  The store relies on SQLite's own locking instead."""
+    url = tmp_path / "s.db"
+    seed_row(url, "x")
+    (tmp_path / "s.db.lock").write_text("")  # what the killed writer left
+    import threading
+
+    writer = threading.Thread(target=seed_row, args=(url, "y"), daemon=True)
+    writer.start()
+    writer.join(timeout=30)  # at once; with ASE's lock file: forever
+    assert not writer.is_alive(), "the store waited for a stale lock file"
+    assert [r.series for r in StudyStore(url).rows()] == ["x", "y"]

@@ -24,7 +24,10 @@ class StudyStore:
         from ase.db import connect
 
         self.url = str(url)
-        self.db = connect(self.url)
+        # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s for
+        # it), while ASE's lock file outlives a writer that is killed (SIGKILL of a
+        # study mid-write) and then blocks every later run forever.
+        self.db = connect(self.url, use_lock_file=False)
 
     def find(self, series: str, index: int):
         """The stored row of a point, or None."""
