@@ -293,7 +293,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="find A for this beta (rad) by continuation")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
     c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
-    c.add_argument("--start", default="cone", choices=["cone", "coarse", "dents"])
+    c.add_argument("--start", default="cone", choices=["cone", "dents"])
     c.add_argument("-o", "--output", default="crescent.traj")
     c.add_argument("--quiet", action="store_true")
     z = sub.add_parser("analyze", help="measure a crescent state from a .traj (Sec. IV.A)")

@@ -117,7 +117,8 @@ def test_bad_values_get_clear_messages():
     from ase_sheet.scenes import crescent
 
     for kw, what in ((dict(separation=0), "separation"), (dict(thickness=0), "thickness"),
-                     (dict(thickness="0.1"), "thickness"), (dict(start="bogus"), "coarse")):
+                     (dict(thickness="0.1"), "thickness"), (dict(start="bogus"), "dents"),
+                     (dict(start="coarse"), "withdrawn")):
         with pytest.raises(ValueError, match=what):
             crescent(side=20, **{"separation": 10.0, **kw})
     sheet = hexagonal_sheet(3)

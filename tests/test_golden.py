@@ -52,22 +52,6 @@ def test_the_standard_scene_reproduces_its_published_numbers(standard):
         assert got[key] == pytest.approx(GOLDEN[key], rel=1e-6), key
 
 
-def test_the_coarse_start_reaches_the_cone_starts_state():
-    """``start="coarse"`` (relax the scene on a lattice of twice the spacing, prolong)
-    on side 40 (coarse level side 20): it must converge to a crescent; whether it is
-    the cone start's state is checked with the same-state criterion of
-    tests/test_crescent.py."""
-    from test_crescent import same_state
-
-    scene = {**SMALL, "side": 40, "separation": 20.0}
-    cone, coarse = crescent(**scene), crescent(**scene, start="coarse")
-    rc, rf = relax(cone, quiet=True), relax(coarse, quiet=True)
-    assert rc.converged and rf.converged
-    assert analyze(coarse)["flags"]["sharp_tip"]
-    same, de, dx = same_state(cone, coarse)
-    assert same, (de, dx)
-
-
 def test_the_energy_agrees_with_lammps():
     """The same energy written for LAMMPS (bond/dihedral harmonic + fix efield/lepton,
     benchmarks/bench_lammps.py) on the small scene's start and a perturbed state:

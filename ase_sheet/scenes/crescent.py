@@ -216,19 +216,6 @@ def similar_scene(atoms: Atoms, factor: float, amplitude: float | None = None) -
     return new
 
 
-def coarse_scene(scene: CrescentScene) -> CrescentScene:
-    """The same scene on a lattice of twice the spacing, in its own lattice units:
-    side/2, h/2, S/2 and, by the paper's rules (A ~ h^2 / S), A/2."""
-    return replace(
-        scene,
-        side=scene.side // 2,
-        thickness=scene.thickness / 2,
-        separation=scene.separation / 2,
-        amplitude=scene.amplitude / 2,
-        span=None if scene.span is None else scene.span / 2,
-    )
-
-
 def crescent(
     side: int = 60,
     thickness: float = 0.102,
@@ -239,8 +226,6 @@ def crescent(
     k: float = 1.0,
     start: str = "cone",
     pin: bool = True,
-    min_side: int = 16,
-    quiet: bool = True,
     cone: dict | None = None,
     span: float | None = None,
 ) -> Atoms:
@@ -248,9 +233,7 @@ def crescent(
 
     ``amplitude`` None uses :func:`scaled_amplitude` (the reference amplitude scaled by
     the paper's rules).  ``start``: ``"cone"`` (symmetry-breaking developable cone,
-    the default), ``"coarse"`` (the cone start relaxed on a lattice of twice the
-    spacing, recursively down to ``min_side``, and interpolated: a much closer start
-    for an expensive scene; needs an even side) or ``"dents"`` (the paper's start:
+    the default) or ``"dents"`` (the paper's start:
     only the nodes near the centres moved; it relaxes to the symmetric, crescent-free
     state, kept for tests).  ``cone``: keyword arguments for :func:`cone_guess`.
     ``pin`` fixes x of the centre node (the soft rigid x-translation).  ``span``:
@@ -277,33 +260,17 @@ def crescent(
                           None if span is None else float(span))
     atoms = hexagonal_sheet(side)
     pos = atoms.positions
-    if start == "cone" or (start == "coarse" and (side % 2 or side // 2 < min_side)):
+    if start == "cone":
         pos[:, 2] = cone_guess(pos, scene, **(cone or {}))
-    elif start == "coarse":
-        from ..relaxation import relax
-
-        c = coarse_scene(scene)
-        coarse = crescent(
-            c.side,
-            c.thickness,
-            c.separation,
-            c.amplitude,
-            xi=xi,
-            k=k,
-            start="coarse",
-            pin=pin,
-            min_side=min_side,
-            quiet=quiet,
-            span=c.span,
-        )
-        relax(coarse, fmax=1e-7, quiet=quiet)
-        pos = prolong(coarse.positions, c.side)
     elif start == "dents":
         for c, push in zip(scene.centers(), PUSH, strict=True):
             near = np.hypot(pos[:, 0] - c[0], pos[:, 1] - c[1]) < 2.5
             pos[near, 2] = push * 1.0
     else:
-        raise ValueError(f"start must be 'cone', 'coarse' or 'dents', got {start!r}")
+        why = (" (the 'coarse' start was withdrawn: it relaxed the scene with A halved on a "
+               "lattice of twice the spacing, not a similar scene, and the sheet escaped "
+               "the potentials on every scene tried)" if start == "coarse" else "")
+        raise ValueError(f"start must be 'cone' or 'dents', got {start!r}{why}")
     atoms.positions = pos
     atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
     atoms.calc = SheetCalculator(k=k, thickness=thickness, potentials=scene.potentials())
