@@ -431,10 +431,14 @@ def _degenerate(pos: np.ndarray, topo: Topology) -> str:
     return "; ".join(parts) or "no coincident nodes or flat triangles found"
 
 
+class NonFinitePositions(ValueError):
+    """Positions that are NaN or inf (bad input, or an optimiser that diverged)."""
+
+
 def _checked_positions(atoms: Atoms) -> np.ndarray:
     pos = np.ascontiguousarray(atoms.positions, dtype=float)
     ok = np.isfinite(pos)
     if not ok.all():
         bad = np.flatnonzero(~ok.all(axis=1))
-        raise ValueError(f"positions are NaN or inf at nodes {bad[:10].tolist()}")
+        raise NonFinitePositions(f"positions are NaN or inf at nodes {bad[:10].tolist()}")
     return pos

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
+from .calculator import NonFinitePositions
 from .newton import SheetNewton, net_external_force
 
 METHODS = ("newton", "cg", "lbfgs", "fire")
@@ -96,9 +97,8 @@ class Stalled(RuntimeError):
 
 
 class _Guard:
-    """Stops a run whose state is no longer finite or has run away (a FIRE or MD
-    step far too large): otherwise NaN forces compare false against fmax and the
-    optimiser runs to its step limit.  Also stops a run that makes no progress: no
+    """Stops a run whose nodes have run away (a FIRE or MD step far too large) before
+    its state goes non-finite.  Also stops a run that makes no progress: no
     energy decrease beyond round-off and no new lowest fmax for ``window`` steps
     (an L-BFGS run on a sheet whose nodes had fallen into an attractive well once
     ran its 10^6 steps).  Keeps the last finite positions, so a step into a
@@ -118,10 +118,10 @@ class _Guard:
 
     def __call__(self) -> None:
         self.step += 1
+        # non-finite energies or positions never get here: the calculator raises for
+        # them (FloatingPointError, NonFinitePositions) and _run turns that into a status
         e = self.atoms.get_potential_energy()
         far = float(np.abs(self.atoms.positions - self.center).max())
-        if not np.isfinite(e) or not np.isfinite(far):
-            raise Diverged(f"diverged: non-finite energy or positions after step {self.step}")
         if far > self.scale:
             raise Diverged(
                 f"diverged: a node moved {far:.3g} a from the sheet after step {self.step}"
@@ -205,6 +205,8 @@ def _run(opt, fmax: float, steps: int) -> str:
         return f"SciPy CG stopped: line search failed ({exc})"
     except FloatingPointError as exc:  # the calculator met a degenerate state
         return f"degenerate: {exc}"
+    except NonFinitePositions as exc:  # a step produced NaN or inf positions
+        return f"diverged: {exc}"
     except RuntimeError as exc:
         return str(exc)
     return ""
@@ -289,7 +291,7 @@ def relax(
     net_tol = fmax if net_tol is None else float(net_tol)
     try:
         atoms.get_potential_energy()
-    except FloatingPointError as exc:  # bad input, not something the run met
+    except (FloatingPointError, NonFinitePositions) as exc:  # bad input, not the run's
         raise ValueError(f"the start state is degenerate: {exc}") from None
     stream = None if quiet else log
     t0 = time.perf_counter()

@@ -180,6 +180,37 @@ def test_a_triangle_collapsing_during_relax_is_a_status(monkeypatch):
     assert np.isfinite(atoms.get_potential_energy())  # the last finite state
 
 
+def test_nan_positions_during_relax_are_a_diverged_status(monkeypatch):
+    """A step that produces NaN positions ends the run as "diverged", the last finite
+    state kept (the calculator refuses NaN positions with a ValueError)."""
+    import ase_sheet.relaxation as rel
+
+    make = rel.make_optimizer
+
+    def poisoning(method, atoms, **kw):
+        opt = make(method, atoms, **kw)
+        step = opt.step
+
+        def bad_step(*a):
+            step(*a)
+            if opt.nsteps == 2:
+                p = atoms.positions
+                p[4, 2] = np.nan
+                atoms.positions = p
+
+        opt.step = bad_step
+        return opt
+
+    monkeypatch.setattr(rel, "make_optimizer", poisoning)
+    atoms = hexagonal_sheet(4)
+    atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
+    atoms.calc = SheetCalculator(thickness=0.1)
+    with pytest.warns(ConvergenceWarning, match="diverged"):
+        r = relax(atoms, method="lbfgs", fmax=1e-9, quiet=True)
+    assert r.status == "diverged" and "NaN or inf at nodes [4]" in r.message
+    assert np.isfinite(atoms.positions).all()
+
+
 # ----------------------------------------------------------------- damaged files
 @pytest.fixture
 def damaged(small_crescent_run, tmp_path):
