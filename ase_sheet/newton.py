@@ -1,7 +1,8 @@
 """A second-order optimiser for sheets: trust-region Newton on the exact sparse Hessian.
 
 Works in the reduced coordinates q that the constraints leave free (x = x0 + P q):
-MirrorSymmetry (masters only, plane nodes without y, the pin without x) and FixAtoms.
+MirrorSymmetry (masters only, plane nodes without y, the pin without x) and the ASE
+constraints that act node by node (FixAtoms, FixCartesian, FixedPlane, FixedLine).
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 from ase import Atoms
-from ase.constraints import FixAtoms
+from ase.constraints import FixAtoms, FixCartesian, FixedLine, FixedPlane
 from ase.optimize.optimize import Optimizer
 
 from .constraints import MirrorSymmetry
@@ -21,48 +22,93 @@ from .constraints import MirrorSymmetry
 ROUNDOFF = 1e-11
 
 
+#: ASE constraints whose ``adjust_forces`` projects each node's force on its own (a
+#: linear, node-by-node projection): :func:`reduction_matrix` reads that projection off
+#: the constraint instead of knowing its parameters.  Others (FixCom, FixBondLength,
+#: Hookean, ...) couple nodes or are not linear and are refused.
+NODE_PROJECTIONS = (FixAtoms, FixCartesian, FixedPlane, FixedLine)
+
+_MIRROR = np.diag([1.0, -1.0, 1.0])  # y -> -y: an image moves as its master, mirrored
+
+
+def _forbidden(atoms: Atoms, c) -> np.ndarray:
+    """(N, 3, 3) per-node Gram matrix (I - P)^T (I - P) of the directions constraint
+    ``c`` forbids, with P its per-node force projection (read off ``adjust_forces``)."""
+    n = len(atoms)
+    cols = []
+    for k in range(3):
+        f = np.zeros((n, 3))
+        f[:, k] = 1.0
+        c.adjust_forces(atoms, f)
+        cols.append(f)
+    Q = np.eye(3) - np.stack(cols, axis=2)  # Q[i] = I - P_i
+    return np.einsum("nki,nkj->nij", Q, Q)
+
+
 def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     """P (3N, n): symmetric, constraint-respecting displacements dx = P dq.
 
-    Supports MirrorSymmetry (with its pin) and FixAtoms; any other constraint raises
-    ``NotImplementedError`` rather than being ignored.
+    Handles MirrorSymmetry (with its pin) and, alone or with it, the ASE constraints
+    that act node by node (:data:`NODE_PROJECTIONS`: FixAtoms, FixCartesian,
+    FixedPlane, FixedLine), in one way: each node's forbidden directions are read off
+    the constraint's force projection, an image node forbids (mirrored) what its
+    master may not do, and each free node gets one column per direction left.  Any
+    other constraint raises ``NotImplementedError`` rather than being ignored.
     """
     n = len(atoms)
-    free = np.ones((n, 3), dtype=bool)
-    image_of: dict[int, int] = {}
+    G = np.zeros((n, 3, 3))  # per node: Gram matrix of the forbidden directions
+    image_of = np.full(n, -1, dtype=np.int64)  # master -> its image
+    is_image = np.zeros(n, dtype=bool)
     for c in atoms.constraints:
         if isinstance(c, MirrorSymmetry):
-            image_of.update(zip(c.pairs[:, 0].tolist(), c.pairs[:, 1].tolist(), strict=True))
-            free[c.pairs[:, 1]] = False
-            free[c.plane, 1] = False
+            image_of[c.pairs[:, 0]] = c.pairs[:, 1]
+            is_image[c.pairs[:, 1]] = True
+            G[c.plane, 1, 1] += 1.0
             if c.pin is not None:
-                free[c.pin, 0] = False
-        elif isinstance(c, FixAtoms):
-            free[c.index] = False
+                G[c.pin, 0, 0] += 1.0
+        elif isinstance(c, NODE_PROJECTIONS):
+            G += _forbidden(atoms, c)
         else:
+            names = ", ".join(t.__name__ for t in (MirrorSymmetry, *NODE_PROJECTIONS))
             raise NotImplementedError(
-                f"SheetNewton handles MirrorSymmetry and FixAtoms, not {type(c).__name__}"
+                f"SheetNewton handles linear node-by-node constraints ({names}), not "
+                f"{type(c).__name__}; relax with an ASE optimiser instead"
             )
-    # one column per free coordinate, in node order; an image repeats its master's
-    # column with the mirror sign on y
-    flat = np.flatnonzero(free.ravel())
-    col_of = np.full(3 * n, -1, dtype=np.int64)
-    col_of[flat] = np.arange(len(flat))
-    rows = [flat]
-    cols = [np.arange(len(flat))]
-    vals = [np.ones(len(flat))]
-    if image_of:
-        m = np.fromiter(image_of.keys(), dtype=np.int64)
-        s_ = np.fromiter(image_of.values(), dtype=np.int64)
-        for c, sign in ((0, 1.0), (1, -1.0), (2, 1.0)):
-            mc = col_of[3 * m + c]
-            ok = mc >= 0
-            rows.append(3 * s_[ok] + c)
-            cols.append(mc[ok])
-            vals.append(np.full(ok.sum(), sign))
+    masters = np.flatnonzero(image_of >= 0)
+    # a master may move only as its image may (the image follows it, mirrored)
+    G[masters] += _MIRROR @ G[image_of[masters]] @ _MIRROR
+    # one column per direction a free node keeps, in node order; axis-aligned nodes
+    # (no constraint, FixAtoms, FixCartesian, the mirror's plane and pin) keep their
+    # free Cartesian axes, the others an orthonormal basis of what is left
+    diag = np.abs(G - G * np.eye(3)).max(axis=(1, 2)) == 0.0
+    keep = (np.diagonal(G, axis1=1, axis2=2) == 0.0) & (diag & ~is_image)[:, None]
+    general = np.flatnonzero(~diag & ~is_image)
+    bases = {}
+    for i in general:
+        w, v = np.linalg.eigh(G[i])
+        bases[i] = v[:, w <= 1e-12 * max(np.trace(G[i]), 1.0)]
+    count = keep.sum(axis=1)
+    for i, B in bases.items():
+        count[i] = B.shape[1]
+    start = np.cumsum(count) - count
+    # the axis-aligned nodes at once: node i's kept axis c is its column start + rank
+    node, axis = np.nonzero(keep)
+    rank = (np.cumsum(keep, axis=1) - 1)[node, axis]
+    rows, cols, vals = [3 * node + axis], [start[node] + rank], [np.ones(len(node))]
+    for i, B in bases.items():
+        r, j = np.nonzero(B)
+        rows.append(3 * i + r)
+        cols.append(start[i] + j)
+        vals.append(B[r, j])
     rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    col = len(flat)
-    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, col))
+    # an image repeats its master's columns, mirrored
+    image = image_of[rows // 3]
+    m = image >= 0
+    axis_m = rows[m] % 3
+    rows = np.concatenate([rows, 3 * image[m] + axis_m])
+    cols = np.concatenate([cols, cols[m]])
+    vals = np.concatenate([vals, np.diagonal(_MIRROR)[axis_m] * vals[m]])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, int(count.sum())))
 
 
 def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 200) -> np.ndarray:

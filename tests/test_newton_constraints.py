@@ -1,0 +1,91 @@
+"""SheetNewton with ASE's node-by-node constraints, alone and with MirrorSymmetry.
+
+A hexagonal sheet (side 6) pushed up near its centre, the centre node held in x and y
+(FixCartesian: no rigid sliding away from the push) and its rim held in four ways; each
+Newton minimum is checked against ASE's L-BFGS under the same constraints (energies to
+1e-8: neighbouring states of this sheet differ by far more) and for what the
+constraint promises."""
+
+import numpy as np
+import pytest
+from ase.constraints import FixAtoms, FixCartesian, FixCom, FixedLine, FixedPlane
+from ase.optimize import LBFGS
+
+from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet
+from ase_sheet.newton import SheetNewton, reduction_matrix
+
+N = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)  # a mirror-invariant oblique direction
+
+
+def sheet():
+    atoms = hexagonal_sheet(6)
+    atoms.positions[:, 2] = 0.05 * np.cos(atoms.positions[:, 0])  # not flat
+    atoms.calc = SheetCalculator(thickness=0.3,
+                                 potentials=[RepulsivePotential((0.3, 0.0, -1.5), 5.0)])
+    return atoms
+
+
+def rim(atoms):
+    return np.flatnonzero(np.linalg.norm(atoms.positions[:, :2], axis=1) > 5.4)
+
+
+CONSTRAINTS = {
+    "FixAtoms": lambda a: FixAtoms(indices=rim(a)),
+    "FixCartesian z": lambda a: FixCartesian(rim(a), mask=(False, False, True)),
+    "FixedPlane oblique": lambda a: FixedPlane(rim(a), N),
+    "FixedLine oblique": lambda a: FixedLine(rim(a), N),
+}
+
+
+@pytest.mark.parametrize("mirror", [False, True], ids=["alone", "with MirrorSymmetry"])
+@pytest.mark.parametrize("name", list(CONSTRAINTS))
+def test_newton_minimum_matches_lbfgs_and_keeps_the_constraint(name, mirror):
+    states = []
+    for opt in ("newton", "lbfgs"):
+        atoms = sheet()
+        centre = int(np.argmin(np.linalg.norm(atoms.positions, axis=1)))
+        cons = [FixCartesian([centre], mask=(True, True, False)), CONSTRAINTS[name](atoms)]
+        if mirror:
+            cons.insert(0, MirrorSymmetry.from_atoms(atoms))
+        atoms.set_constraint(cons)
+        x0 = atoms.positions.copy()
+        if opt == "newton":
+            assert SheetNewton(atoms, logfile=None).run(fmax=1e-10, steps=100)
+        else:
+            assert LBFGS(atoms, logfile=None, alpha=1.0).run(fmax=1e-7, steps=20000)
+        states.append((atoms, x0))
+    (a, x0), (b, _) = states
+    assert a.get_potential_energy() < sheet().get_potential_energy()  # it moved
+    assert a.get_potential_energy() == pytest.approx(b.get_potential_energy(), rel=1e-8)
+    d = (a.positions - x0)[rim(a)]
+    if name == "FixAtoms":
+        assert np.abs(d).max() == 0.0
+    elif name == "FixCartesian z":
+        assert np.abs(d[:, 2]).max() == 0.0
+    elif name == "FixedPlane oblique":
+        assert np.abs(d @ N).max() < 1e-12 and np.abs(d).max() > 1e-6
+    else:  # along N only
+        assert np.abs(d - np.outer(d @ N, N)).max() < 1e-12 and np.abs(d).max() > 1e-6
+    if mirror:
+        assert a.constraints[0].max_asymmetry(a.positions) < 1e-12
+
+
+def test_reduction_matrix_columns_span_exactly_the_allowed_motions():
+    """P's columns are orthonormal at nodes with an oblique constraint, and P P^T is
+    the projection that ASE's own adjust_forces applies (alone, no mirror)."""
+    atoms = sheet()
+    atoms.set_constraint(FixedPlane(rim(atoms), N))
+    P = reduction_matrix(atoms).toarray()
+    np.testing.assert_allclose(P.T @ P, np.eye(P.shape[1]), atol=1e-12)
+    f = np.random.default_rng(0).standard_normal((len(atoms), 3))
+    g = f.copy()
+    atoms.constraints[0].adjust_forces(atoms, g)
+    np.testing.assert_allclose((P @ (P.T @ f.ravel())).reshape(-1, 3), g, atol=1e-12)
+    assert P.shape[1] == 3 * len(atoms) - len(rim(atoms))
+
+
+def test_constraints_it_cannot_reduce_are_refused():
+    atoms = sheet()
+    atoms.set_constraint(FixCom())
+    with pytest.raises(NotImplementedError, match="not FixCom"):
+        SheetNewton(atoms, logfile=None)
