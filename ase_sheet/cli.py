@@ -272,6 +272,7 @@ def _checked(kind, test, what):
 _positive = _checked(float, lambda v: math.isfinite(v) and v > 0, "a positive number")
 _side = _checked(int, lambda v: v >= MIN_SIDE, f"an integer >= {MIN_SIDE}")
 _count = _checked(int, lambda v: v >= 1, "an integer >= 1")
+_margin = _checked(float, lambda v: math.isfinite(v) and v >= 0, "a length >= 0 (a)")
 _beta = _checked(float, lambda v: 0 < v < math.pi, "an angle in (0, pi) rad")
 
 
@@ -300,8 +301,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     z.add_argument("trajectory")
     z.add_argument("--frame", type=int, default=-1)
     z.add_argument("--no-figures", action="store_true")
-    z.add_argument("--tip-margin", type=float, default=4.0, help="a, left out of the beta fits")
-    z.add_argument("--dent-margin", type=float, default=4.0, help="a, around the potentials")
+    z.add_argument("--tip-margin", type=_margin, default=4.0, help="a, left out of the beta fits")
+    z.add_argument("--dent-margin", type=_margin, default=4.0, help="a, around the potentials")
     st = sub.add_parser("study", help="run a stored, resumable study and write its report")
     st.add_argument("name", choices=["paper", "mini"], help="paper: Secs. IV.B-C; mini: CI size")
     st.add_argument("--db", default=None, help="ase.db file or URL (default OUT/study.db)")

@@ -63,11 +63,14 @@ def test_bad_crescent_options_exit_2_naming_the_option(args, option, capsys):
     assert f"argument {option}" in err and "Traceback" not in err
 
 
-def test_bad_study_options_exit_2(capsys):
-    for args in (["--workers", "0"], ["--side", "2"]):
+def test_bad_study_and_analyze_options_exit_2(capsys):
+    for args in (["study", "mini", "--workers", "0"], ["study", "mini", "--side", "2"],
+                 ["analyze", "x.traj", "--tip-margin", "-1"],
+                 ["analyze", "x.traj", "--dent-margin", "nan"]):
         with pytest.raises(SystemExit) as exc:
-            parse_args(["study", "mini", *args])
+            parse_args(args)
         assert exc.value.code == 2
+        assert f"argument {args[2]}" in capsys.readouterr().err
 
 
 def test_the_separation_default_scales_with_the_side():
