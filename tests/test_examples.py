@@ -92,12 +92,19 @@ def test_slope_checks_example_at_a_tiny_size(tmp_path):
 
 @pytest.mark.slow
 def test_examples_at_a_small_size(tmp_path):
-    """Each example at a size where its physics means something (minutes)."""
+    """The examples whose physics means something below side 60, at such a size
+    (minutes); slope_checks and reproduce_paper need side 60 (docs/paper_study.md has
+    their full runs) and run at a tiny size in the fast tier."""
     from examples.indenter import main as indenter
     from examples.lattice_spacing import main as lattice
+    from examples.standard_crescent import main as standard
 
     out, _ = run(indenter, ["-o", str(tmp_path / "i.traj")])  # the default disc
     assert out["converged"] and out["deflection"] > 0
+    r, _ = run(standard, ["-o", str(tmp_path / "s30.traj"), "--side", "30",
+                          "--separation", "15", "--amplitude", "0.02"])
+    assert r["flags"]["converged"] and r["flags"]["sharp_tip"]
+    assert r["flags"]["lattice_resolved"]  # 4.3 a wide (measured)
     _, text = run(lattice, ["--side", "30", "--amplitude", "0.02"])
     change = float(text.split("changes by")[1].split("%")[0])
     assert np.isfinite(change)
