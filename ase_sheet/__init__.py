@@ -25,6 +25,7 @@ _LAZY = {
     "SheetCalculator": ".calculator",
     "RepulsivePotential": ".terms",
     "ExternalTerm": ".terms",
+    "register_term": ".terms",
     "material": ".material",
     "relax": ".relaxation",
     "RelaxResult": ".relaxation",
@@ -42,7 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
     from .newton import SheetNewton  # noqa: F401
     from .relaxation import RelaxResult, relax  # noqa: F401
     from .scenes import crescent  # noqa: F401
-    from .terms import ExternalTerm, RepulsivePotential  # noqa: F401
+    from .terms import ExternalTerm, RepulsivePotential, register_term  # noqa: F401
 
 
 def __getattr__(name: str):

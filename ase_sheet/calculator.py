@@ -324,8 +324,13 @@ class SheetCalculator(Calculator):
             to_rows(pos, pos_t)
             forces_t.fill(0.0)
             for t, term in enumerate(self.terms):
-                ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
-                net[t] = term.net_force
+                if term.provides_net_force:
+                    ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
+                    net[t] = term.net_force
+                else:  # the term's net force: what it added to the running sum
+                    before = forces_t.sum(axis=1)
+                    ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
+                    net[t] = forces_t.sum(axis=1) - before
             add_rows(forces, forces_t)
         return es, eb, ep, net
 
