@@ -26,6 +26,10 @@ _LAZY = {
     "RepulsivePotential": ".terms",
     "ExternalTerm": ".terms",
     "register_term": ".terms",
+    "PlaneWall": ".terms",
+    "SphereIndenter": ".terms",
+    "RingSupport": ".terms",
+    "BodyForce": ".terms",
     "material": ".material",
     "relax": ".relaxation",
     "RelaxResult": ".relaxation",
@@ -43,7 +47,15 @@ if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
     from .newton import SheetNewton  # noqa: F401
     from .relaxation import RelaxResult, relax  # noqa: F401
     from .scenes import crescent  # noqa: F401
-    from .terms import ExternalTerm, RepulsivePotential, register_term  # noqa: F401
+    from .terms import (  # noqa: F401
+        BodyForce,
+        ExternalTerm,
+        PlaneWall,
+        RepulsivePotential,
+        RingSupport,
+        SphereIndenter,
+        register_term,
+    )
 
 
 def __getattr__(name: str):

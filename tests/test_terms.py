@@ -101,3 +101,88 @@ def test_the_contract_is_enforced_and_bad_descriptions_are_named():
     # what session 3 stored (no "module") still reads back
     old = {"name": "RepulsivePotential", "kwargs": {"center": [0, 0, 1], "amplitude": 1.0}}
     assert type(term_from_dict(old)).__name__ == "RepulsivePotential"
+
+
+def _shipped():
+    from ase_sheet import BodyForce, PlaneWall, RingSupport, SphereIndenter
+
+    return {
+        "PlaneWall": PlaneWall((0.0, 0.0, 0.0), (0.2, 0.1, 1.0), stiffness=3.0),
+        "SphereIndenter": SphereIndenter((0.5, 0.3, -1.0), 2.0, stiffness=2.0),
+        "RingSupport": RingSupport((0.2, -0.1, -0.3), 2.5, tube=0.6, stiffness=4.0),
+        "BodyForce": BodyForce((0.01, -0.02, -0.03)),
+    }
+
+
+@pytest.mark.parametrize("name", list(_shipped()))
+def test_shipped_terms_against_finite_differences(name):
+    """Forces against central differences of the energy and the Hessian blocks against
+    differences of the forces, on a rough sheet that the term touches at some nodes
+    only; and the term survives todict/term_from_dict."""
+    term = _shipped()[name]
+    rng = np.random.default_rng(7)
+    atoms = hexagonal_sheet(4)
+    atoms.positions[:, 2] = 0.4 * rng.standard_normal(len(atoms))
+    atoms.positions[:, :2] += 0.1 * rng.standard_normal((len(atoms), 2))
+    atoms.calc = SheetCalculator(k=0.0, J=0.0, potentials=[term])  # the term alone
+    e0 = atoms.get_potential_energy()
+    f = atoms.get_forces()
+    assert e0 != 0.0 and np.abs(f).max() > 0  # it acts on this state
+    if name != "BodyForce":
+        parts = atoms.calc.get_node_energies(atoms)["potential"]
+        assert 0 < np.count_nonzero(parts) < len(atoms)  # touching some nodes only
+    h = 1e-6
+    pos = atoms.positions.copy()
+    fd = np.zeros_like(pos)
+    hess_fd = np.zeros((len(atoms), 3, 3))
+    for c in range(3):
+        for sign in (1, -1):
+            moved = pos.copy()
+            moved[:, c] += sign * h  # one-body: every node at once
+            atoms.positions = moved
+            fd[:, c] -= sign * atoms.calc.get_node_energies(atoms)["potential"] / (2 * h)
+            hess_fd[:, :, c] -= sign * atoms.get_forces() / (2 * h)
+    atoms.positions = pos
+    scale = max(np.abs(f).max(), 1e-12)
+    np.testing.assert_allclose(f, fd, atol=1e-6 * scale)
+    H = atoms.calc.get_hessian(atoms).toarray()
+    blocks = np.array([H[3 * i:3 * i + 3, 3 * i:3 * i + 3] for i in range(len(atoms))])
+    np.testing.assert_allclose(blocks, hess_fd, atol=1e-5 * max(np.abs(hess_fd).max(), 1))
+    off = H.copy()
+    for i in range(len(atoms)):
+        off[3 * i:3 * i + 3, 3 * i:3 * i + 3] = 0.0
+    assert np.abs(off).max() == 0.0  # one-body terms couple no nodes
+    net = atoms.calc.get_term_forces(atoms)[0]
+    np.testing.assert_allclose(net, f.sum(axis=0), atol=1e-12 * max(np.abs(net).max(), 1))
+    again = term_from_dict(term.todict())
+    assert type(again) is type(term) and again.todict() == term.todict()
+
+
+def test_sphere_indenter_under_displacement_control_reports_its_force():
+    """A clamped disc pressed by a sphere moved down in steps: the force it reports
+    grows with the depth, and the sheet's reaction balances it."""
+    from ase.constraints import FixAtoms
+
+    from ase_sheet import SphereIndenter
+    from ase_sheet.relaxation import relax
+    from examples.indenter import disc
+
+    atoms = disc(8.0)
+    r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+    atoms.set_constraint(FixAtoms(mask=r > 7.0))
+    forces = []
+    for depth in (0.2, 0.4, 0.6):
+        ball = SphereIndenter((0.0, 0.0, 2.0 - depth), 2.0, stiffness=50.0)
+        if atoms.calc is None:
+            atoms.calc = SheetCalculator(thickness=0.3, potentials=[ball])
+        else:
+            atoms.calc.set(potentials=[ball])
+        res = relax(atoms, fmax=1e-8, net_tol=np.inf, prelude=None, quiet=True)
+        assert res.converged
+        fz = atoms.calc.get_term_forces(atoms)[0, 2]
+        forces.append(-fz)  # the sheet pushes the indenter up
+        # what the indenter pushes, the clamp holds: the free nodes' residual forces
+        # (each below fmax) bound the difference
+        clamp = atoms.get_forces(apply_constraint=False)[r > 7.0].sum(axis=0)
+        assert clamp[2] == pytest.approx(fz, abs=(r <= 7.0).sum() * 1e-8)
+    assert 0 < forces[0] < forces[1] < forces[2]
