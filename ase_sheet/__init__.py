@@ -31,6 +31,7 @@ _LAZY = {
     "RingSupport": ".terms",
     "BodyForce": ".terms",
     "material": ".material",
+    "meshes": ".meshes",
     "relax": ".relaxation",
     "RelaxResult": ".relaxation",
     "SheetNewton": ".newton",
@@ -40,7 +41,7 @@ _LAZY = {
 __all__ = ["__version__", *_LAZY]
 
 if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
-    from . import material  # noqa: F401
+    from . import material, meshes  # noqa: F401
     from .calculator import SheetCalculator  # noqa: F401
     from .constraints import MirrorSymmetry  # noqa: F401
     from .lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401

@@ -184,6 +184,15 @@ class SheetCalculator(Calculator):
         rl = self.parameters["rest_lengths"]
         if rl is not None and np.shape(rl) != (nb,):
             raise ValueError(f"rest_lengths must have shape ({nb},), got {np.shape(rl)}")
+        if self.parameters["thickness"] is not None:
+            rest = self._rest(topo)
+            if np.ptp(rest) > 1e-9 * np.mean(rest):
+                # J = k h^2 / 8 is the continuum limit of equilateral triangles only
+                raise ValueError(
+                    "thickness -> J = k h^2 / 8 holds for an equilateral mesh (equal rest "
+                    f"lengths); these range over {rest.min():.4g}..{rest.max():.4g}: "
+                    "give J (per hinge) instead"
+                )
 
     def _rest(self, topo: Topology) -> np.ndarray:
         rl = self.parameters["rest_lengths"]

@@ -1,7 +1,7 @@
 """A clamped circular sheet pressed by one repulsive indenter (not the crescent).
 
 Shows the calculator serving other membrane work as it is: a disc cut from the
-triangular lattice with ``sheet_from_triangles``, its rim clamped with ASE's
+triangular lattice (``ase_sheet.meshes.disc``), its rim clamped with ASE's
 ``FixAtoms``, a ``RepulsivePotential`` above the centre, relaxed with ASE's LBFGS and
 written to ``indenter.traj`` (every 25th step and the final state).  Lattice units (a = 1, k = 1).
 
@@ -18,20 +18,8 @@ from ase.constraints import FixAtoms
 from ase.io.trajectory import Trajectory
 from ase.optimize import LBFGS
 
-from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet, sheet_from_triangles
-from ase_sheet.lattice import Topology
-
-
-def disc(radius: float):
-    """The nodes of a hexagonal sheet within ``radius`` and the triangles among them."""
-    hexa = hexagonal_sheet(int(np.ceil(radius)) + 1)
-    topo = Topology.from_atoms(hexa)
-    keep = np.linalg.norm(hexa.positions, axis=1) <= radius + 1e-9
-    tri = topo.triangles[keep[topo.triangles].all(axis=1)]
-    used = np.unique(tri)
-    new = -np.ones(len(hexa), dtype=int)
-    new[used] = np.arange(len(used))
-    return sheet_from_triangles(hexa.positions[used], new[tri])
+from ase_sheet import RepulsivePotential, SheetCalculator
+from ase_sheet.meshes import disc
 
 
 def main(argv=None) -> dict:

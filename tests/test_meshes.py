@@ -1,0 +1,73 @@
+"""Meshes cut from the triangular lattice, and their boundaries, on what geometry and
+topology say they must be."""
+
+import numpy as np
+import pytest
+
+from ase_sheet import SheetCalculator, hexagonal_sheet, sheet_from_triangles
+from ase_sheet.lattice import Topology
+from ase_sheet.meshes import annulus, boundary_edges, boundary_nodes, cut, disc, rectangle
+
+
+def euler(atoms) -> int:
+    """V - E + F: 1 for a disc-like sheet, 0 for one with a hole."""
+    t = Topology.from_atoms(atoms)
+    return t.n_nodes - t.n_bonds + len(t.triangles)
+
+
+def lattice_points(radius_in, radius_out, spacing=1.0):
+    """Independent count of triangular-lattice points with r in [in, out]."""
+    n = int(radius_out / spacing) + 3
+    i, j = np.meshgrid(np.arange(-2 * n, 2 * n + 1), np.arange(-2 * n, 2 * n + 1))
+    x, y = spacing * (i + j / 2), spacing * j * np.sqrt(3) / 2
+    r = np.hypot(x, y)
+    return int(((r >= radius_in - 1e-9) & (r <= radius_out + 1e-9)).sum())
+
+
+@pytest.mark.parametrize("radius,spacing", [(6.0, 1.0), (10.5, 1.0), (5.0, 0.5)])
+def test_disc(radius, spacing):
+    a = disc(radius, spacing)
+    r = np.linalg.norm(a.positions[:, :2], axis=1)
+    assert len(a) == lattice_points(0, radius, spacing) and r.max() <= radius + 1e-9
+    assert euler(a) == 1
+    rim = boundary_nodes(a)
+    assert r[rim].min() > radius - 2 * spacing  # the boundary is the rim
+    area = len(Topology.from_atoms(a).triangles) * np.sqrt(3) / 4 * spacing**2
+    assert area == pytest.approx(np.pi * radius**2, rel=4 * spacing / radius)
+
+
+def test_annulus_has_one_hole_and_two_rims():
+    a = annulus(4.0, 9.0)
+    r = np.linalg.norm(a.positions[:, :2], axis=1)
+    assert len(a) == lattice_points(4.0, 9.0) and r.min() >= 4.0 - 1e-9
+    assert euler(a) == 0
+    rim = r[boundary_nodes(a)]
+    assert (rim < 5.0).any() and (rim > 8.0).any() and not ((rim > 5.0) & (rim < 8.0)).any()
+    with pytest.raises(ValueError, match="two spacings"):
+        annulus(4.0, 5.0)
+
+
+def test_rectangle_and_boundary_of_a_hexagon():
+    a = rectangle(12.0, 5.0)
+    p = a.positions
+    assert np.abs(p[:, 0]).max() <= 6.0 and np.abs(p[:, 1]).max() <= 2.5 + 1e-9
+    assert np.ptp(p[:, 0]) >= 11.0 and euler(a) == 1
+    hexa = hexagonal_sheet(5)
+    assert len(boundary_nodes(hexa)) == 6 * 5 and len(boundary_edges(hexa)) == 6 * 5
+    with pytest.raises(ValueError, match="positive length"):
+        rectangle(-1.0, 3.0)
+    with pytest.raises(ValueError, match="nothing left"):
+        cut(hexa, np.zeros(len(hexa), dtype=bool))
+
+
+def test_thickness_is_refused_on_a_mesh_that_is_not_equilateral():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 2, 0], [1, 2, 0]], dtype=float)
+    atoms = sheet_from_triangles(pos, [[0, 1, 2], [1, 3, 2]])
+    atoms.calc = SheetCalculator(thickness=0.1)
+    with pytest.raises(ValueError, match="equilateral"):
+        atoms.get_potential_energy()
+    atoms.calc = SheetCalculator(J=1e-3)  # per-hinge J is the user's to choose
+    assert atoms.get_potential_energy() == pytest.approx(0.0, abs=1e-25)  # flat, at rest
+    sheet = disc(4.0)  # cut from the lattice: equilateral, thickness is fine
+    sheet.calc = SheetCalculator(thickness=0.1)
+    assert sheet.get_potential_energy() == pytest.approx(0.0, abs=1e-25)
