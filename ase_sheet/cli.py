@@ -1,7 +1,8 @@
 """Command line: ``ase-sheet crescent`` (relax a crescent scene) and
 ``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file),
 ``ase-sheet study paper`` (the scaling study: store, fits, figures, report),
-``ase-sheet compare a.db b.db`` (two stores state by state).
+``ase-sheet compare a.db b.db`` (two stores state by state), ``ase-sheet export
+state.traj state.vtu`` (the sheet and its fields for ParaView).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
                        [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
@@ -173,6 +174,24 @@ def _analyze(args) -> int:
     return 0 if ok else 1
 
 
+def _export(args) -> int:
+    from .analysis.fields import write_fields
+    from .analysis.report import StateError, load_state
+
+    if not Path(args.trajectory).exists():
+        print(f"no such file: {args.trajectory}", file=sys.stderr)
+        return 2
+    try:
+        atoms = load_state(args.trajectory, args.frame)
+        out = write_fields(args.output, atoms)
+    except (StateError, ImportError) as exc:
+        print(f"ase-sheet export: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out} ({len(atoms)} nodes; point data: energies and densities, cell "
+          "data: curvatures)")
+    return 0
+
+
 def _compare(args) -> int:
     from .studies.compare import compare_stores, format_comparison
 
@@ -311,6 +330,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     st.add_argument("--workers", type=_count, default=None, help="processes (default: cores)")
     st.add_argument("--dask", default=None, help="scheduler address, or 'local' (LocalCluster)")
     st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
+    ex = sub.add_parser("export", help="write a sheet and its fields for ParaView (meshio)")
+    ex.add_argument("trajectory")
+    ex.add_argument("output", help="file to write; the suffix picks the format (.vtu, .xdmf)")
+    ex.add_argument("--frame", type=int, default=-1)
     cmp_ = sub.add_parser("compare", help="compare two study stores state by state")
     cmp_.add_argument("a", help="ase.db file or URL")
     cmp_.add_argument("b", help="ase.db file or URL")
@@ -338,6 +361,8 @@ def main(argv=None) -> int:
         return _analyze(args)
     if args.command == "compare":
         return _compare(args)
+    if args.command == "export":
+        return _export(args)
     return 2  # pragma: no cover
 
 

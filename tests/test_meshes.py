@@ -71,3 +71,47 @@ def test_thickness_is_refused_on_a_mesh_that_is_not_equilateral():
     sheet = disc(4.0)  # cut from the lattice: equilateral, thickness is fine
     sheet.calc = SheetCalculator(thickness=0.1)
     assert sheet.get_potential_energy() == pytest.approx(0.0, abs=1e-25)
+
+
+def test_fields_and_their_export_on_a_bent_disc(tmp_path):
+    """A disc bent onto a cylinder of radius R: mean curvature 1/(2R) and Gaussian 0
+    inside, bending density ~ kappa/(2R^2) (kappa = sqrt(3) J/2; the lattice's value at
+    this fine a/R), node areas summing to the rest area; written as .vtu and read back."""
+    meshio = pytest.importorskip("meshio")
+    from ase_sheet.analysis.fields import node_areas, sheet_fields, write_fields
+
+    R = 30.0
+    atoms = disc(8.0)
+    x = atoms.positions[:, 0].copy()
+    atoms.positions[:, 0] = R * np.sin(x / R)
+    atoms.positions[:, 2] = R * (1 - np.cos(x / R))
+    J = 0.01
+    atoms.calc = SheetCalculator(J=J)
+    area = node_areas(atoms)
+    n_tri = len(Topology.from_atoms(atoms).triangles)
+    assert area.sum() == pytest.approx(n_tri * np.sqrt(3) / 4, rel=1e-12)
+    point, cell = sheet_fields(atoms)
+    ok = np.isfinite(cell["mean_curvature"])
+    assert ok.sum() > 100
+    np.testing.assert_allclose(cell["mean_curvature"][ok], 1 / (2 * R), rtol=1e-3)
+    assert np.abs(cell["gaussian_curvature"][ok]).max() < 1e-6
+    inner = np.linalg.norm(atoms.positions[:, :2], axis=1) < 5.0  # full hinge stars
+    kappa = np.sqrt(3) * J / 2
+    np.testing.assert_allclose(point["bending_density"][inner], kappa / (2 * R**2), rtol=0.05)
+    out = write_fields(tmp_path / "disc.vtu", atoms)
+    back = meshio.read(out)
+    assert len(back.points) == len(atoms)
+    np.testing.assert_allclose(back.point_data["bending_energy"], point["bending_energy"])
+    np.testing.assert_allclose(back.cell_data["k1"][0], cell["k1"])
+
+
+def test_cli_export_writes_a_vtu_of_the_small_crescent(small_crescent_run, tmp_path, capsys):
+    meshio = pytest.importorskip("meshio")
+    from ase_sheet.cli import main
+
+    out = tmp_path / "c.vtu"
+    assert main(["export", str(small_crescent_run[0]), str(out)]) == 0
+    mesh = meshio.read(out)
+    assert {"stretching_density", "bending_density"} <= set(mesh.point_data)
+    assert np.nanmax(np.abs(mesh.cell_data["mean_curvature"][0])) > 0.05  # the tip
+    assert main(["export", str(tmp_path / "missing.traj"), str(out)]) == 2
