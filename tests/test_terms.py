@@ -37,6 +37,18 @@ BODY_FORCE = textwrap.dedent('''
             return self.term_dict(force=self.force.tolist())
 ''')
 
+READ_ROW = """
+import json, sys
+from ase.db import connect
+from ase_sheet import SheetCalculator
+from ase_sheet.io import read_row
+row = connect(sys.argv[1]).get(id=1)
+atoms = read_row(row)
+atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
+print(json.dumps({"energy": atoms.get_potential_energy(),
+                  "term": type(atoms.calc.terms[0]).__name__}))
+"""
+
 READ_BACK = """
 import json, sys
 import ase.io
@@ -83,6 +95,19 @@ def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_mod
     assert got["term"] == "BodyForce"
     assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
     np.testing.assert_allclose(got["net"][0], len(atoms) * f, rtol=1e-12)
+    # and from an ase.db row
+    from ase.db import connect
+
+    from ase_sheet.io import write_row
+
+    db = where / "t.db"
+    write_row(connect(db), atoms)
+    out = subprocess.run([sys.executable, "-c", READ_ROW, str(db)], capture_output=True,
+                         text=True, env={**os.environ, **env})
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout)
+    assert got["term"] == "BodyForce"
+    assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
 
 
 def test_the_contract_is_enforced_and_bad_descriptions_are_named():
