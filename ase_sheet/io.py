@@ -12,7 +12,7 @@ from typing import Any
 
 from ase import Atoms
 
-from .lattice import INFO_KEY
+from .lattice import INFO_KEY, Topology
 
 
 def write_row(db, atoms: Atoms, data: dict | None = None, **key_value_pairs: Any) -> int:
@@ -39,8 +39,6 @@ def read_row(row) -> Atoms:
 
 def write_sheet_obj(fd, atoms: Atoms) -> None:
     """Write nodes and triangles as Wavefront OBJ (1-based face indices)."""
-    from .lattice import Topology
-
     topo = Topology.from_atoms(atoms)
     fd.write(f"# ase_sheet: {len(atoms)} nodes, {len(topo.triangles)} triangles\n")
     for x, y, z in atoms.positions:

@@ -1,5 +1,6 @@
-"""Crescent measurements (paper Sec. IV.A): width from the tip curvature, the
-stretching map and its top-3 % share, and the crescent radius R_c.
+"""Crescent measurements (paper Sec. IV.A): whether a state is a crescent at all
+(:func:`check_crescent`), width from the tip curvature, the stretching map and its
+top-3 % share, and the crescent radius R_c.
 
 All lengths in lattice units; the paper plots distances in h and curvatures in 1/h.
 """
@@ -12,8 +13,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from ase import Atoms
 
-from ..lattice import rest_positions
+from ..lattice import Topology, rest_positions
 from .curvature import triangle_curvatures
+
+#: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6 (Sec. III).
+PUSH = (-1, +1, -1, +1, -1, +1)
 
 #: A crescent's tip is a sharp curvature peak on the line of symmetry: |C_tip| over the
 #: median |C_par| along the line was 27-816 for the 87 crescent states of the paper
@@ -56,8 +60,6 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
     desc = atoms.info.get("ase_sheet", {})
     flat = rest_positions(desc)
     curv = triangle_curvatures(atoms)
-    from ..lattice import Topology
-
     topo = Topology.from_atoms(atoms)
     fc = flat[topo.triangles].mean(axis=1)
     row = np.flatnonzero(np.abs(fc[:, 1] - math.sqrt(3) / 6 * float(desc["spacing"])) < 1e-6)
@@ -204,3 +206,58 @@ def crescent_radius(
             CrescentRadius(name, r, pts, [float(lx[0]), float(ly[0])], sign, one_sided)
         )
     return out
+
+
+@dataclass
+class CrescentCheck:
+    """Did a relaxed scene form a crescent?  (see :func:`check_crescent`)"""
+
+    found: bool
+    asymmetry: float
+    forces_ok: bool
+    force_z: list
+    message: str
+
+    def todict(self) -> dict:
+        return asdict(self)
+
+
+def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
+    """Classify a (relaxed) crescent scene.
+
+    ``asymmetry`` = max |z(x, y) + z(-x, y)| / max |z| over nodes paired through the
+    flat lattice.  The forcing is invariant under (x, y, z) -> (-x, y, -z); a state
+    with that symmetry (asymmetry < ``tol``) has no crescent, which is what the
+    paper's dents-only start relaxes to.  ``forces_ok``: every potential pushes in
+    its intended direction (signs ``PUSH``) with a non-zero force; otherwise the sheet
+    has flipped or escaped the potentials.
+    """
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
+    a = float(desc["spacing"])
+    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
+    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
+    side = int(desc["side"])
+    code = (i + side) * (2 * side + 1) + (j + side)
+    order = np.argsort(code)
+    image = order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
+    z = atoms.positions[:, 2]
+    scale = float(np.abs(z).max()) or 1.0
+    asym = float(np.abs(z + z[image]).max() / scale)
+    fz = atoms.calc.get_term_forces(atoms)[:, 2]
+    forces_ok = bool(np.all(np.sign(fz) == np.array(PUSH)) and np.abs(fz).min() > 1e-14)
+    found = asym >= tol and forces_ok
+    if not forces_ok:
+        wrong = [i + 1 for i, (f, s) in enumerate(zip(fz, PUSH, strict=True)) if np.sign(f) != s]
+        msg = (
+            f"forces {wrong} do not push in their intended direction: the sheet flipped or escaped"
+        )
+    elif asym < tol:
+        msg = (
+            f"no crescent: the state has the forcing's (x, y, z) -> (-x, y, -z) symmetry "
+            f"(asymmetry {asym:.1e}); start from a symmetry-breaking state (start='cone')"
+        )
+    else:
+        msg = "crescent found"
+    return CrescentCheck(found, asym, forces_ok, [float(f) for f in fz], msg)

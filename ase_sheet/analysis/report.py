@@ -17,6 +17,15 @@ from ase import Atoms
 from ..calculator import SheetCalculator
 from ..lattice import INFO_KEY, Topology
 from ..relaxation import convergence_of
+from .crescent import (
+    TIP_PROMINENCE,
+    check_crescent,
+    crescent_radius,
+    curvature_profile,
+    tip_prominence,
+    top_share,
+)
+from .profile import deformation_angle
 
 #: Width (in lattice spacings) below which a crescent is flagged as lattice-limited.
 LATTICE_WIDTH = 3.0
@@ -79,16 +88,6 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
     curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
     of the thickness h, as the paper plots them."""
-    from ..scenes.crescent import check_crescent
-    from .crescent import (
-        TIP_PROMINENCE,
-        crescent_radius,
-        curvature_profile,
-        tip_prominence,
-        top_share,
-    )
-    from .profile import deformation_angle
-
     atoms = load_state(source, frame)
     scene = atoms.info.get("crescent", {})
     h = scene.get("thickness")

@@ -16,12 +16,20 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 from ase import Atoms
 
+from ..analysis.crescent import PUSH, CrescentCheck, check_crescent, has_sharp_tip
+from ..analysis.profile import deformation_angle
+from ..calculator import SheetCalculator
 from ..constraints import MirrorSymmetry
-from ..lattice import hexagonal_sheet
+from ..lattice import hexagonal_sheet, rest_positions
 from ..material import J_from_thickness
+from ..relaxation import relax
+from ..terms import RepulsivePotential
 
-#: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6.
-PUSH = (-1, +1, -1, +1, -1, +1)
+__all__ = [  # the classification lives with the measurements; re-exported here
+    "PUSH", "CrescentCheck", "CrescentScene", "check_crescent", "cone_guess", "crescent",
+    "find_amplitude", "prolong", "restrict", "scaled_amplitude", "set_amplitude",
+    "set_scene", "similar_scene",
+]
 
 #: Amplitude giving beta ~ 2.74 rad in the standard scene (side 60, h = 0.102 a,
 #: S = 30 a); measured with ``find_amplitude`` (see benchmarks/bench_relax.py).
@@ -60,8 +68,6 @@ class CrescentScene:
 
     def potentials(self) -> list:
         """The six RepulsivePotential terms, in the paper's order."""
-        from ..terms import RepulsivePotential
-
         return [
             RepulsivePotential(c, a, xi=self.xi)
             for c, a in zip(self.centers(), self.amplitudes(), strict=True)
@@ -159,8 +165,6 @@ def restrict(fine_positions: np.ndarray, fine_side: int) -> np.ndarray:
     """Positions on a hexagonal sheet of side fine_side/2 from one of fine_side: every
     other node (twice the spacing), lengths halved to stay in the coarse lattice's
     units.  The inverse of :func:`prolong` on the nodes both lattices share."""
-    from ..lattice import rest_positions
-
     sf = int(fine_side)
     if sf % 2:
         raise ValueError(f"restrict needs an even side, got {sf}")
@@ -241,8 +245,6 @@ def crescent(
     side sqrt(3)/4); fix it to grow the sheet around an unchanged scene.
     Scene parameters are in ``atoms.info["crescent"]``.
     """
-    from ..calculator import SheetCalculator
-
     for name, value in (("thickness", thickness), ("separation", separation)):
         if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
             math.isfinite(value) and value > 0
@@ -278,63 +280,6 @@ def crescent(
     return atoms
 
 
-@dataclass
-class CrescentCheck:
-    """Did a relaxed scene form a crescent?  (see :func:`check_crescent`)"""
-
-    found: bool
-    asymmetry: float
-    forces_ok: bool
-    force_z: list
-    message: str
-
-    def todict(self) -> dict:
-        return asdict(self)
-
-
-def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
-    """Classify a (relaxed) crescent scene.
-
-    ``asymmetry`` = max |z(x, y) + z(-x, y)| / max |z| over nodes paired through the
-    flat lattice.  The forcing is invariant under (x, y, z) -> (-x, y, -z); a state
-    with that symmetry (asymmetry < ``tol``) has no crescent, which is what the
-    paper's dents-only start relaxes to.  ``forces_ok``: every potential pushes in
-    its intended direction (signs ``PUSH``) with a non-zero force; otherwise the sheet
-    has flipped or escaped the potentials.
-    """
-    from ..lattice import rest_positions
-
-    desc = atoms.info.get("ase_sheet", {})
-    flat = rest_positions(desc)
-    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
-    a = float(desc["spacing"])
-    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
-    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
-    side = int(desc["side"])
-    code = (i + side) * (2 * side + 1) + (j + side)
-    order = np.argsort(code)
-    image = order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
-    z = atoms.positions[:, 2]
-    scale = float(np.abs(z).max()) or 1.0
-    asym = float(np.abs(z + z[image]).max() / scale)
-    fz = atoms.calc.get_term_forces(atoms)[:, 2]
-    forces_ok = bool(np.all(np.sign(fz) == np.array(PUSH)) and np.abs(fz).min() > 1e-14)
-    found = asym >= tol and forces_ok
-    if not forces_ok:
-        wrong = [i + 1 for i, (f, s) in enumerate(zip(fz, PUSH, strict=True)) if np.sign(f) != s]
-        msg = (
-            f"forces {wrong} do not push in their intended direction: the sheet flipped or escaped"
-        )
-    elif asym < tol:
-        msg = (
-            f"no crescent: the state has the forcing's (x, y, z) -> (-x, y, -z) symmetry "
-            f"(asymmetry {asym:.1e}); start from a symmetry-breaking state (start='cone')"
-        )
-    else:
-        msg = "crescent found"
-    return CrescentCheck(found, asym, forces_ok, [float(f) for f in fz], msg)
-
-
 def set_scene(
     atoms: Atoms,
     thickness: float | None = None,
@@ -344,8 +289,6 @@ def set_scene(
     """Move a crescent scene to new h, S and/or A in place, keeping its positions (the
     start of a continuation step).  The calculator is updated (results discarded), or
     built if the atoms have none (e.g. after ``atoms.copy()``)."""
-    from ..calculator import SheetCalculator
-
     scene = CrescentScene.from_info(atoms.info["crescent"])
     new = {"thickness": thickness, "separation": separation, "amplitude": amplitude}
     scene = replace(scene, **{k: float(v) for k, v in new.items() if v is not None})
@@ -387,10 +330,6 @@ def find_amplitude(
     :func:`~ase_sheet.analysis.deformation_angle` (its margins are a measurement
     choice: use the same ones when comparing scenes).  Raises RuntimeError if it fails.
     """
-    from ..analysis.crescent import has_sharp_tip
-    from ..analysis.profile import deformation_angle
-    from ..relaxation import relax
-
     if not (0 < beta < math.pi):
         raise ValueError(f"beta must lie in (0, pi), got {beta!r}")
     history: list[dict] = []

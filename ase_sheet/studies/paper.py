@@ -17,6 +17,7 @@ import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
+from .run import run_study
 from .series import Series
 
 
@@ -184,8 +185,6 @@ STUDIES = {"paper": paper_study, "mini": mini_study}
 
 def run(study: Study, url: str, executor: Executor | None = None, log=sys.stdout) -> dict:
     """Run the whole study (skipping stored points); returns its wall time (s)."""
-    from .run import run_study
-
     series = study.all_series()
     if log:
         log.write(f"{len(series)} series, {sum(len(s.points) for s in series)} points\n")

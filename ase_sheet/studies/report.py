@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis.crescent import TIP_PROMINENCE
+from ..analysis.report import LATTICE_WIDTH
 from .fit import loglog_fit
 from .paper import Study
 from .store import StudyStore
@@ -73,8 +75,6 @@ def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     LATTICE_WIDTH a (``lattice_resolved``) and R_c from one-sided crescent lines
     (``crescent_line_one_sided``); "dropped" then counts what each fit left out."""
     from scipy import stats
-
-    from ..analysis.report import LATTICE_WIDTH
 
     out: dict = {}
     pooled: dict = {}
@@ -176,8 +176,6 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
     """Figs. 7-11 (log-log with fits, points that fail their measurement check
     crossed) and beta along every series, as PNGs in ``out``."""
     import matplotlib
-
-    from ..analysis.report import LATTICE_WIDTH
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -331,9 +329,6 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         )
     L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
     if chk.get("dropped"):
-        from ..analysis.crescent import TIP_PROMINENCE
-        from ..analysis.report import LATTICE_WIDTH
-
         L += ["### Slopes on checked points only",
               "", "States with a sharp tip (|C_tip| at least "
               f"{TIP_PROMINENCE:g}x the median |C_par| on the line), widths of at least "

@@ -35,7 +35,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
-from ..scenes.crescent import scaled_amplitude, set_scene
+from ..analysis.crescent import check_crescent, has_sharp_tip
+from ..analysis.report import analyze
+from ..relaxation import ConvergenceWarning, relax
+from ..scenes import crescent
+from ..scenes.crescent import find_amplitude, scaled_amplitude, set_scene
 
 MODES = ("rule", "beta")
 
@@ -140,9 +144,6 @@ def _params(atoms: Atoms) -> dict:
 
 
 def _relax(atoms: Atoms, fmax: float):
-    from ..relaxation import ConvergenceWarning, relax
-    from ..scenes.crescent import check_crescent
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
         result = relax(atoms, fmax=fmax, quiet=True)
@@ -165,8 +166,6 @@ def advance(
     is None, ends without a sharp tip (``has_sharp_tip`` with that dent margin, a): a
     predictor can throw the sheet onto a tipless branch.  Returns the new atoms and
     the relax record (``substeps``: relaxations used; ``failure`` if it failed)."""
-    from ..analysis.crescent import has_sharp_tip
-
     t0 = time.perf_counter()
     subs = 0
     for pos in ([start] if start is not None else []) + [previous.positions]:
@@ -208,8 +207,6 @@ def advance(
 
 
 def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
-    from ..scenes import crescent
-
     t0 = time.perf_counter()
     atoms = crescent(
         side=series.side,
@@ -227,9 +224,6 @@ def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
 
 def _solve_beta(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
     """Solve A for ``series.beta`` in place, from a relaxed state of the same point."""
-    from ..relaxation import ConvergenceWarning
-    from ..scenes.crescent import find_amplitude
-
     t0 = time.perf_counter()
     opts = {k: v for k, v in series.analysis.items() if k in ("tip_margin", "dent_margin")}
     kw = {} if slope is None else {"exponent": slope}
@@ -267,8 +261,6 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
     """Relax, measure and store every point not yet stored; returns the row ids in
     point order.  Raises RuntimeError if a point cannot be reached (the points before
     it stay stored)."""
-    from ..analysis.report import analyze
-
     seed_atoms = seed_point = None
     seed_history: list[dict] = []
     if series.seed is not None:

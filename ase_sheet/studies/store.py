@@ -14,6 +14,7 @@ from typing import Any
 from ase import Atoms
 
 from .. import __version__
+from ..calculator import SheetCalculator
 from ..io import read_row, write_row
 
 
@@ -84,8 +85,6 @@ class StudyStore:
 
     def atoms(self, row) -> Atoms:
         """The stored state with its calculator rebuilt (ready to continue from)."""
-        from ..calculator import SheetCalculator
-
         atoms = read_row(row)
         atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
         atoms.info["crescent"] = dict(row.data["measurements"]["scene"])

@@ -1,0 +1,121 @@
+"""Layering: data flows one way, lattice -> terms -> constraints -> calculator ->
+relaxation -> analysis -> scenes -> studies -> cli.  Every import of a package module,
+at the top of a file or inside a function, goes to the same layer or a lower one, and
+no two modules import each other (a function-local import that hides a cycle is a
+cycle).  The package face (``__init__``, the CLI, ASE's plugin hooks) may import
+anything, lazily."""
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).parents[1] / "ase_sheet"
+
+LAYERS = [
+    {"kernels", "lattice", "material", "hessian", "io"},
+    {"terms"},
+    {"constraints"},
+    {"calculator"},
+    {"newton", "relaxation"},
+    {"analysis"},
+    {"scenes"},
+    {"studies"},
+]
+FACE = {"__init__", "cli", "_register", "plugin"}
+
+
+def layer(module: str) -> int | None:
+    top = module.split(".")[1] if module.count(".") else "__init__"
+    for i, names in enumerate(LAYERS):
+        if top in names:
+            return i
+    return None
+
+
+def imports(module: str, source: str) -> list[tuple[str, int]]:
+    """(imported ase_sheet module, line) for every import in ``source``."""
+    package = module if module.endswith("__init__") else module.rsplit(".", 1)[0]
+    package = package.removesuffix(".__init__")
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target.startswith("ase_sheet"):
+                # "from . import x" imports the submodule x when it is one
+                names = [a.name for a in node.names]
+                subs = [f"{target}.{n}" for n in names if _is_module(f"{target}.{n}")]
+                out += [(t, node.lineno) for t in (subs or [target])]
+        elif isinstance(node, ast.Import):
+            out += [(a.name, node.lineno) for a in node.names if a.name.startswith("ase_sheet")]
+    return out
+
+
+def _is_module(name: str) -> bool:
+    rel = Path(*name.split(".")[1:])
+    return (PACKAGE / rel).with_suffix(".py").exists() or (PACKAGE / rel).is_dir()
+
+
+def violations(modules: dict[str, str]) -> list[str]:
+    """Upward imports and import cycles among ``modules`` (name -> source)."""
+    bad, graph = [], {}
+    for name, source in modules.items():
+        short = name.split(".")[-1]
+        edges = imports(name, source)
+        graph[name] = {t for t, _ in edges}
+        if short in FACE or name == "ase_sheet":
+            continue
+        here = layer(name)
+        for target, line in edges:
+            there = layer(target)
+            if here is not None and there is not None and there > here:
+                bad.append(f"{name}:{line} imports {target} (layer {there} > {here})")
+    # cycles among modules (packages count as their __init__)
+    def norm(t):
+        return t if t in graph else (t + ".__init__" if t + ".__init__" in graph else t)
+
+    seen, stack = set(), []
+
+    def visit(n):
+        if n in stack:
+            cyc = stack[stack.index(n):] + [n]
+            if not any(m.split(".")[-1] in FACE for m in cyc):
+                bad.append("cycle: " + " -> ".join(cyc))
+            return
+        if n in seen:
+            return
+        seen.add(n)
+        stack.append(n)
+        for t in sorted(graph.get(n, ())):
+            visit(norm(t))
+        stack.pop()
+
+    for n in sorted(graph):
+        visit(n)
+    return bad
+
+
+def package_modules() -> dict[str, str]:
+    out = {}
+    for path in PACKAGE.rglob("*.py"):
+        rel = path.relative_to(PACKAGE.parent).with_suffix("")
+        out[".".join(rel.parts)] = path.read_text()
+    return out
+
+
+def test_the_package_is_layered_without_cycles():
+    assert violations(package_modules()) == []
+
+
+def test_the_check_sees_an_upward_import_and_a_hidden_cycle():
+    """Negative controls: a calculator that imports the analysis inside a function, and
+    two analysis modules that import each other."""
+    mods = package_modules()
+    mods["ase_sheet.calculator"] += "\n\ndef f():\n    from .analysis.report import analyze\n"
+    mods["ase_sheet.analysis.curvature"] += "\n\ndef g():\n    from .report import analyze\n"
+    found = violations(mods)
+    assert any("ase_sheet.calculator" in v and "analysis.report" in v for v in found)
+    assert any(v.startswith("cycle:") and "analysis.curvature" in v for v in found)
