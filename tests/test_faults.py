@@ -152,33 +152,43 @@ def test_coincident_nodes_are_named():
         relax(atoms, quiet=True)
 
 
-def test_a_triangle_collapsing_during_relax_is_a_status(monkeypatch):
-    """A step that lands on coincident nodes ends the run with status "degenerate",
-    the last finite state kept, instead of a FloatingPointError from deep inside."""
+def _relax_broken_at(monkeypatch, step: int, damage):
+    """relax() (L-BFGS) on a bent side-4 sheet whose optimiser applies ``damage`` to
+    the positions (N, 3) after its ``step``-th step: a run meeting a bad state."""
     import ase_sheet.relaxation as rel
 
     make = rel.make_optimizer
 
-    def collapsing(method, atoms, **kw):
+    def breaking(method, atoms, **kw):
         opt = make(method, atoms, **kw)
-        step = opt.step
+        run_step = opt.step
 
         def bad_step(*a):
-            step(*a)
-            if opt.nsteps == 3:
+            run_step(*a)
+            if opt.nsteps == step:
                 p = atoms.positions
-                p[5] = p[6]
+                damage(p)
                 atoms.positions = p
 
         opt.step = bad_step
         return opt
 
-    monkeypatch.setattr(rel, "make_optimizer", collapsing)
+    monkeypatch.setattr(rel, "make_optimizer", breaking)
     atoms = hexagonal_sheet(4)
     atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
     atoms.calc = SheetCalculator(thickness=0.1)
+    return atoms, relax(atoms, method="lbfgs", fmax=1e-9, quiet=True)
+
+
+def test_a_triangle_collapsing_during_relax_is_a_status(monkeypatch):
+    """A step that lands on coincident nodes ends the run with status "degenerate",
+    the last finite state kept, instead of a FloatingPointError from deep inside."""
+
+    def collapse(p):
+        p[5] = p[6]
+
     with pytest.warns(ConvergenceWarning, match="degenerate"):
-        r = relax(atoms, method="lbfgs", fmax=1e-9, quiet=True)
+        atoms, r = _relax_broken_at(monkeypatch, 3, collapse)
     assert r.status == "degenerate" and "coincident nodes [[5, 6]]" in r.message
     assert np.isfinite(atoms.get_potential_energy())  # the last finite state
 
@@ -186,30 +196,12 @@ def test_a_triangle_collapsing_during_relax_is_a_status(monkeypatch):
 def test_nan_positions_during_relax_are_a_diverged_status(monkeypatch):
     """A step that produces NaN positions ends the run as "diverged", the last finite
     state kept (the calculator refuses NaN positions with a ValueError)."""
-    import ase_sheet.relaxation as rel
 
-    make = rel.make_optimizer
+    def poison(p):
+        p[4, 2] = np.nan
 
-    def poisoning(method, atoms, **kw):
-        opt = make(method, atoms, **kw)
-        step = opt.step
-
-        def bad_step(*a):
-            step(*a)
-            if opt.nsteps == 2:
-                p = atoms.positions
-                p[4, 2] = np.nan
-                atoms.positions = p
-
-        opt.step = bad_step
-        return opt
-
-    monkeypatch.setattr(rel, "make_optimizer", poisoning)
-    atoms = hexagonal_sheet(4)
-    atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
-    atoms.calc = SheetCalculator(thickness=0.1)
     with pytest.warns(ConvergenceWarning, match="diverged"):
-        r = relax(atoms, method="lbfgs", fmax=1e-9, quiet=True)
+        atoms, r = _relax_broken_at(monkeypatch, 2, poison)
     assert r.status == "diverged" and "NaN or inf at nodes [4]" in r.message
     assert np.isfinite(atoms.positions).all()
 

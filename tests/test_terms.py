@@ -13,28 +13,28 @@ import pytest
 from ase_sheet import ExternalTerm, SheetCalculator, hexagonal_sheet
 from ase_sheet.terms import term_from_dict
 
-BODY_FORCE = textwrap.dedent('''
+USER_TERM = textwrap.dedent('''
     import numpy as np
     from ase_sheet import ExternalTerm
 
-    class BodyForce(ExternalTerm):
-        """U = -f . sum_i r_i: the same force f (3,) on every node (gravity)."""
+    class Tether(ExternalTerm):
+        """U = c/2 sum_i z_i^2: every node tied to z = 0 by a soft spring c."""
 
-        def __init__(self, force):
-            self.force = np.asarray(force, dtype=float)
+        def __init__(self, c):
+            self.c = float(c)
 
         def energy_forces(self, pos_t, forces_t, node_energies):
-            forces_t += self.force[:, None]
-            e = -(self.force @ pos_t)
+            forces_t[2] -= self.c * pos_t[2]
+            e = 0.5 * self.c * pos_t[2] ** 2
             if node_energies is not None:
                 node_energies += e
             return float(e.sum())
 
         def hessian_blocks(self, positions, blocks):
-            pass  # linear in positions
+            blocks[:, 2, 2] += self.c
 
         def todict(self):
-            return self.term_dict(force=self.force.tolist())
+            return self.term_dict(c=self.c)
 ''')
 
 READ_ROW = """
@@ -62,52 +62,49 @@ print(json.dumps({"energy": atoms.get_potential_energy(),
 
 @pytest.fixture
 def user_module(tmp_path, monkeypatch):
-    (tmp_path / "user_terms.py").write_text(BODY_FORCE)
+    (tmp_path / "user_terms.py").write_text(USER_TERM)
     monkeypatch.syspath_prepend(str(tmp_path))
     import user_terms
 
     return user_terms, tmp_path
 
 
-def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_module):
-    from ase.io.trajectory import Trajectory
-
-    mod, where = user_module
-    atoms = hexagonal_sheet(4)
-    f = np.array([0.0, 0.0, -1e-3])
-    atoms.calc = SheetCalculator(thickness=0.1, potentials=[mod.BodyForce(f)])
-    net = atoms.calc.get_term_forces(atoms)
-    np.testing.assert_allclose(net[0], len(atoms) * f, rtol=1e-12)  # computed by the calculator
-    e = atoms.get_potential_energy()
-    assert e == pytest.approx(-(f @ atoms.positions.sum(axis=0)), abs=1e-15)
-    atoms.positions[:, 2] += 0.5  # lifting the sheet against the force costs N f_z dz
-    assert atoms.get_potential_energy() - e == pytest.approx(-len(atoms) * f[2] * 0.5)
-    path = where / "t.traj"
-    with Trajectory(path, "w") as traj:
-        traj.write(atoms)
-    env = {"PYTHONPATH": str(where)}
+def _fresh(script: str, arg, where) -> dict:
+    """Run ``script`` on ``arg`` in a new interpreter that can import the user's module."""
     import os
 
-    out = subprocess.run([sys.executable, "-c", READ_BACK, str(path)], capture_output=True,
-                         text=True, env={**os.environ, **env})
+    out = subprocess.run([sys.executable, "-c", script, str(arg)], capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(where)})
     assert out.returncode == 0, out.stderr
-    got = json.loads(out.stdout)
-    assert got["term"] == "BodyForce"
-    assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
-    np.testing.assert_allclose(got["net"][0], len(atoms) * f, rtol=1e-12)
-    # and from an ase.db row
+    return json.loads(out.stdout)
+
+
+def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_module):
     from ase.db import connect
+    from ase.io.trajectory import Trajectory
 
     from ase_sheet.io import write_row
 
+    mod, where = user_module
+    atoms = hexagonal_sheet(4)
+    atoms.positions[:, 2] = 0.2 * np.cos(atoms.positions[:, 0])
+    c = 0.3
+    atoms.calc = SheetCalculator(thickness=0.1, potentials=[mod.Tether(c)])
+    z = atoms.positions[:, 2]
+    net = atoms.calc.get_term_forces(atoms)  # computed by the calculator
+    np.testing.assert_allclose(net[0], [0.0, 0.0, -c * z.sum()], atol=1e-14)
+    split = atoms.calc.get_energy_split(atoms)
+    assert split["potential"] == pytest.approx(0.5 * c * (z**2).sum(), rel=1e-13)
+    path = where / "t.traj"
+    with Trajectory(path, "w") as traj:
+        traj.write(atoms)
     db = where / "t.db"
     write_row(connect(db), atoms)
-    out = subprocess.run([sys.executable, "-c", READ_ROW, str(db)], capture_output=True,
-                         text=True, env={**os.environ, **env})
-    assert out.returncode == 0, out.stderr
-    got = json.loads(out.stdout)
-    assert got["term"] == "BodyForce"
-    assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
+    for script, source in ((READ_BACK, path), (READ_ROW, db)):
+        got = _fresh(script, source, where)
+        assert got["term"] == "Tether"
+        assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
+    assert np.allclose(_fresh(READ_BACK, path, where)["net"][0], net[0], atol=1e-14)
 
 
 def test_the_contract_is_enforced_and_bad_descriptions_are_named():
