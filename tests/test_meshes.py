@@ -115,3 +115,29 @@ def test_cli_export_writes_a_vtu_of_the_small_crescent(small_crescent_run, tmp_p
     assert {"stretching_density", "bending_density"} <= set(mesh.point_data)
     assert np.nanmax(np.abs(mesh.cell_data["mean_curvature"][0])) > 0.05  # the tip
     assert main(["export", str(tmp_path / "missing.traj"), str(out)]) == 2
+
+
+def test_band_energies_and_a_line_profile_on_a_bent_disc():
+    """On a disc bent onto a cylinder of radius R: the bands' sums add up to the totals,
+    bending lives where the sheet is curved (all of it here) in proportion to area, and
+    the height along y = 0 is R (1 - cos(x / R))."""
+    from ase_sheet.analysis.fields import band_energies, line_profile
+
+    R = 20.0
+    atoms = disc(8.0)
+    x = atoms.positions[:, 0].copy()
+    atoms.positions[:, 0] = R * np.sin(x / R)
+    atoms.positions[:, 2] = R * (1 - np.cos(x / R))
+    atoms.calc = SheetCalculator(thickness=0.2)
+    r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+    bands = band_energies(atoms, r, [0.0, 2.0, 4.0, 6.0, 8.5])
+    split = atoms.calc.get_energy_split(atoms)
+    assert bands["bending"].sum() == pytest.approx(split["bending"], rel=1e-12)
+    assert bands["nodes"].sum() == len(atoms)
+    per_node = bands["bending"][:3] / bands["nodes"][:3]  # inner bands: full hinge stars
+    np.testing.assert_allclose(per_node, per_node.mean(), rtol=0.05)
+    s, z = line_profile(atoms, atoms.positions[:, 2], (-7.0, 0.0), (7.0, 0.0), width=0.1)
+    assert len(s) >= 13
+    np.testing.assert_allclose(z, R * (1 - np.cos(np.arcsin((s - 7.0) / R))), atol=1e-9)
+    with pytest.raises(ValueError, match="increasing"):
+        band_energies(atoms, r, [1.0, 1.0])

@@ -1,4 +1,5 @@
-"""Fields on any sheet, and their export for ParaView (VTK / XDMF through meshio).
+"""Fields on any sheet, their sums in bands, profiles along a line, and their export
+for ParaView (VTK / XDMF through meshio).
 
 Per node (point data): stretching, bending and external energy (k a^2) and their
 densities per area (k; the node's area is a third of its triangles' rest areas), and
@@ -71,3 +72,43 @@ def write_fields(path: str | Path, atoms: Atoms) -> Path:
     path = Path(path)
     mesh.write(path)
     return path
+
+
+def band_energies(atoms: Atoms, coordinate: np.ndarray, edges: np.ndarray) -> dict:
+    """Per-node energies summed in bands of a per-node ``coordinate`` (N,) (a distance
+    from a ridge, a radius, ...): ``edges`` (B + 1,) increasing; returns
+    {"stretching", "bending", "potential"} each (B,) in energy units, plus "nodes" (B,)
+    counts.  Nodes outside the edges are left out."""
+    coordinate = np.asarray(coordinate, dtype=float)
+    edges = np.asarray(edges, dtype=float)
+    if coordinate.shape != (len(atoms),):
+        raise ValueError(f"coordinate must have shape ({len(atoms)},), got {coordinate.shape}")
+    if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0):
+        raise ValueError("edges must be an increasing 1-d array of at least two values")
+    parts = atoms.calc.get_node_energies(atoms)
+    band = np.searchsorted(edges, coordinate, side="right") - 1
+    inside = (band >= 0) & (band < len(edges) - 1) | (coordinate == edges[-1])
+    band = np.minimum(band, len(edges) - 2)
+    out = {k: np.bincount(band[inside], weights=v[inside], minlength=len(edges) - 1)
+           for k, v in parts.items()}
+    out["nodes"] = np.bincount(band[inside], minlength=len(edges) - 1)
+    return out
+
+
+def line_profile(atoms: Atoms, values: np.ndarray, start, end, width: float = 0.5):
+    """``values`` (N,) at the nodes within ``width`` (a) of the segment start -> end in
+    the sheet's xy plane, as (s, values) sorted by the distance s (a) along the segment
+    from ``start``.  Positions are the current ones, projected on xy."""
+    values = np.asarray(values)
+    p0, p1 = np.asarray(start, float)[:2], np.asarray(end, float)[:2]
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    if length == 0 or not width > 0:
+        raise ValueError("the segment needs two distinct ends and a width > 0")
+    t = d / length
+    rel = atoms.positions[:, :2] - p0
+    s = rel @ t
+    off = np.abs(rel @ np.array([-t[1], t[0]]))
+    near = (off <= width) & (s >= 0) & (s <= length)
+    order = np.argsort(s[near])
+    return s[near][order], values[near][order]
