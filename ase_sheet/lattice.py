@@ -163,18 +163,21 @@ def hexagonal_sheet(side: int, spacing: float = 1.0) -> Atoms:
     return _make_atoms(rest_positions(desc).copy(), topo)
 
 
-def sheet_from_triangles(positions, triangles) -> Atoms:
+def sheet_from_triangles(positions, triangles, rest_lengths=None) -> Atoms:
     """A sheet from any triangulation: positions (N, 3) and triangles (T, 3) node indices.
 
-    The given positions are the rest state: bond rest lengths are their lengths here.
-    Triangles are re-oriented consistently (the first keeps its order).  Raises
-    ``ValueError`` for missing nodes, degenerate or zero-area triangles, non-finite
-    positions, edges shared by more than two triangles, or a non-orientable mesh.
+    Without ``rest_lengths`` the given positions are the rest state: bond rest lengths
+    are their lengths here; with it (one number, or one per bond in the order of
+    ``Topology.bonds``) the positions are only the start, e.g. a sheet whose rest state
+    cannot lie flat (a cone, a joined wedge).  Triangles are re-oriented consistently
+    (the first keeps its order).  Raises ``ValueError`` for missing nodes, degenerate or
+    zero-area triangles, non-finite positions, edges shared by more than two triangles,
+    or a non-orientable mesh.
     """
     pos = np.array(positions, dtype=float)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise ValueError(f"positions must have shape (N, 3), got {pos.shape}")
-    topo = build_topology(pos, np.asarray(triangles))
+    topo = build_topology(pos, np.asarray(triangles), rest_lengths=rest_lengths)
     rest = topo.rest_lengths
     uniform = np.ptp(rest) <= 1e-12 * rest.mean()
     desc = {

@@ -1,7 +1,8 @@
-"""Sheets of other shapes, cut from the triangular lattice (equilateral triangles, so
-``thickness`` -> J holds), and their boundaries.
+"""Sheets of other shapes, cut from the triangular lattice (equilateral triangles at
+rest, so ``thickness`` -> J holds), and their boundaries.
 
     disc(radius)  annulus(inner, outer)  rectangle(width, height)
+    boat(length, width, apex_distance)        (two wedges cut out, edges joined)
     boundary_edges(atoms)  boundary_nodes(atoms)
 
 Lengths in lattice units (``spacing`` a = 1 by default); the sheet lies flat in z = 0,
@@ -84,3 +85,55 @@ def boundary_edges(atoms: Atoms) -> np.ndarray:
 def boundary_nodes(atoms: Atoms) -> np.ndarray:
     """Sorted indices of the nodes on the boundary (ends of :func:`boundary_edges`)."""
     return np.unique(boundary_edges(atoms))
+
+
+def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0,
+         fold: float = 1.0) -> Atoms:
+    """Lobkovsky's ridge "boat" (Science 1995): a ``length`` x ``width`` sheet with two
+    60-degree wedges cut out, apexes on the x axis ``apex_distance`` apart (rounded to
+    the lattice: a multiple of 2 sqrt(3) spacings) and opening outwards along -x and
+    +x, each wedge's cut edges joined.  The rest state is the lattice (every bond one
+    ``spacing``: two cone points of 60-degree deficit, a ridge between them along x);
+    the positions are a start, the sheet folded by ``fold`` rad about the x axis with
+    the joined nodes midway.  Bonds run along y, so the cuts follow lattice lines."""
+    length, width = _positive("length", length), _positive("width", width)
+    k = int(round(apex_distance / (2 * math.sqrt(3) * spacing)))
+    if k < 1:
+        raise ValueError(f"apex_distance must be at least 2 sqrt(3) spacings, got {apex_distance}")
+    half = k * math.sqrt(3) * spacing  # apex x on the lattice
+    if not half + 2 * spacing < length / 2:
+        raise ValueError("the apexes must lie inside the sheet (apex_distance < length)")
+    hexa = _lattice(math.hypot(length, width), spacing)
+    p = hexa.positions
+    p[:, :2] = np.stack([-p[:, 1], p[:, 0]], axis=1)  # rotate: bonds along y
+    tol = 1e-9 * spacing
+    inside = (np.abs(p[:, 0]) <= length / 2 + tol) & (np.abs(p[:, 1]) <= width / 2 + tol)
+    sheet = cut(hexa, inside)
+    pos = sheet.positions.copy()
+    topo = Topology.from_atoms(sheet)
+    tri = topo.triangles
+    cen = pos[tri].mean(axis=1)
+    drop = np.zeros(len(tri), dtype=bool)
+    merge = np.arange(len(pos))
+    for sign in (1.0, -1.0):  # apex at x = sign*half, wedge opening along sign*x
+        rel = (pos[:, :2] - [sign * half, 0.0]) * [sign, 1.0]
+        relc = (cen[:, :2] - [sign * half, 0.0]) * [sign, 1.0]
+        drop |= (relc[:, 0] > 0) & (np.abs(relc[:, 1]) < relc[:, 0] * math.tan(math.pi / 6))
+        # nodes on the lower cut edge (angle -30 deg) join their mirror on the upper one
+        r = np.hypot(rel[:, 0], rel[:, 1])
+        lower = (r > tol) & (np.abs(rel[:, 1] + r / 2) < 1e-6 * spacing) & (rel[:, 0] > 0)
+        for i in np.flatnonzero(lower):
+            mirror = np.flatnonzero(np.linalg.norm(pos[:, :2] - pos[i, :2] * [1, -1], axis=1)
+                                    < 1e-6 * spacing)
+            if len(mirror) == 1:
+                merge[i] = mirror[0]
+    # the start: folded about the x axis, joined nodes midway
+    y = pos[:, 1]
+    start = np.stack([pos[:, 0], y * math.cos(fold), np.abs(y) * math.sin(fold)], axis=1)
+    joined = np.flatnonzero(merge != np.arange(len(pos)))
+    start[merge[joined]] = 0.5 * (start[merge[joined]] + start[joined])
+    tri = merge[tri[~drop]]
+    used = np.unique(tri)
+    new = -np.ones(len(pos), dtype=np.int64)
+    new[used] = np.arange(len(used))
+    return sheet_from_triangles(start[used], new[tri], rest_lengths=spacing)

@@ -141,3 +141,34 @@ def test_band_energies_and_a_line_profile_on_a_bent_disc():
     np.testing.assert_allclose(z, R * (1 - np.cos(np.arcsin((s - 7.0) / R))), atol=1e-9)
     with pytest.raises(ValueError, match="increasing"):
         band_energies(atoms, r, [1.0, 1.0])
+
+
+def test_boat_is_a_sheet_with_two_cone_points_and_relaxes_to_a_ridge():
+    """Lobkovsky's boat: two 60-degree wedges cut and joined give a disc-like sheet
+    (Euler 1) whose only interior nodes with five triangles are the two apexes, every
+    bond at the lattice length; relaxed, its stretching gathers on the ridge between
+    the apexes (Lobkovsky et al. 1995)."""
+    from ase_sheet.meshes import boat
+    from ase_sheet.relaxation import relax
+
+    sheet = boat(24.0, 12.0, 8.0)
+    topo = Topology.from_atoms(sheet)
+    assert euler(sheet) == 1
+    assert np.all(topo.rest_lengths == 1.0)
+    degree = np.bincount(topo.triangles.ravel(), minlength=len(sheet))
+    interior = np.setdiff1d(np.arange(len(sheet)), boundary_nodes(sheet))
+    apexes = interior[degree[interior] == 5]
+    half = 2 * np.sqrt(3)  # 8 a rounded to the lattice: 2 x 2 sqrt(3)
+    np.testing.assert_allclose(np.sort(sheet.positions[apexes, 0]), [-half, half], atol=1e-12)
+    assert np.all(degree[interior] >= 5) and len(apexes) == 2
+    sheet.calc = SheetCalculator(thickness=0.1)
+    r = relax(sheet, fmax=1e-8, quiet=True)
+    assert r.converged
+    stretch = sheet.calc.get_node_energies(sheet)["stretching"]
+    top = sheet.positions[np.argsort(stretch)[-4:]]
+    # along the ridge: within the apexes, near the ridge line, far from the rim
+    flat = boat(24.0, 12.0, 8.0).positions  # the same node order, start positions
+    ridge = (np.abs(flat[:, 0]) <= half + 1.0) & (np.abs(flat[:, 1]) <= 1.0)
+    assert ridge[np.argsort(stretch)[-4:]].all(), top
+    with pytest.raises(ValueError, match="apex"):
+        boat(24.0, 12.0, 1.0)
