@@ -25,10 +25,12 @@ class StudyStore:
         from ase.db import connect
 
         self.url = str(url)
-        # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s for
-        # it), while ASE's lock file outlives a writer that is killed (SIGKILL of a
-        # study mid-write) and then blocks every later run forever.
-        self.db = connect(self.url, use_lock_file=False)
+        # No ASE lock file for SQLite, which locks the database itself (ASE waits up to
+        # 20 s for it): ASE's lock file outlives a writer that is killed (SIGKILL of a
+        # study mid-write) and then blocks every later run forever.  A JSON store has
+        # no locking of its own and keeps ASE's.
+        sqlite = self.url.endswith(".db") and "://" not in self.url
+        self.db = connect(self.url, use_lock_file=not sqlite)
 
     def find(self, series: str, index: int):
         """The stored row of a point, or None."""
