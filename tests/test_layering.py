@@ -15,7 +15,7 @@ LAYERS = [
     {"terms"},
     {"constraints"},
     {"calculator"},
-    {"newton", "relaxation"},
+    {"newton", "relaxation", "recipes_cg"},
     {"analysis"},
     {"scenes"},
     {"studies"},
