@@ -108,3 +108,24 @@ def test_examples_at_a_small_size(tmp_path):
     _, text = run(lattice, ["--side", "30", "--amplitude", "0.02"])
     change = float(text.split("changes by")[1].split("%")[0])
     assert np.isfinite(change)
+
+
+def test_paper_solver_example_at_a_tiny_size(tmp_path):
+    """The paper's minimiser stopped at each ftol, at side 20, one point per sweep and a
+    2-s budget: every point stored with its Newton reference, the report printed."""
+    from examples.paper_solver import main
+
+    out = tmp_path / "ps.json"
+    argv = ["--side", "20", "--ref-amplitude", "0.003", "--budget", "2", "--points", "1",
+            "--workers", "0", "--out", str(out)]
+    code, text = run(main, argv)
+    assert code == 0
+    results = json.loads(out.read_text())
+    assert [r["sweep"] for r in results] == ["h", "S"]
+    assert all(r["newton"]["converged"] for r in results)
+    reached = [r for r in results if "0.0001" in r["states"]]
+    assert reached  # the loosest stop comes within seconds (here at the S point)
+    assert "not reached" in text
+    # a stopped state is not the minimum: its energy lies above it
+    for r in reached:
+        assert r["states"]["0.0001"]["energy"] > r["newton"]["energy"]
