@@ -33,14 +33,11 @@ def same_state(a, b) -> tuple[bool, float, float]:
 def mirror_image(atoms):
     """The state mapped by (x, y, z) -> (-x, y, -z), which leaves the forcing (and so
     the energy) unchanged: a crescent pointing the other way."""
+    from ase_sheet.analysis.crescent import x_mirror_nodes
     from ase_sheet.analysis.report import load_state
-    from ase_sheet.lattice import rest_positions
 
-    flat = np.round(rest_positions(atoms.info["ase_sheet"])[:, :2], 6) + 0.0
-    index = {(x, y): i for i, (x, y) in enumerate(flat.tolist())}
-    image = [index[(-x + 0.0, y)] for x, y in flat.tolist()]
     img = load_state(atoms)
-    img.positions = atoms.positions[image] * [-1.0, 1.0, -1.0]
+    img.positions = atoms.positions[x_mirror_nodes(atoms)] * [-1.0, 1.0, -1.0]
     return img
 
 

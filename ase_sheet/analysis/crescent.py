@@ -222,6 +222,21 @@ class CrescentCheck:
         return asdict(self)
 
 
+def x_mirror_nodes(atoms: Atoms) -> np.ndarray:
+    """(N,) the node at (-x, y) of each node's flat position on a hexagonal sheet: the
+    x -> -x image the crescent's forcing symmetry (x, y, z) -> (-x, y, -z) pairs."""
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
+    a = float(desc["spacing"])
+    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
+    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
+    side = int(desc["side"])
+    code = (i + side) * (2 * side + 1) + (j + side)
+    order = np.argsort(code)
+    return order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
+
+
 def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
     """Classify a (relaxed) crescent scene.
 
@@ -232,16 +247,7 @@ def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
     its intended direction (signs ``PUSH``) with a non-zero force; otherwise the sheet
     has flipped or escaped the potentials.
     """
-    desc = atoms.info.get("ase_sheet", {})
-    flat = rest_positions(desc)
-    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
-    a = float(desc["spacing"])
-    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
-    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
-    side = int(desc["side"])
-    code = (i + side) * (2 * side + 1) + (j + side)
-    order = np.argsort(code)
-    image = order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
+    image = x_mirror_nodes(atoms)
     z = atoms.positions[:, 2]
     scale = float(np.abs(z).max()) or 1.0
     asym = float(np.abs(z + z[image]).max() / scale)
