@@ -121,12 +121,14 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
         drop |= (relc[:, 0] > 0) & (np.abs(relc[:, 1]) < relc[:, 0] * math.tan(math.pi / 6))
         # nodes on the lower cut edge (angle -30 deg) join their mirror on the upper one
         r = np.hypot(rel[:, 0], rel[:, 1])
-        lower = (r > tol) & (np.abs(rel[:, 1] + r / 2) < 1e-6 * spacing) & (rel[:, 0] > 0)
-        for i in np.flatnonzero(lower):
-            mirror = np.flatnonzero(np.linalg.norm(pos[:, :2] - pos[i, :2] * [1, -1], axis=1)
-                                    < 1e-6 * spacing)
-            if len(mirror) == 1:
-                merge[i] = mirror[0]
+        lower = np.flatnonzero((r > tol) & (np.abs(rel[:, 1] + r / 2) < 1e-6 * spacing)
+                               & (rel[:, 0] > 0))
+        # each lower-edge node's mirror (x, -y) on the upper edge, by rounded position
+        key = {tuple(k): n for n, k in enumerate(np.round(pos[:, :2] / spacing, 6).tolist())}
+        for i in lower:
+            m = key.get(tuple(np.round(pos[i, :2] * [1, -1] / spacing, 6).tolist()))
+            if m is not None:
+                merge[i] = m
     # the start: folded about the x axis, joined nodes midway
     y = pos[:, 1]
     start = np.stack([pos[:, 0], y * math.cos(fold), np.abs(y) * math.sin(fold)], axis=1)
