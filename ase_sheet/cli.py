@@ -23,67 +23,62 @@ import sys
 from pathlib import Path
 
 
-def _crescent(args) -> int:
+def _scene(args) -> int:
+    """Build a registered scene from its options, relax it (holding a target quantity
+    if asked), check, measure, and write the trajectory and a JSON summary."""
     import warnings
 
     from . import __version__
-    from .analysis.crescent import has_sharp_tip
-    from .analysis.profile import deformation_angle
     from .relaxation import ConvergenceWarning, relax
-    from .scenes.crescent import check_crescent, crescent, find_amplitude
+    from .scenes import hold
 
+    scene = args.scene_obj
     out = Path(args.output)
     log = None if args.quiet else sys.stdout
-    atoms = crescent(
-        side=args.side,
-        thickness=args.thickness,
-        separation=args.separation,
-        amplitude=args.amplitude,
-        start=args.start,
-    )
-    scene = atoms.info["crescent"]
+    atoms = scene.build(args.start)
     if log:
-        log.write(
-            f"crescent: side {args.side} ({len(atoms)} nodes), h = {args.thickness} a, "
-            f"S = {args.separation} a, A = {scene['amplitude']:.5g}, method {args.method}\n"
-        )
+        shown = ", ".join(f"{k} = {v:.5g}" if isinstance(v, float) else f"{k} = {v}"
+                          for k, v in scene.todict().items() if v is not None)
+        log.write(f"{scene.name}: {len(atoms)} nodes, {shown}, method {args.method}\n")
     history, search_error = None, None
+    held = {q: getattr(args, f"hold_{q}") for q in scene.targets}
+    held = {q: v for q, v in held.items() if v is not None}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
-        if args.beta is not None:
+        for q, value in held.items():
+            spec = scene.targets[q]
             if log:
-                log.write(f"finding A for beta = {args.beta} rad by continuation\n")
+                log.write(f"holding {q} = {value} by adjusting {spec.parameter}\n")
             try:
-                amp, history = find_amplitude(
-                    atoms, args.beta, fmax=max(args.fmax, 1e-7), method=args.method, log=log
-                )
+                _, history = hold(atoms, q, value, spec.tol, fmax=max(args.fmax, 1e-7),
+                                  log=log, method=args.method)
             except RuntimeError as exc:  # reported; the state reached is still written
                 search_error = str(exc)
         result = relax(
             atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet
         )
-    check = check_crescent(atoms)
-    if check.found and not has_sharp_tip(atoms):
-        # the same test as ``analyze``'s sharp_tip flag, so the two never disagree
-        check.found = False
-        check.message = ("no crescent: the state is asymmetric but its line of symmetry "
-                         "has no sharp tip (a smoothly bent sheet)")
-    beta, beta_error = None, None
-    if check.found:
+    from .scenes import scene_of
+
+    scene = scene_of(atoms)  # a held quantity moved a parameter
+    check = scene.check(atoms)
+    measurements, error = None, None
+    if check.ok or check.branch:
         try:
-            beta = deformation_angle(atoms)
-        except ValueError as exc:  # reported, and the results are still written
-            beta_error = str(exc)
+            measurements = scene.measure(atoms)
+        except (ValueError, RuntimeError) as exc:  # reported; the results are written
+            error = str(exc)
+    clean = None if measurements is None else {
+        k: v for k, v in measurements.items() if not k.startswith("_")}
     summary = {
         "ase_sheet": __version__,
-        "scene": atoms.info["crescent"],
+        "scene": {"name": scene.name, **scene.todict()},
         "relaxation": result.todict(),
-        "crescent": check.todict(),
-        "beta": None if beta is None else beta.todict(),
-        "beta_error": beta_error,
+        "check": check.todict(),
+        "measurements": clean,
+        "measurement_error": error,
         "energy_split": atoms.calc.get_energy_split(atoms),
-        "amplitude_search": history,
-        "amplitude_search_error": search_error,
+        "search": history,
+        "search_error": search_error,
         "trajectory": str(out),
     }
     json_path = out.with_suffix(".json")
@@ -95,88 +90,63 @@ def _crescent(args) -> int:
         f"{result.steps} steps, {result.wall_time:.1f} s"
     )
     if search_error:
-        print(f"amplitude search failed: {search_error}")
-    print(f"crescent: {check.message}")
-    if beta is not None:
-        print(f"beta = {beta.beta:.4f} rad (tip at x = {beta.tip_x:.2f} a)")
-    elif beta_error:
-        print(f"beta not measured: {beta_error}")
+        print(f"holding {', '.join(held)} failed: {search_error}")
+    print(f"{scene.name}: {check.message}")
+    if measurements is not None:
+        for line in scene.describe(measurements)[1:]:
+            print(line)
+    elif error:
+        print(f"not measured: {error}")
     split = summary["energy_split"]
-    print(
-        f"energy = {result.energy:.10e} k a^2 (stretching {split['stretching']:.6e}, "
-        f"bending {split['bending']:.6e}, potential {split['potential']:.6e})"
-    )
+    print(f"energy = {result.energy:.10e} k a^2 (" + ", ".join(
+        f"{k} {v:.6e}" for k, v in split.items()) + ")")
     print(f"wrote {out} and {json_path}")
-    return 0 if (result.converged and check.found and not search_error) else 1
+    return 0 if (result.converged and check.ok and not search_error and not error) else 1
 
 
 def _analyze(args) -> int:
-    from .analysis.report import StateError, analyze, to_json, write_figures
+    from .analysis.state import StateError, load_state, state_summary, to_json
+    from .scenes import scene_of
 
     path = Path(args.trajectory)
     if not path.exists():
         print(f"no such file: {path}", file=sys.stderr)
         return 2
     try:
-        result = analyze(
-            path, frame=args.frame, tip_margin=args.tip_margin, dent_margin=args.dent_margin
-        )
+        atoms = load_state(path, frame=args.frame)
     except StateError as exc:
         print(f"ase-sheet analyze: {exc}", file=sys.stderr)
         return 2
+    try:
+        scene = scene_of(atoms)
+    except ValueError as exc:  # a sheet built by hand: the generic measurements only
+        print(f"note: {exc}; generic measurements only (energies, convergence)")
+        scene = None
+    options = {"tip_margin": args.tip_margin, "dent_margin": args.dent_margin}
+    result = (scene.measure(atoms, **options) if scene is not None
+              else state_summary(atoms))
     stem = path.with_suffix("")
     if args.frame != -1:
         stem = stem.with_name(f"{stem.name}_frame{args.frame}")
     json_path = stem.with_name(stem.name + "_analysis.json")
     json_path.write_text(to_json(result))
-    figures = [] if args.no_figures else write_figures(result, stem)
+    figures = [] if args.no_figures or scene is None else scene.figures(result, stem)
     flags = result["flags"]
     state = result["state"]
     print(
         f"state: fmax {state['fmax']:.2e}, net force {state['net_force']:.2e}, "
         f"{'converged' if flags['converged'] else 'NOT converged'} ({flags['converged_note']})"
     )
-    print(f"crescent: {flags['crescent_message']}")
-    if "measurement_error" in flags:
-        print(f"measurement failed: {flags['measurement_error']}")
-    elif flags["crescent_found"]:
-        w, b = result["width"], result["beta"]
-        print(
-            f"beta = {b['beta']:.4f} rad; tip curvature {w['tip_curvature']:.4f} /a, "
-            f"width {w['width']:.3f} a; max |b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}"
-        )
-        if not flags.get("sharp_tip", True):
-            print(
-                f"warning: no sharp tip (|C_tip| is {w['tip_prominence']:.1f}x the median "
-                "|C_par| along the line): this converged state is not a crescent, and its "
-                "'width' and R_c measure nothing"
-            )
-        if not flags.get("lattice_resolved", True):
-            print(
-                f"warning: the crescent is {w['width']:.2f} lattice spacings wide: the tip "
-                "curvature approaches 1/a and the lattice no longer acts as a continuum"
-            )
-        mixed = [k for k, ok in flags.get("crescent_line_one_sided", {}).items() if not ok]
-        if mixed:
-            print(
-                "warning: R_c " + ", ".join(mixed) + ": the chosen stretching maxima lie on "
-                "both sides of the tip (a row's maximum jumped across the plateau): "
-                "that R_c is not a circle's radius"
-            )
-        rc = ", ".join(f"{k}: {v:.3f}" for k, v in result["crescent_radius"].items())
-        print(
-            f"R_c [a] ({rc}); top 3 % of nodes hold "
-            f"{100 * result['stretching']['top3_share']:.1f} % of the stretching energy"
-        )
+    for line in ([] if scene is None else scene.describe(result)):
+        print(line)
     print("wrote " + ", ".join([str(json_path), *figures]))
-    ok = (flags["converged"] and flags["crescent_found"] and "measurement_error" not in flags
-          and flags.get("sharp_tip", True))
+    ok = flags["converged"] and (scene is None or scene.ok(result))
     return 0 if ok else 1
 
 
 def _export(args) -> int:
     from .analysis.fields import write_fields
-    from .analysis.report import StateError, load_state
+    from .analysis.state import StateError, load_state
 
     if not Path(args.trajectory).exists():
         print(f"no such file: {args.trajectory}", file=sys.stderr)
@@ -266,11 +236,6 @@ def _study(args) -> int:
     return 0 if conv["all_converged"] else 1
 
 
-#: Smallest hexagon side the CLI accepts: below it the six potentials (xi = 1 a) and
-#: the measurement margins (4 a) leave no crescent to measure.
-MIN_SIDE = 10
-
-
 def _checked(kind, test, what):
     """An argparse ``type``: ``kind(text)``, refused (exit 2, option named) unless
     ``test(value)``."""
@@ -289,33 +254,100 @@ def _checked(kind, test, what):
 
 
 _positive = _checked(float, lambda v: math.isfinite(v) and v > 0, "a positive number")
-_side = _checked(int, lambda v: v >= MIN_SIDE, f"an integer >= {MIN_SIDE}")
 _count = _checked(int, lambda v: v >= 1, "an integer >= 1")
 _margin = _checked(float, lambda v: math.isfinite(v) and v >= 0, "a length >= 0 (a)")
-_beta = _checked(float, lambda v: 0 < v < math.pi, "an angle in (0, pi) rad")
+_finite = _checked(float, math.isfinite, "a finite number")
+
+
+def _parameter_type(name: str, kind, meta: dict):
+    """The argparse ``type`` of a scene parameter: its kind (int, float, str),
+    refused below its declared minimum."""
+    lo, excl = meta.get("minimum"), meta.get("exclusive", True)
+    if kind not in (int, float):
+        return kind
+    if lo is None:
+        return _checked(kind, lambda v: math.isfinite(v), "a finite number")
+    rel = ">" if excl else ">="
+    return _checked(kind, (lambda v: math.isfinite(v) and v > lo) if excl else
+                    (lambda v: math.isfinite(v) and v >= lo), f"a number {rel} {lo:g}")
+
+
+def _base_kind(hint):
+    """int, float, str or bool from a field's type hint (``float | None`` -> float)."""
+    import typing
+
+    args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+    kind = args[0]
+    return kind if kind in (int, float, str, bool) else str
+
+
+def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
+    """``ase-sheet <scene>``: one validated option per parameter, the start, a
+    ``--<quantity>`` per target, and the relaxation's options."""
+    c = sub.add_parser(cls.name, help=cls.summary, description=(cls.__doc__ or "").strip())
+    for name, (hint, default, meta) in cls.parameters().items():
+        kind = _base_kind(hint)
+        flag = "--" + name.replace("_", "-")
+        text = meta.get("default_text") or (None if default is None else str(default))
+        shown = "" if text is None else f" (default {text})"
+        if kind is bool:
+            c.add_argument(flag, action=argparse.BooleanOptionalAction, default=None,
+                           help=meta.get("help", "") + shown)
+            continue
+        c.add_argument(flag, dest=name, type=_parameter_type(name, kind, meta), default=None,
+                       choices=meta.get("choices"), metavar=name.upper(),
+                       help=meta.get("help", "") + shown)
+    c.add_argument("--start", default=None, choices=list(cls.starts),
+                   help=f"start state (default {cls.starts[0]})")
+    for q, spec in cls.targets.items():
+        if spec.bounds is None:
+            kind = _finite
+        else:
+            lo, hi = spec.bounds
+            kind = _checked(float, lambda v, lo=lo, hi=hi: lo < v < hi,
+                            f"a value in ({lo:g}, {hi:g})")
+        c.add_argument(f"--{q.replace('_', '-')}", dest=f"hold_{q}", type=kind, default=None,
+                       metavar=q.upper(),
+                       help=f"hold {q} at this value by adjusting {spec.parameter} "
+                       f"(tolerance {spec.tol:g}){': ' + spec.help if spec.help else ''}")
+    c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
+    c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
+    c.add_argument("-o", "--output", default=f"{cls.name}.traj")
+    c.add_argument("--quiet", action="store_true")
+    c.set_defaults(scene_class=cls)
+    return c
+
+
+def _scene_from_args(parser: argparse.ArgumentParser, args) -> None:
+    """Build the scene (its own defaults and cross-checks); a bad value exits 2 naming
+    the option, and the namespace gets every resolved parameter."""
+    from .scenes import ParameterError
+
+    cls = args.scene_class
+    given = {name: getattr(args, name) for name in cls.parameters()}
+    try:
+        scene = cls.create(**given)
+    except ParameterError as exc:
+        parser.error(f"argument --{exc.parameter.replace('_', '-')}: {exc}")
+    except ValueError as exc:
+        parser.error(str(exc))
+    for name in cls.parameters():
+        setattr(args, name, getattr(scene, name))
+    args.scene_obj = scene
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    """The command line, validated (argparse exits with 2 and names a bad option) and
-    with the crescent's defaults filled in (S = side / 2)."""
+    """The command line, validated (argparse exits with 2 and names a bad option); a
+    scene command's namespace holds the built scene (``scene_obj``) and its resolved
+    parameters (e.g. the crescent's S = side / 2)."""
+    from .scenes import load_plugins, registered_scenes
+    from .scenes.crescent import MIN_SIDE
+
+    load_plugins()
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
     sub = ap.add_subparsers(dest="command", required=True)
-    c = sub.add_parser("crescent", help="relax the isolated-crescent scene (paper Sec. III)")
-    c.add_argument("--side", type=_side, default=60, help="hexagon side in lattice spacings")
-    c.add_argument("--thickness", type=_positive, default=0.102, help="h in lattice units")
-    c.add_argument("--separation", type=_positive, default=None,
-                   help="S in lattice units, 0 < S < side (default side/2: the paper's 30 "
-                   "at side 60)")
-    c.add_argument("--amplitude", type=_positive, default=None,
-                   help="A in k a^10 (default: the paper's rules, A = h^2/0.102^2 * 30/S); "
-                   "with --beta, where the search starts")
-    c.add_argument("--beta", type=_beta, default=None,
-                   help="find A for this beta (rad) by continuation")
-    c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
-    c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
-    c.add_argument("--start", default="cone", choices=["cone", "dents"])
-    c.add_argument("-o", "--output", default="crescent.traj")
-    c.add_argument("--quiet", action="store_true")
+    scene_parsers = {name: _add_scene_parser(sub, cls)
+                     for name, cls in sorted(registered_scenes().items())}
     z = sub.add_parser("analyze", help="measure a crescent state from a .traj (Sec. IV.A)")
     z.add_argument("trajectory")
     z.add_argument("--frame", type=int, default=-1)
@@ -326,7 +358,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     st.add_argument("name", choices=["paper", "mini"], help="paper: Secs. IV.B-C; mini: CI size")
     st.add_argument("--db", default=None, help="ase.db file or URL (default OUT/study.db)")
     st.add_argument("--out", default=None, help="report folder (default NAME_study)")
-    st.add_argument("--side", type=_side, default=None, help="override the sheet side")
+    st.add_argument("--side", type=_checked(int, lambda v: v >= MIN_SIDE,
+                                            f"an integer >= {MIN_SIDE}"),
+                    default=None, help="override the sheet side")
     st.add_argument("--workers", type=_count, default=None, help="processes (default: cores)")
     st.add_argument("--dask", default=None, help="scheduler address, or 'local' (LocalCluster)")
     st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
@@ -342,12 +376,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     cmp_.add_argument("--position-tol", type=_positive, default=None,
                       help="node displacement allowed, a (default: none, bit for bit)")
     args = ap.parse_args(argv)
-    if args.command == "crescent":
-        if args.separation is None:
-            args.separation = args.side / 2
-        elif not args.separation < args.side:
-            c.error(f"argument --separation: must lie inside the sheet (S < side = "
-                    f"{args.side}), got {args.separation:g}")
+    if args.command in scene_parsers:
+        _scene_from_args(scene_parsers[args.command], args)
     return args
 
 
@@ -355,8 +385,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if args.command == "study":
         return _study(args)
-    if args.command == "crescent":
-        return _crescent(args)
+    if getattr(args, "scene_class", None) is not None:
+        return _scene(args)
     if args.command == "analyze":
         return _analyze(args)
     if args.command == "compare":

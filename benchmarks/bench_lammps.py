@@ -214,7 +214,7 @@ def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import warnings
 
-    from ase_sheet.analysis.report import load_state
+    from ase_sheet.analysis.state import load_state
     from ase_sheet.relaxation import ConvergenceWarning, relax
     from ase_sheet.scenes import crescent
     from ase_sheet.scenes.crescent import set_amplitude

@@ -128,9 +128,8 @@ def main() -> None:
     args = ap.parse_args()
     warnings.simplefilter("ignore")
 
-    from ase_sheet.analysis import deformation_angle
     from ase_sheet.scenes import crescent
-    from ase_sheet.scenes.crescent import check_crescent, set_amplitude
+    from ase_sheet.scenes.crescent import check_crescent, deformation_angle, set_amplitude
 
     side, sep = args.side, args.side / 2
     report = [f"# bench_relax: side {side}, h = 0.102 a, S = {sep:g} a\n"]

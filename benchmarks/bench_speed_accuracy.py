@@ -42,7 +42,7 @@ class Budget(Exception):
 
 
 def measure(atoms) -> dict:
-    from ase_sheet.analysis.report import analyze
+    from ase_sheet.scenes.crescent import analyze
 
     r = analyze(atoms)
     out = {"energy": float(atoms.get_potential_energy())}
@@ -187,10 +187,9 @@ def chart(curves: dict, path: str, title: str) -> None:
 def lattice_axis(args, say) -> None:
     """Side 60 (the standard scene) first; finer sides from the scaled-up state,
     coarser ones from the scaled-down one, each at the standard scene's beta."""
-    from ase_sheet.analysis.report import analyze
     from ase_sheet.relaxation import ConvergenceWarning, relax
     from ase_sheet.scenes import crescent
-    from ase_sheet.scenes.crescent import find_amplitude, similar_scene
+    from ase_sheet.scenes.crescent import analyze, find_amplitude, similar_scene
 
     if 60 not in args.sides:
         raise SystemExit("--sides must include 60 (the standard scene anchors the axis)")

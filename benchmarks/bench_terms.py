@@ -27,7 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--traj", default=None)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    from ase_sheet.analysis.report import load_state
+    from ase_sheet.analysis.state import load_state
     from ase_sheet.calculator import SheetCalculator
     from ase_sheet.newton import SheetNewton
     from ase_sheet.relaxation import ConvergenceWarning, relax

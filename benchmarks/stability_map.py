@@ -96,8 +96,8 @@ def separation(S: float, side: int = 20, seed=None):
 
 
 def thin_sheet(h: float):
-    from ase_sheet.analysis.report import analyze
     from ase_sheet.scenes import crescent
+    from ase_sheet.scenes.crescent import analyze
 
     atoms = crescent(**{**SMALL, "thickness": h})
     res = _relax(atoms, fmax=1e-9)

@@ -19,10 +19,9 @@ import sys
 import time
 import warnings
 
-from ase_sheet.analysis.report import analyze
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
-from ase_sheet.scenes.crescent import find_amplitude, scaled_amplitude, similar_scene
+from ase_sheet.scenes.crescent import analyze, find_amplitude, scaled_amplitude, similar_scene
 
 
 def measure(atoms, beta: float | None, margin: float) -> dict:

@@ -25,10 +25,10 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from ase_sheet.analysis.report import analyze
 from ase_sheet.recipes_cg import RecipesCG
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
+from ase_sheet.scenes.crescent import analyze
 from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.paper import SEPARATIONS, THICKNESSES
 
@@ -55,8 +55,9 @@ def measure(atoms) -> dict:
             "sharp_tip": bool(m["flags"].get("sharp_tip")) if ok else False}
 
 
-def run_point(p: dict, side: int, budget: float) -> dict:
-    """One long RecipesCG run from the cone start; the states where each ftol stops."""
+def run_point(p: dict, side: int, budget: float, iterations: int | None = None) -> dict:
+    """One long RecipesCG run from the cone start (at most ``budget`` s and, if given,
+    ``iterations`` CG iterations); the states where each ftol stops."""
     from threadpoolctl import threadpool_limits
 
     warnings.simplefilter("ignore", ConvergenceWarning)
@@ -71,7 +72,8 @@ def run_point(p: dict, side: int, budget: float) -> dict:
                     if ftol not in kept and crit <= ftol:
                         kept[ftol] = (atoms.positions.copy(), time.perf_counter() - t0,
                                       opt.history[-1]["evaluations"], len(opt.history))
-            if opt.ftol_met or time.perf_counter() - t0 > budget:
+            if opt.ftol_met or time.perf_counter() - t0 > budget or (
+                    iterations is not None and len(opt.history) >= iterations):
                 break
         wall = time.perf_counter() - t0
         states = {}
@@ -121,6 +123,9 @@ def main(argv=None) -> int:
     ap.add_argument("--side", type=int, default=60)
     ap.add_argument("--ref-amplitude", type=float, default=1.0, help="A at h 0.102, S side/2")
     ap.add_argument("--budget", type=float, default=120.0, help="s of CG per point")
+    ap.add_argument("--iterations", type=int, default=None,
+                    help="CG iterations per point at most (a budget that does not depend "
+                    "on the machine's load)")
     ap.add_argument("--points", type=int, default=6, help="points per sweep")
     ap.add_argument("--workers", type=int, default=2, help="processes (0: this one)")
     ap.add_argument("--out", default="paper_solver.json")
@@ -135,10 +140,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     def finished():
         if args.workers == 0:
-            yield from (run_point(p, args.side, args.budget) for p in todo)
+            yield from (run_point(p, args.side, args.budget, args.iterations) for p in todo)
             return
         with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futures = [ex.submit(run_point, p, args.side, args.budget) for p in todo]
+            futures = [ex.submit(run_point, p, args.side, args.budget, args.iterations)
+                       for p in todo]
             yield from (f.result() for f in futures)
 
     for r in finished():

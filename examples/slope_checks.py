@@ -34,7 +34,8 @@ import warnings
 import numpy as np
 
 from ase_sheet.studies.fit import loglog_fit
-from ase_sheet.studies.series import Series, run_series
+from ase_sheet.studies.paper import crescent_series
+from ase_sheet.studies.series import run_series
 from ase_sheet.studies.store import StudyStore
 
 BETA = 2.743
@@ -44,9 +45,8 @@ THICKNESSES = (0.0803, 0.102, 0.1295)  # the study's grid around the reference h
 def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float,
               beta: float = BETA) -> None:
     """The reference scene on the halved lattice, beta matched, stored as fine/seed#0."""
-    from ase_sheet.analysis.report import analyze
     from ase_sheet.relaxation import ConvergenceWarning, relax
-    from ase_sheet.scenes.crescent import find_amplitude, similar_scene
+    from ase_sheet.scenes.crescent import analyze, find_amplitude, similar_scene
 
     t0 = time.perf_counter()
     atoms = similar_scene(store.atoms(coarse_seed), 2)
@@ -59,7 +59,7 @@ def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float,
                                     beta_options=opts)
         result = relax(atoms, fmax=1e-9, quiet=True)  # already there: one evaluation
     rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
-    store.save(atoms, "fine/seed", 0, analyze(atoms, **opts), rec, history, "beta")
+    store.save(atoms, "fine/seed", 0, analyze(atoms, **opts), rec, history, "hold")
 
 
 def table(store: StudyStore, name: str, scale: float) -> dict:
@@ -82,8 +82,9 @@ def sweep(store: StudyStore, name: str, side: int, scale: float, margin: float,
     """The fixed-beta sweep on ``side`` (h, S times ``scale``) from ``seed``."""
     ref = {"thickness": 0.102 * scale, "separation": S * scale}
     pts = [{"thickness": h * scale, "separation": S * scale} for h in thicknesses]
-    s = Series(name, side, pts, "beta", "seed", ref, beta=beta, beta_tol=0.001, seed=seed,
-               analysis={"tip_margin": margin * scale, "dent_margin": margin * scale})
+    s = crescent_series(name, side, pts, "beta", "seed", ref, beta=beta, beta_tol=0.001,
+                        seed=seed, analysis={"tip_margin": margin * scale,
+                                             "dent_margin": margin * scale})
     run_series(s, store)  # the reference point (the seed's) is solved for beta first
 
 
@@ -92,8 +93,8 @@ def cold_seed(store: StudyStore, name: str, side: int, margin: float,
     """The reference scene relaxed from its cold start on ``side``, stored as name#0."""
     ref = {"thickness": 0.102, "separation": S}
     opts = {"tip_margin": margin, "dent_margin": margin}
-    run_series(Series(name, side, [ref], "rule", amplitude, ref, analysis=opts, span=span),
-               store)
+    run_series(crescent_series(name, side, [ref], "rule", amplitude, ref, analysis=opts,
+                               span=span), store)
     return (name, 0)
 
 

@@ -16,7 +16,8 @@ import argparse
 from pathlib import Path
 
 from ase_sheet import crescent, relax
-from ase_sheet.analysis.report import analyze, to_json, write_figures
+from ase_sheet.analysis.state import to_json
+from ase_sheet.scenes.crescent import analyze, write_figures
 
 #: The paper's values where it gives them (Sec. IV.A; beta of the medium series).
 PAPER = {"beta": "2.743 (medium series)", "top3": "~75 %", "fit": "<= 1e-2"}

@@ -69,7 +69,7 @@ def _small_relaxed_state(small_crescent_run):
 def small_relaxed(_small_relaxed_state):
     """A fresh copy of the relaxed small scene with a live calculator, and its
     relaxation summary (a dict of :class:`~ase_sheet.relaxation.RelaxResult`)."""
-    from ase_sheet.analysis.report import load_state
+    from ase_sheet.analysis.state import load_state
 
     atoms, record = _small_relaxed_state
     return load_state(atoms), dict(record)

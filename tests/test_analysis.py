@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from ase_sheet import hexagonal_sheet
-from ase_sheet.analysis import deformation_angle
-from ase_sheet.analysis.crescent import fit_circle_tangent, top_share
 from ase_sheet.analysis.curvature import triangle_curvatures
+from ase_sheet.scenes.crescent import deformation_angle
+from ase_sheet.scenes.crescent.measure import fit_circle_tangent, top_share
 
 
 def cylinder_sheet(R, phi, side=8):
@@ -100,7 +100,7 @@ def test_top_share_on_a_synthetic_field():
 
 
 def test_tip_prominence_tells_a_sharp_tip_from_a_smooth_bend():
-    from ase_sheet.analysis.crescent import TIP_PROMINENCE, CurvatureProfile, tip_prominence
+    from ase_sheet.scenes.crescent.measure import TIP_PROMINENCE, CurvatureProfile, tip_prominence
 
     s = np.linspace(-30, 30, 61)
 
@@ -120,7 +120,7 @@ def test_crescent_radius_of_a_known_ridge_and_a_row_that_jumps_sides():
     (Gaussian across it, so the parabolic refinement of log e is exact) gives R; a
     brighter spot on the far side of the tip in row 2 moves that row's maximum there,
     which the fit (|x - x0|) cannot see, so those choices say they are not one-sided."""
-    from ase_sheet.analysis.crescent import crescent_radius
+    from ase_sheet.scenes.crescent.measure import crescent_radius
 
     atoms = hexagonal_sheet(20)
     x, y = atoms.positions[:, 0], atoms.positions[:, 1]
@@ -148,7 +148,7 @@ def small_traj(small_crescent_run):
 
 
 def test_relaxed_small_crescent_measurements(small_traj):
-    from ase_sheet.analysis.report import analyze
+    from ase_sheet.scenes.crescent import analyze
 
     r = analyze(small_traj)
     assert r["flags"]["converged"] and r["flags"]["crescent_found"]

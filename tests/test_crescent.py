@@ -33,8 +33,8 @@ def same_state(a, b) -> tuple[bool, float, float]:
 def mirror_image(atoms):
     """The state mapped by (x, y, z) -> (-x, y, -z), which leaves the forcing (and so
     the energy) unchanged: a crescent pointing the other way."""
-    from ase_sheet.analysis.crescent import x_mirror_nodes
-    from ase_sheet.analysis.report import load_state
+    from ase_sheet.analysis.state import load_state
+    from ase_sheet.scenes.crescent.measure import x_mirror_nodes
 
     img = load_state(atoms)
     img.positions = atoms.positions[x_mirror_nodes(atoms)] * [-1.0, 1.0, -1.0]
@@ -232,8 +232,8 @@ def test_cli_writes_traj_and_json_readable_in_a_fresh_process(small_crescent_run
     assert code == 0
     assert "status: converged" in printed and "beta = " in printed
     summary = json.loads(out.with_suffix(".json").read_text())
-    assert summary["relaxation"]["converged"] and summary["crescent"]["found"]
-    assert 0 < summary["beta"]["beta"] < np.pi
+    assert summary["relaxation"]["converged"] and summary["check"]["ok"]
+    assert 0 < summary["measurements"]["beta"]["beta"] < np.pi
     got = json.loads(
         subprocess.run(
             [sys.executable, "-c", READ_BACK, str(out)], capture_output=True, text=True, check=True

@@ -55,11 +55,12 @@ def test_crescent_beta_finds_the_amplitude(tmp_path, capsys):
     code = cli(["crescent", *SMALL_ARGS, "--beta", str(target), "-o", str(out), "--quiet"])
     assert code == 0
     summary = json.loads(out.with_suffix(".json").read_text())
-    history = summary["amplitude_search"]
-    assert len(history) >= 2 and summary["amplitude_search_error"] is None
-    assert abs(summary["beta"]["beta"] - target) <= 0.005  # find_amplitude's tolerance
+    history = summary["search"]
+    assert len(history) >= 2 and summary["search_error"] is None
+    beta = summary["measurements"]["beta"]["beta"]
+    assert abs(beta - target) <= 0.005  # the beta target's tolerance
     assert summary["scene"]["amplitude"] > SMALL["amplitude"]
-    assert f"beta = {summary['beta']['beta']:.4f}" in capsys.readouterr().out
+    assert f"beta = {beta:.4f}" in capsys.readouterr().out
 
 
 def test_lattice_spacing_example_at_a_tiny_size():
@@ -111,20 +112,22 @@ def test_examples_at_a_small_size(tmp_path):
 
 
 def test_paper_solver_example_at_a_tiny_size(tmp_path):
-    """The paper's minimiser stopped at each ftol, at side 20, one point per sweep and a
-    2-s budget: every point stored with its Newton reference, the report printed."""
+    """The paper's minimiser stopped at each ftol, at side 20, one point per sweep and
+    1300 CG iterations (the S point's criterion passes 1e-4 at iteration 1291; an
+    iteration budget, not seconds, so the machine's load cannot change the outcome):
+    every point stored with its Newton reference, the report printed."""
     from examples.paper_solver import main
 
     out = tmp_path / "ps.json"
-    argv = ["--side", "20", "--ref-amplitude", "0.003", "--budget", "2", "--points", "1",
-            "--workers", "0", "--out", str(out)]
+    argv = ["--side", "20", "--ref-amplitude", "0.003", "--budget", "600", "--iterations",
+            "1300", "--points", "1", "--workers", "0", "--out", str(out)]
     code, text = run(main, argv)
     assert code == 0
     results = json.loads(out.read_text())
     assert [r["sweep"] for r in results] == ["h", "S"]
     assert all(r["newton"]["converged"] for r in results)
     reached = [r for r in results if "0.0001" in r["states"]]
-    assert reached  # the loosest stop comes within seconds (here at the S point)
+    assert [r["sweep"] for r in reached] == ["S"]  # the loosest stop, at the S point
     assert "not reached" in text
     # a stopped state is not the minimum: its energy lies above it
     for r in reached:

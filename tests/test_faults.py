@@ -12,9 +12,10 @@ import pytest
 from ase.constraints import FixAtoms
 
 from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet
-from ase_sheet.analysis.report import StateError, analyze
+from ase_sheet.analysis.state import StateError
 from ase_sheet.cli import main, parse_args
 from ase_sheet.relaxation import ConvergenceWarning, convergence_of, relax
+from ase_sheet.scenes.crescent import analyze
 
 
 # ----------------------------------------------------------------- convergence

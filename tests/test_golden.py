@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 from conftest import SMALL
 
-from ase_sheet.analysis.report import analyze
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import crescent
+from ase_sheet.scenes.crescent import analyze
 
 GOLDEN_COMMIT = "f2f297e"  # 2026-12-15, session 4; docs/standard_crescent.md
 GOLDEN = {

@@ -112,10 +112,10 @@ def test_the_package_is_layered_without_cycles():
 
 def test_the_check_sees_an_upward_import_and_a_hidden_cycle():
     """Negative controls: a calculator that imports the analysis inside a function, and
-    two analysis modules that import each other."""
+    two analysis modules that import each other (fields imports curvature)."""
     mods = package_modules()
-    mods["ase_sheet.calculator"] += "\n\ndef f():\n    from .analysis.report import analyze\n"
-    mods["ase_sheet.analysis.curvature"] += "\n\ndef g():\n    from .report import analyze\n"
+    mods["ase_sheet.calculator"] += "\n\ndef f():\n    from .analysis.state import load_state\n"
+    mods["ase_sheet.analysis.curvature"] += "\n\ndef g():\n    from .fields import node_areas\n"
     found = violations(mods)
-    assert any("ase_sheet.calculator" in v and "analysis.report" in v for v in found)
+    assert any("ase_sheet.calculator" in v and "analysis.state" in v for v in found)
     assert any(v.startswith("cycle:") and "analysis.curvature" in v for v in found)

@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 from conftest import SMALL
 
-from ase_sheet.analysis.report import analyze
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent
-from ase_sheet.scenes.crescent import check_crescent
+from ase_sheet.scenes.crescent import analyze, check_crescent
 
 
 def _relax(atoms, **kw):

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ase_sheet.studies.fit import loglog_fit
-from ase_sheet.studies.series import Series, run_series
+from ase_sheet.studies.paper import crescent_series
+from ase_sheet.studies.series import run_series
 from ase_sheet.studies.store import StudyStore
 
 
@@ -28,12 +29,13 @@ def test_loglog_fit_recovers_a_power_law_and_its_interval():
 
 # the shared small scene (tests/conftest.py): a crescent at every analysis default
 SMALL = {"amplitude": 0.003, "reference": {"thickness": 0.102, "separation": 10.0}}
-SERIES = Series(
+SERIES_KW = dict(
     name="h-small",
     side=20,
     points=[{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12)],
     **SMALL,
 )
+SERIES = crescent_series(**SERIES_KW)
 
 
 @pytest.fixture
@@ -42,7 +44,7 @@ def seed_row(small_relaxed):
     ``name``: the very cold start run_series would compute there (the same scene and
     relax() call), so these tests do not repeat it.  run_series' own cold start is
     exercised by the mini study and the path checks."""
-    from ase_sheet.analysis.report import analyze
+    from ase_sheet.scenes.crescent import analyze
 
     def put(url, name: str) -> None:
         atoms, record = small_relaxed
@@ -83,13 +85,13 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
         )
     # the same names with another amplitude rule, or a fixed beta the stored states do
     # not have, are another study: refused, not mixed in
-    other = Series(**{**SERIES.todict(), "amplitude": 0.2})
+    other = crescent_series(**{**SERIES_KW, "amplitude": 0.2})
     with pytest.raises(RuntimeError, match="the rule gives"):
         run_series(other, store, log=None)
-    fixed = Series(**{**SERIES.todict(), "mode": "beta", "beta": rows[0].beta + 0.01})
+    fixed = crescent_series(**{**SERIES_KW, "mode": "beta", "beta": rows[0].beta + 0.01})
     with pytest.raises(RuntimeError, match="not within"):
         run_series(fixed, store, log=None)
-    moved = Series(**{**SERIES.todict(), "span": 7.0})  # a cold start of another scene
+    moved = crescent_series(**{**SERIES_KW, "span": 7.0})  # a cold start of another scene
     with pytest.raises(RuntimeError, match="span"):
         run_series(moved, store, log=None)
 
@@ -97,49 +99,50 @@ def test_series_runs_by_continuation_stores_every_point_once_and_resumes(tmp_pat
 def test_series_rejects_bad_definitions():
     pts = [{"thickness": 0.1, "separation": 10.0}]
     with pytest.raises(ValueError, match="no points"):
-        Series("x", 20, [])
+        crescent_series("x", 20, [])
     with pytest.raises(ValueError, match="bad point"):
-        Series("x", 20, [{"thickness": -1, "separation": 10.0}])
+        crescent_series("x", 20, [{"thickness": -1, "separation": 10.0}])
     with pytest.raises(ValueError, match="needs a beta"):
-        Series("x", 20, pts, mode="beta")
+        crescent_series("x", 20, pts, mode="beta")
     with pytest.raises(ValueError, match="needs a beta to solve"):
-        Series("x", 20, pts, amplitude=None)
+        crescent_series("x", 20, pts, amplitude=None)
     with pytest.raises(ValueError, match="reference point"):
-        Series("x", 20, pts, amplitude=None, beta=2.5)
+        crescent_series("x", 20, pts, amplitude=None, beta=2.5)
     with pytest.raises(ValueError, match="mode"):
-        Series("x", 20, pts, mode="fast")
+        crescent_series("x", 20, pts, mode="fast")
 
 
 def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path, seed_row):
     """amplitude=None solves A_ref for beta at the reference point; 'seed' reuses it."""
     ref = {"thickness": 0.102, "separation": 10.0}
     store = StudyStore(tmp_path / "r.db")
-    cold = Series("seed", 20, [ref], amplitude=0.003, reference=ref)
+    cold = crescent_series("seed", 20, [ref], amplitude=0.003, reference=ref)
     seed_row(tmp_path / "r.db", "seed")
     run_series(cold, store, log=None)  # finds its point stored
     target = 2.64  # the seed has 2.6208: A must move
-    solve = Series("ref", 20, [ref], mode="beta", amplitude=None, reference=ref, beta=target,
-                   beta_tol=0.003, seed=("seed", 0), analysis=cold.analysis)
+    solve = crescent_series("ref", 20, [ref], mode="beta", amplitude=None, reference=ref,
+                            beta=target, beta_tol=0.003, seed=("seed", 0),
+                            analysis=cold.analysis)
     run_series(solve, store, log=None)
     row = store.find("ref", 0)
     assert abs(row.beta - target) <= 0.003 and row.amplitude < 0.003
-    assert len(row.data["amplitude_search"]) >= 2 and row.mode == "beta"
+    assert len(store.search(row)) >= 2 and row.mode == "hold"
     pts = [ref, {"thickness": 0.11, "separation": 10.0}]
-    rule = Series("rule", 20, pts, amplitude="seed", reference=ref, beta=target,
+    rule = crescent_series("rule", 20, pts, amplitude="seed", reference=ref, beta=target,
                   seed=("ref", 0), analysis=cold.analysis)
     run_series(rule, store, log=None)
     rows = store.rows("rule")
     assert rows[0].amplitude == pytest.approx(row.amplitude)
     assert rows[1].amplitude == pytest.approx(row.amplitude * (0.11 / 0.102) ** 2)
     with pytest.raises(ValueError, match="needs a seed"):
-        Series("x", 20, pts, amplitude="seed")
+        crescent_series("x", 20, pts, amplitude="seed")
 
 
 def test_run_order_goes_outward_from_the_seed():
     from ase_sheet.studies.series import run_order
 
     pts = [{"thickness": h, "separation": 30.0} for h in (0.06, 0.08, 0.1, 0.13, 0.17)]
-    s = Series("x", 60, pts)
+    s = crescent_series("x", 60, pts)
     order = run_order(s, {"thickness": 0.102, "separation": 30.0})
     assert order == [(2, None), (3, 2), (4, 3), (1, 2), (0, 1)]
     assert run_order(s, None)[0] == (0, None)
@@ -147,7 +150,7 @@ def test_run_order_goes_outward_from_the_seed():
 
 def _mini_study(n: int = 3):
     pts = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.11, 0.12, 0.13, 0.14, 0.15)[:n]]
-    return [Series("mini", 20, pts, **SMALL)]
+    return [crescent_series("mini", 20, pts, **SMALL)]
 
 
 def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
@@ -193,7 +196,7 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     assert {"width", "Rc rows 1-3"} <= set(out["fits"]["h_S10/rule"])
     assert out["fits"]["h_S10/rule"]["width"]["n"] == 3
     # the checked fits leave out exactly the flagged points
-    from ase_sheet.analysis.report import LATTICE_WIDTH
+    from ase_sheet.scenes.crescent import LATTICE_WIDTH
 
     for name in ("h_S10/rule", "h_S10/beta"):
         ms = [r.data["measurements"] for r in store.rows(name)]
@@ -315,9 +318,9 @@ def test_a_failing_series_is_reported_and_the_others_run_on(tmp_path, seed_row):
     pts = _mini_study(2)[0].points
     opts = dict(SMALL)
     seed_row(url, "a")
-    broken = Series("a", 20, pts, **{**opts, "amplitude": 0.2})  # not the stored study
-    fine = Series("b", 20, pts[:1], **{**opts, "amplitude": "seed"}, seed=("a", 0))
-    orphan = Series("c", 20, pts[1:], **opts, seed=("a", 1))
+    broken = crescent_series("a", 20, pts, **{**opts, "amplitude": 0.2})  # not the stored study
+    fine = crescent_series("b", 20, pts[:1], **{**opts, "amplitude": "seed"}, seed=("a", 0))
+    orphan = crescent_series("c", 20, pts[1:], **opts, seed=("a", 1))
     lines = []
 
     class Log:
@@ -347,7 +350,7 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
 
     calls = []
 
-    def fake_relax(atoms, fmax):
+    def fake_relax(atoms, fmax, options):
         h = atoms.info["crescent"]["thickness"]
         ok = abs(math.log(h / atoms.info["reached_h"])) <= 0.07
         calls.append((round(atoms.info["reached_h"], 5), round(h, 5), ok))
@@ -355,13 +358,13 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
             atoms.info["reached_h"] = h
         result = SimpleNamespace(converged=ok, message="" if ok else "not converged",
                                  todict=lambda: {"converged": ok})
-        return result, SimpleNamespace(found=True, message="")
+        return result, SimpleNamespace(ok=True, branch=False, message="")
 
     monkeypatch.setattr(series_mod, "_relax", fake_relax)
     prev = crescent(side=10, thickness=0.1, separation=5.0, amplitude=0.1)
     prev.info["reached_h"] = 0.1
     target = {"thickness": 0.12, "separation": 5.0, "amplitude": 0.1}
-    atoms, rec = series_mod.advance(prev, target, 1e-9, tip_margin=None)
+    atoms, rec = series_mod.advance(prev, target, 1e-9)
     assert "failure" not in rec and atoms.info["reached_h"] == pytest.approx(0.12)
     assert atoms.info["crescent"]["thickness"] == pytest.approx(0.12)
     # 0.1 -> 0.12 (18 %) fails, so do its halves (9 %); the quarters (4.6 %) go
@@ -372,15 +375,15 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
     assert rec["substeps"] == len(calls)
     # with no splitting allowed the step fails and says why
     prev.info["reached_h"] = 0.1
-    _, rec = series_mod.advance(prev, target, 1e-9, depth=0, tip_margin=None)
+    _, rec = series_mod.advance(prev, target, 1e-9, depth=0)
     assert rec["failure"] == "not converged"
 
 
 def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, capsys):
     """Positive control: a store against a copy of itself is bit-identical.  Negative
     control: one node moved by 1e-7 a in one of two points is found, with its point."""
-    from ase_sheet.analysis.report import analyze
     from ase_sheet.cli import main
+    from ase_sheet.scenes.crescent import analyze
     from ase_sheet.studies.compare import compare_stores
 
     atoms, record = small_relaxed
@@ -433,3 +436,4 @@ def test_a_lock_file_left_by_a_killed_writer_does_not_block_the_store(tmp_path, 
     writer.join(timeout=30)  # at once; with ASE's lock file: forever
     assert not writer.is_alive(), "the store waited for a stale lock file"
     assert [r.series for r in StudyStore(url).rows()] == ["x", "y"]
+

@@ -52,7 +52,7 @@ print(json.dumps({"energy": atoms.get_potential_energy(),
 READ_BACK = """
 import json, sys
 import ase.io
-from ase_sheet.analysis.report import load_state
+from ase_sheet.analysis.state import load_state
 atoms = load_state(ase.io.read(sys.argv[1]))
 print(json.dumps({"energy": atoms.get_potential_energy(),
                   "net": atoms.calc.get_term_forces(atoms).tolist(),

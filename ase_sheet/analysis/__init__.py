@@ -1,11 +1,9 @@
-"""Measurements on relaxed sheets (paper Sec. IV.A).
+"""Measurements on any sheet, any mesh (no scene knowledge here).
 
-* :mod:`.curvature` — curvature tensor per triangle (6-point quadratic fit);
-* :mod:`.profile` — the line of symmetry and the deformation angle beta;
-* :mod:`.crescent` — curvature profile, width, stretching map share, crescent radius;
-* :mod:`.report` — :func:`~.report.analyze` (all of it, JSON-ready) and figures.
+* :mod:`.curvature` — curvature tensor per triangle (quadratic fit over neighbours);
+* :mod:`.fields` — node areas, energy densities, bands, line profiles, meshio export;
+* :mod:`.state` — :func:`~.state.load_state`: a stored state with a live calculator.
+
+A scene's own measurements live with the scene (e.g. the crescent's width, beta and
+R_c in :mod:`ase_sheet.scenes.crescent`).
 """
-
-from .profile import DeformationAngle, deformation_angle, symmetry_line
-
-__all__ = ["DeformationAngle", "deformation_angle", "symmetry_line"]

@@ -1,8 +1,23 @@
-"""Scenes: ready-to-relax sheets with their calculator, constraints and start state.
+"""Scenes: ready-to-relax sheets with their calculator, constraints and start state,
+on one protocol (:mod:`.base`).  A scene builds only the nodes and terms it uses."""
 
-A scene builds only the nodes and terms it uses.
-"""
-
+from .base import (
+    ParameterError,
+    Scene,
+    SceneCheck,
+    Target,
+    load_plugins,
+    parameter,
+    register_scene,
+    registered_scenes,
+    scene_class,
+    scene_of,
+)
 from .crescent import CrescentScene, crescent
+from .target import hold
 
-__all__ = ["CrescentScene", "crescent"]
+__all__ = [
+    "CrescentScene", "ParameterError", "Scene", "SceneCheck", "Target", "crescent", "hold",
+    "load_plugins", "parameter", "register_scene", "registered_scenes", "scene_class",
+    "scene_of",
+]

@@ -12,6 +12,7 @@ then fits, draws and compares.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from concurrent.futures import Executor
@@ -19,6 +20,47 @@ from dataclasses import dataclass, field
 
 from .run import run_study
 from .series import Series
+
+#: The paper's amplitude rules (Secs. IV.B-C): A ~ h^2 at fixed S, A ~ 1/S at fixed h.
+RULE = {"thickness": 2, "separation": -1}
+
+
+def crescent_series(
+    name: str,
+    side: int,
+    points: list,
+    mode: str = "rule",
+    amplitude: float | str | None = 1.0,
+    reference: dict | None = None,
+    beta: float | None = None,
+    beta_tol: float = 0.003,
+    seed: tuple | None = None,
+    fmax: float = 1e-9,
+    analysis: dict | None = None,
+    span: float | None = None,
+) -> Series:
+    """A crescent sweep of (thickness, separation) ``points`` on one side, with A from
+    the paper's rules about ``reference`` (``mode`` "rule") or solved at every point so
+    that beta = ``beta`` within ``beta_tol`` ("beta"); ``amplitude`` is A at the
+    reference (None: solved there for beta; "seed": the seed's).  ``span``: a cold
+    start's outer-centre distance (``crescent``)."""
+    if mode not in ("rule", "beta"):
+        raise ValueError(f"series {name!r}: mode must be 'rule' or 'beta', got {mode!r}")
+    if mode == "beta" and beta is None:
+        raise ValueError(f"series {name!r}: mode 'beta' needs a beta")
+    if beta is not None and not (0 < beta < math.pi):
+        raise ValueError(f"series {name!r}: beta must lie in (0, pi)")
+    fixed = {"side": side} if span is None else {"side": side, "span": span}
+    held = None
+    if mode == "beta" or amplitude is None:
+        if beta is None:
+            raise ValueError(f"series {name!r}: amplitude=None needs a beta to solve")
+        held = {"quantity": "beta", "value": beta, "tol": beta_tol}
+    return Series(name, points, scene="crescent", fixed=fixed, derived="amplitude",
+                  rule=dict(RULE), value=amplitude,
+                  reference=dict(reference or {"thickness": 0.102, "separation": 30.0}),
+                  hold=held, hold_every=mode == "beta", seed=seed, fmax=fmax,
+                  analysis=dict(analysis or {}))
 
 
 @dataclass
@@ -58,22 +100,24 @@ class Study:
     # moved no width slope by more than 0.013 (docs/paper_study.md)
     beta_tol: float = 0.001
 
+    def _series(self, name: str, points: list, mode: str, value, beta=None, seed=None,
+                reference: dict | None = None) -> Series:
+        return crescent_series(name, self.side, points, mode, value,
+                               reference or self._ref_point(), beta=beta,
+                               beta_tol=self.beta_tol, seed=seed, fmax=self.fmax,
+                               analysis=self.analysis)
+
     @property
     def seed(self) -> Series:
-        r = self.reference
-        point = {"thickness": r["thickness"], "separation": r["separation"]}
-        return Series("seed", self.side, [point], "rule", r["amplitude"], point,
-                      fmax=self.fmax, analysis=self.analysis)
+        return self._series("seed", [self._ref_point()], "rule", self.reference["amplitude"])
 
     def _ref_point(self) -> dict:
         return {k: self.reference[k] for k in ("thickness", "separation")}
 
     def ref_series(self, sweep: Sweep) -> Series:
         """A_ref solved for the sweep's beta at the reference point, from the seed."""
-        ref = self._ref_point()
-        return Series(f"{sweep.name}/ref", self.side, [ref], "beta", None, ref,
-                      beta=sweep.beta, beta_tol=self.beta_tol, seed=("seed", 0),
-                      fmax=self.fmax, analysis=self.analysis)
+        return self._series(f"{sweep.name}/ref", [self._ref_point()], "beta", None,
+                            beta=sweep.beta, seed=("seed", 0))
 
     def series(self, sweep: Sweep, mode: str) -> Series:
         solved = sweep.amplitude is None
@@ -83,19 +127,8 @@ class Study:
             seed = (f"{sweep.start[0]}/{mode}", int(sweep.start[1]))
         else:
             seed = (f"{sweep.name}/ref", 0) if solved else ("seed", 0)
-        return Series(
-            f"{sweep.name}/{mode}",
-            self.side,
-            sweep.points,
-            mode,
-            "seed" if solved else sweep.amplitude,
-            self._ref_point(),
-            beta=sweep.beta,
-            beta_tol=self.beta_tol,
-            seed=seed,
-            fmax=self.fmax,
-            analysis=self.analysis,
-        )
+        return self._series(f"{sweep.name}/{mode}", sweep.points, mode,
+                            "seed" if solved else sweep.amplitude, beta=sweep.beta, seed=seed)
 
     @staticmethod
     def check_name(check: dict) -> str:
@@ -108,9 +141,9 @@ class Study:
             raise ValueError("a path check needs a sweep whose amplitude is given")
         rule = self.series(sweep, "rule")
         point = sweep.points[check["index"]]
-        return Series(self.check_name(check), self.side, [point], "rule",
-                      rule.rule_amplitude(point, 1) * sweep.amplitude, point,
-                      fmax=self.fmax, analysis=self.analysis)
+        # its own A as the reference value: the rule's factor is 1 at the point
+        return self._series(self.check_name(check), [point], "rule",
+                            rule.rule_value(point, 1) * sweep.amplitude, reference=point)
 
     def sweep(self, name: str) -> Sweep:
         for s in self.sweeps:

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.crescent import TIP_PROMINENCE
-from ..analysis.report import LATTICE_WIDTH
+from ..scenes.crescent import LATTICE_WIDTH
+from ..scenes.crescent.measure import TIP_PROMINENCE
 from .fit import loglog_fit
 from .paper import Study
 from .store import StudyStore

@@ -1,27 +1,30 @@
-"""A series of crescent scenes relaxed by continuation and stored as it goes.
+"""A series of scenes relaxed by continuation along any float parameters, stored as it
+goes.
 
-Each point starts from its neighbour's relaxed state (same side, new h / S / A), which
-is what makes a sweep cheap: Newton needs a handful of iterations per point instead of
-the hundreds of a cold start.  Once the parent has a relaxed neighbour on its far
-side, the start is the secant predictor x_p + r (x_p - x_q) (r: ratio of the parameter
-steps), which
-roughly halves the Newton iterations (measured at side 60: 21 -> 10 for an h step,
-28 -> 11 for an S step).  A series starts from a stored seed state (another series'
-point) or, without one, from a cold start; the chain runs outward from the point
-nearest the seed.  A step that fails (not converged, the crescent lost, or no sharp
-tip left) is retried without the predictor, then split in two with the midpoint
-relaxed first.  Points
-already stored are skipped (their states still seed the next point), so an
-interrupted series resumes.
+Each point starts from its neighbour's relaxed state (same scene, new parameters),
+which is what makes a sweep cheap: Newton needs a handful of iterations per point
+instead of the hundreds of a cold start.  Once the parent has a relaxed neighbour on
+its far side, the start is the secant predictor x_p + r (x_p - x_q) (r: ratio of the
+parameter steps in log), which roughly halves the Newton iterations (measured on the
+crescent at side 60: 21 -> 10 for an h step, 28 -> 11 for an S step).  A series
+starts from a stored seed state (another series' point) or, without one, from a cold
+start; the chain runs outward from the point nearest the seed.  A step that fails
+(not converged, or the scene's check fails: the sheet left its supports or its
+branch) is retried without the predictor, then split in two with the midpoint relaxed
+first (geometric midpoints for the scene's ``log_parameters``).  Points already
+stored are skipped (their states still seed the next point), so an interrupted series
+resumes.
 
-A series has one ``mode`` (paper Secs. IV.B-C, run "both ways"):
+Two optional ways to set one more parameter (the "derived" one) at every point:
 
-* ``"rule"``: A from the paper's amplitude rules, A = A_ref (h / h_ref)^2 (S_ref / S);
-* ``"beta"``: A solved at every point so that beta = ``Series.beta`` (``find_amplitude``),
-  starting from A extrapolated along the chain.
+* ``rule``: a power law in the swept parameters, value = value_ref prod (p/p_ref)^e
+  (e.g. the crescent's A = A_ref (h / h_ref)^2 (S_ref / S), paper Secs. IV.B-C);
+* ``hold``: a measured quantity held at a value by adjusting it
+  (:func:`ase_sheet.scenes.target.hold`), starting from the value extrapolated along
+  the chain (e.g. the crescent's A solved so that beta = 2.74).
 
-``amplitude=None`` solves A_ref at the reference point (which must be a grid point)
-for ``beta``, in either mode.
+``value=None`` solves value_ref at the reference point (which must be a grid point)
+for the held quantity; ``"seed"`` takes the seed state's.
 """
 
 from __future__ import annotations
@@ -35,103 +38,154 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
-from ..analysis.crescent import check_crescent, has_sharp_tip
-from ..analysis.report import analyze
 from ..relaxation import ConvergenceWarning, relax
-from ..scenes import crescent
-from ..scenes.crescent import find_amplitude, scaled_amplitude, set_scene
-
-MODES = ("rule", "beta")
+from ..scenes import scene_class, scene_of
+from ..scenes.target import hold, secant_slope
 
 
 @dataclass
 class Series:
-    """A named sweep on one side: ``points`` are dicts with thickness and separation (a).
+    """A named sweep of one scene: ``points`` are dicts of the swept parameters.
 
-    ``mode``: "rule" or "beta" (see the module docstring).  ``amplitude``: A at
-    ``reference`` (dict with thickness, separation); None solves it there for ``beta``;
-    "seed" takes the seed state's A (a seed stored at the reference point).
-    ``beta``, ``beta_tol`` (rad): the fixed deformation angle and its tolerance.
-    ``seed``: (series, index) of a stored state to start from; None = cold start, with
-    ``span`` (the outer centres' distance from the symmetry line, see ``crescent``;
-    a continued state keeps its seed's).
+    ``scene``: a registered scene's name; ``fixed``: parameters of every cold start
+    (e.g. the side; a continued state keeps its seed's).  ``rule``: exponents of a
+    power law for the derived parameter ``derived`` (``{"thickness": 2,
+    "separation": -1}``), about ``reference`` (dict of swept parameters), where it is
+    ``value``.  ``hold``: ``{"quantity": "beta", "value": 2.74, "tol": 0.001}`` solves
+    ``derived`` (the Target's parameter) at every point, or only at the reference
+    point (``hold_every=False``: value=None solved there, the rule elsewhere).
+    ``seed``: (series, index) of a stored state to start from; None = cold start.
+    ``analysis``: options for the scene's ``measure``, ``check`` and held ``quantity``.
     """
 
     name: str
-    side: int
     points: list = field(default_factory=list)
-    mode: str = "rule"
-    amplitude: float | str | None = 1.0
-    reference: dict = field(default_factory=lambda: {"thickness": 0.102, "separation": 30.0})
-    beta: float | None = None
-    beta_tol: float = 0.003
+    scene: str = "crescent"
+    fixed: dict = field(default_factory=dict)
+    derived: str | None = None
+    rule: dict | None = None
+    value: float | str | None = None
+    reference: dict = field(default_factory=dict)
+    hold: dict | None = None
+    hold_every: bool = True
     seed: tuple | None = None
     fmax: float = 1e-9
-    analysis: dict = field(default_factory=dict)  # options for analyze()
-    span: float | None = None  # a cold start's outer-centre distance (crescent())
+    analysis: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        where = f"series {self.name!r}"
         if not self.points:
-            raise ValueError(f"series {self.name!r} has no points")
+            raise ValueError(f"{where} has no points")
+        cls = scene_class(self.scene)
+        names = set(cls.parameters())
+        keys = list(self.points[0])
         for p in self.points:
-            if not (p.get("thickness", 0) > 0 and p.get("separation", 0) > 0):
-                raise ValueError(f"series {self.name!r}: bad point {p!r}")
-        if self.mode not in MODES:
-            raise ValueError(f"series {self.name!r}: mode must be one of {MODES}")
-        if self.mode == "beta" and self.beta is None:
-            raise ValueError(f"series {self.name!r}: mode 'beta' needs a beta")
-        if self.beta is not None and not (0 < self.beta < math.pi):
-            raise ValueError(f"series {self.name!r}: beta must lie in (0, pi)")
-        if self.amplitude is None:
-            if self.beta is None:
-                raise ValueError(f"series {self.name!r}: amplitude=None needs a beta to solve")
-            if self.reference_index() is None:
-                raise ValueError(
-                    f"series {self.name!r}: amplitude=None needs the reference point "
-                    f"{self.reference} among the points"
-                )
-        elif self.amplitude == "seed":
+            if list(p) != keys:
+                raise ValueError(f"{where}: every point needs the keys {keys}, got {p!r}")
+            for k, v in p.items():
+                if k not in names:
+                    raise ValueError(f"{where}: {k!r} is not a parameter of {self.scene}")
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ValueError(f"{where}: bad point {p!r}")
+            try:  # the scene's own bounds and cross-checks, before anything runs
+                cls.create(**self.fixed, **p)
+            except ValueError as exc:
+                raise ValueError(f"{where}: bad point {p!r}: {exc}") from exc
+        if self.hold is not None:
+            q = self.hold.get("quantity")
+            spec = cls.targets.get(q)
+            if spec is None:
+                raise ValueError(f"{where}: {self.scene} cannot hold {q!r} (targets: "
+                                 f"{', '.join(cls.targets) or 'none'})")
+            if not isinstance(self.hold.get("value"), (int, float)):
+                raise ValueError(f"{where}: hold needs a value")
+            self.hold.setdefault("tol", spec.tol)
+            if self.derived is None:
+                self.derived = spec.parameter
+            elif self.derived != spec.parameter:
+                raise ValueError(f"{where}: {q} is held by {spec.parameter}, not {self.derived}")
+        if self.rule is not None:
+            if self.derived is None:
+                raise ValueError(f"{where}: a rule needs the parameter it derives")
+            bad = [k for k in self.rule if k not in keys or k not in self.reference]
+            if bad:
+                raise ValueError(f"{where}: rule terms {bad} need swept and reference values")
+        if self.derived is not None and self.hold is None and self.rule is None:
+            raise ValueError(f"{where}: {self.derived} needs a rule or a held quantity")
+        if self.hold is not None and not self.hold_every and (
+                self.value is not None or self.rule is None):
+            raise ValueError(f"{where}: holding at the reference only needs value=None "
+                             "and a rule for the other points")
+        if self.derived is not None and self.derived in keys:
+            raise ValueError(f"{where}: {self.derived} is both swept and derived")
+        if self.value is None:
+            if self.hold is None:
+                if self.derived is not None:
+                    raise ValueError(f"{where}: value=None needs a held quantity to solve")
+            elif self.reference_index() is None:
+                raise ValueError(f"{where}: value=None needs the reference point "
+                                 f"{self.reference} among the points")
+        elif self.value == "seed":
             if self.seed is None:
-                raise ValueError(f"series {self.name!r}: amplitude='seed' needs a seed")
-        elif not (isinstance(self.amplitude, (int, float)) and self.amplitude > 0):
-            raise ValueError(f"series {self.name!r}: amplitude must be > 0, None or 'seed'")
+                raise ValueError(f"{where}: value='seed' needs a seed")
+        elif not (isinstance(self.value, (int, float)) and self.value > 0):
+            raise ValueError(f"{where}: value must be > 0, None or 'seed'")
         if self.seed is not None:
             self.seed = (str(self.seed[0]), int(self.seed[1]))
 
+    @property
+    def mode(self) -> str:
+        """"hold" (a quantity held), "rule" (a derived parameter) or "grid"."""
+        if self.hold and self.hold_every:
+            return "hold"
+        return "rule" if self.rule is not None else "grid"
+
+    @property
+    def swept(self) -> list[str]:
+        return list(self.points[0])
+
     def reference_index(self) -> int | None:
         for i, p in enumerate(self.points):
-            if math.isclose(p["thickness"], self.reference["thickness"]) and math.isclose(
-                p["separation"], self.reference["separation"]
-            ):
+            if all(k in self.reference and math.isclose(v, self.reference[k])
+                   for k, v in p.items()):
                 return i
         return None
 
-    def rule_amplitude(self, point: dict, a_ref: float) -> float:
-        """The paper's rules (Sec. IV.B: A ~ h^2; Sec. IV.C: A ~ 1/S)."""
-        r = self.reference
-        return a_ref * (point["thickness"] / r["thickness"]) ** 2 * (
-            r["separation"] / point["separation"]
-        )
+    def rule_value(self, point: dict, ref_value: float) -> float:
+        """``ref_value`` times prod (p / p_ref)^e over the rule's terms."""
+        v = ref_value
+        for k, e in (self.rule or {}).items():
+            r = point[k] / self.reference[k] if e > 0 else self.reference[k] / point[k]
+            v = v * (r if abs(e) == 1 else r ** abs(e))
+        return v
 
     def todict(self) -> dict:
         return asdict(self)
 
 
-def _coords(p: dict) -> np.ndarray:
-    return np.array([math.log(p["thickness"]), math.log(p["separation"])])
+def _coords(series: Series, p: dict) -> np.ndarray:
+    """A point's place along the series: log of each swept parameter (they are
+    scales), or the value itself for a parameter that is not positive everywhere."""
+    return np.array([math.log(p[k]) if series_positive(series, k) else float(p[k])
+                     for k in series.swept])
+
+
+def series_positive(series: Series, key: str) -> bool:
+    return all(pt[key] > 0 for pt in series.points)
 
 
 def run_order(series: Series, seed_point: dict | None) -> list[tuple[int, int | None]]:
     """(index, index it continues from) in run order: outward from the point nearest
-    the seed (the reference point when A_ref is solved; point 0 from a cold start)."""
+    the seed (the reference point when value_ref is solved; point 0 from a cold start)."""
     n = len(series.points)
-    if series.amplitude is None:
+    if series.value is None and series.hold is not None:
         start = series.reference_index()
     elif seed_point is None:
         start = 0
     else:
-        c = _coords(seed_point)
-        start = min(range(n), key=lambda i: float(np.abs(_coords(series.points[i]) - c).sum()))
+        c = _coords(series, seed_point)
+        start = min(range(n), key=lambda i: float(
+            np.abs(_coords(series, series.points[i]) - c).sum()))
     order = [(start, None)]
     order += [(i, i - 1) for i in range(start + 1, n)]
     order += [(i, i + 1) for i in range(start - 1, -1, -1)]
@@ -139,15 +193,14 @@ def run_order(series: Series, seed_point: dict | None) -> list[tuple[int, int | 
 
 
 def _params(atoms: Atoms) -> dict:
-    s = atoms.info["crescent"]
-    return {"thickness": s["thickness"], "separation": s["separation"], "amplitude": s["amplitude"]}
+    return scene_of(atoms).todict()
 
 
-def _relax(atoms: Atoms, fmax: float):
+def _relax(atoms: Atoms, fmax: float, options: dict):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
         result = relax(atoms, fmax=fmax, quiet=True)
-    return result, check_crescent(atoms)
+    return result, scene_of(atoms).check(atoms, **options)
 
 
 def advance(
@@ -157,50 +210,44 @@ def advance(
     start: np.ndarray | None = None,
     depth: int = 4,
     log=None,
-    tip_margin: float | None = 4.0,
+    options: dict | None = None,
 ) -> tuple[Atoms, dict]:
-    """Relax ``target`` (thickness, separation, amplitude) starting from ``start``
-    positions (default: ``previous``'s).  A failed step is retried from ``previous``,
-    then split at its (log-)midpoint, up to ``depth`` times.  A step fails if it does
-    not converge, loses the potentials (``check_crescent``) or, unless ``tip_margin``
-    is None, ends without a sharp tip (``has_sharp_tip`` with that dent margin, a): a
-    predictor can throw the sheet onto a tipless branch.  Returns the new atoms and
-    the relax record (``substeps``: relaxations used; ``failure`` if it failed)."""
+    """Relax ``previous``'s scene moved to the parameters ``target``, starting from
+    ``start`` positions (default: ``previous``'s).  A failed step (not converged, or
+    the scene's check fails; ``options`` go to the check) is retried from
+    ``previous``, then split at its midpoint, up to ``depth`` times.  Returns the new
+    atoms and the relax record (``substeps``: relaxations used; ``failure`` if it
+    failed)."""
     t0 = time.perf_counter()
+    options = dict(options or {})
     subs = 0
+    scene0 = scene_of(previous)
     for pos in ([start] if start is not None else []) + [previous.positions]:
         atoms = previous.copy()
         atoms.info = {k: v for k, v in previous.info.items() if k != "relaxation"}
         atoms.positions = pos
-        set_scene(atoms, target["thickness"], target["separation"], target["amplitude"])
-        result, check = _relax(atoms, fmax)
+        scene0.replace(**{k: float(v) for k, v in target.items()}).apply(atoms)
+        result, check = _relax(atoms, fmax, options)
         subs += 1
-        tipless = (result.converged and check.found and tip_margin is not None
-                   and not has_sharp_tip(atoms, exclude=tip_margin))
-        if result.converged and check.found and not tipless:
+        if result.converged and check.ok:
             rec = dict(result.todict(), substeps=subs, wall_time=time.perf_counter() - t0)
             rec["predictor"] = pos is start
             return atoms, rec
-    why = ("no sharp tip: the sheet left the crescent branch" if tipless
-           else check.message if not check.found else result.message)
+    why = result.message if check.ok else check.message
     if depth == 0:
         rec = dict(result.todict(), substeps=subs, failure=why)
         return atoms, rec
-    a = _params(previous)
-    mid = {
-        "thickness": math.sqrt(a["thickness"] * target["thickness"]),
-        "separation": 0.5 * (a["separation"] + target["separation"]),
-        "amplitude": math.sqrt(a["amplitude"] * target["amplitude"]),
-    }
+    a = scene0.todict()
+    logs = scene0.log_parameters
+    mid = {k: (math.sqrt(a[k] * v) if k in logs else 0.5 * (a[k] + v))
+           for k, v in target.items()}
     if log:
-        log.write(
-            f"  step failed ({why}); splitting at h={mid['thickness']:.4g} "
-            f"S={mid['separation']:.4g} A={mid['amplitude']:.4g}\n"
-        )
-    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log, tip_margin=tip_margin)
+        log.write(f"  step failed ({why}); splitting at "
+                  + " ".join(f"{k}={v:.4g}" for k, v in mid.items()) + "\n")
+    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log, options=options)
     if "failure" in r1:
         return half, r1
-    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log, tip_margin=tip_margin)
+    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log, options=options)
     r2["substeps"] += subs + r1["substeps"]
     r2["wall_time"] = time.perf_counter() - t0
     return atoms, r2
@@ -208,51 +255,37 @@ def advance(
 
 def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
     t0 = time.perf_counter()
-    atoms = crescent(
-        side=series.side,
-        thickness=target["thickness"],
-        separation=target["separation"],
-        amplitude=target["amplitude"],
-        span=series.span,
-    )
-    result, check = _relax(atoms, series.fmax)
+    atoms = scene_class(series.scene).create(**series.fixed, **target).build()
+    result, check = _relax(atoms, series.fmax, series.analysis)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0)
-    if not (result.converged and check.found):
-        rec["failure"] = check.message if not check.found else result.message
+    if not (result.converged and (check.ok or check.branch)):
+        rec["failure"] = result.message if check.ok or check.branch else check.message
     return atoms, rec
 
 
-def _solve_beta(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
-    """Solve A for ``series.beta`` in place, from a relaxed state of the same point."""
+def _solve(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
+    """Hold the series' quantity in place, from a relaxed state of the same point."""
     t0 = time.perf_counter()
-    opts = {k: v for k, v in series.analysis.items() if k in ("tip_margin", "dent_margin")}
-    kw = {} if slope is None else {"exponent": slope}
+    h = series.hold
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        _, history = find_amplitude(
-            atoms, series.beta, tol=series.beta_tol, fmax=series.fmax, beta_options=opts, **kw
-        )
-    result, check = _relax(atoms, series.fmax)  # already there: a single evaluation
+        _, history = hold(atoms, h["quantity"], h["value"], h["tol"], fmax=series.fmax,
+                          slope=slope, options=series.analysis)
+    result, check = _relax(atoms, series.fmax, series.analysis)  # already there
     rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
-    if not check.found:
+    if not check.ok:
         rec["failure"] = check.message
     return rec, history
 
 
-def _secant_slope(history: list[dict]) -> float | None:
-    """d log(pi - beta) / d log A from the last two trials (None if undefined)."""
-    history = [t for t in history if t.get("beta") is not None]  # tipless trials: no beta
-    if len(history) < 2:
-        return None
-    h0, h1 = history[-2], history[-1]
-    dx = math.log(h1["amplitude"] / h0["amplitude"])
-    dy = math.log((math.pi - h1["beta"]) / (math.pi - h0["beta"]))
-    return dy / dx if dx != 0 and dy / dx > 1e-3 else None
+def _slope(series: Series, history: list[dict]) -> float | None:
+    spec = scene_class(series.scene).targets[series.hold["quantity"]]
+    return secant_slope(history, series.hold["quantity"], spec)
 
 
 def _extrapolate(series, i: int, j: int, k: int):
     """Step ratio for predicting point i from points j (neighbour) and k (next one)."""
-    ci, cj, ck = (_coords(series.points[n]) for n in (i, j, k))
+    ci, cj, ck = (_coords(series, series.points[n]) for n in (i, j, k))
     d1, d0 = ci - cj, cj - ck
     return float(d1 @ d0 / (d0 @ d0)) if d0 @ d0 > 0 else 0.0
 
@@ -269,12 +302,13 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             raise RuntimeError(f"series {series.name!r}: seed {series.seed} is not stored")
         seed_atoms = store.atoms(row)
         seed_point = _params(seed_atoms)
-        seed_history = row.data.get("amplitude_search") or []
+        seed_history = store.search(row)
     t0 = time.perf_counter()
     states: dict[int, Atoms] = {}
-    a_ref = seed_point["amplitude"] if series.amplitude == "seed" else series.amplitude
-    # d log(pi - beta) / d log A: the seed's last amplitude search, if it had one
-    slope = _secant_slope(seed_history)
+    d = series.derived
+    ref_value = seed_point[d] if series.value == "seed" else series.value
+    # the held quantity's d transform / d log(parameter): the seed's last search
+    slope = _slope(series, seed_history) if series.hold else None
     total = len(series.points)
     order = run_order(series, seed_point)
     ids: dict[int, int] = {}
@@ -284,9 +318,9 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
         if row is not None:
             ids[i] = row.id
             states[i] = store.atoms(row)
-            if a_ref is None and i == series.reference_index():
-                a_ref = float(row.amplitude)
-            _check_stored(series, row, point, a_ref)
+            if ref_value is None and d is not None and i == series.reference_index():
+                ref_value = float(store.parameters(row)[d])
+            _check_stored(series, row, point, ref_value)
             if log:
                 log.write(f"[{series.name}] point {i} stored already ({n_done}/{total})\n")
             continue
@@ -294,8 +328,7 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
         if log:
             src = f"point {parent}" if parent is not None else (
                 f"seed {series.seed[0]}#{series.seed[1]}" if series.seed else "a cold start")
-            log.write(f"[{series.name}] point {i} (h={point['thickness']:.4g}, "
-                      f"S={point['separation']:.4g}) from {src} ...\n")
+            log.write(f"[{series.name}] point {i} ({_fmt(point)}) from {src} ...\n")
             log.flush()
         # the point beyond the parent, on the far side: the secant through the two
         grand = None if parent is None else 2 * parent - i
@@ -307,34 +340,33 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             x1, x0 = states[parent].positions, states[grand].positions
             predicted = x1 + r * (x1 - x0)
         history: list[dict] = []
-        if a_ref is None:  # the reference point: solve A_ref for beta from the seed
-            amp = _params(prev)["amplitude"] if prev else scaled_amplitude(**point)
-            guess = dict(point, amplitude=amp)
+        if d is None:
+            atoms, rec = _reach(series, prev, dict(point), predicted, log)
+        elif ref_value is None:  # the reference point: solve value_ref from the seed
+            guess = dict(point) if prev is None else dict(point, **{d: _params(prev)[d]})
             atoms, rec = _reach(series, prev, guess, predicted, log)
             if "failure" not in rec:
-                rec, history = _solve_beta(series, atoms, None)
-                slope = _secant_slope(history)
-            a_ref = float(atoms.info["crescent"]["amplitude"])
+                rec, history = _solve(series, atoms, None)
+                slope = _slope(series, history)
+            ref_value = float(_params(atoms)[d])
         elif series.mode == "rule":
-            target = dict(point, amplitude=series.rule_amplitude(point, a_ref))
+            target = dict(point, **{d: series.rule_value(point, ref_value)})
             atoms, rec = _reach(series, prev, target, predicted, log)
         else:
-            amp = series.rule_amplitude(point, a_ref)
-            if grand is not None:  # extrapolate log A along the chain as well
-                la1 = math.log(states[parent].info["crescent"]["amplitude"])
-                la0 = math.log(states[grand].info["crescent"]["amplitude"])
-                amp = math.exp(la1 + r * (la1 - la0))
-            elif prev is not None:  # the parent's (or seed's) A, moved by the rule
+            val = series.rule_value(point, ref_value)
+            if grand is not None:  # extrapolate log value along the chain as well
+                la1 = math.log(_params(states[parent])[d])
+                la0 = math.log(_params(states[grand])[d])
+                val = math.exp(la1 + r * (la1 - la0))
+            elif prev is not None:  # the parent's (or seed's) value, moved by the rule
                 q = _params(prev)
-                amp = q["amplitude"] * series.rule_amplitude(point, 1) / series.rule_amplitude(
-                    q, 1
-                )
-            atoms, rec = _reach(series, prev, dict(point, amplitude=amp), predicted, log)
+                val = q[d] * series.rule_value(point, 1) / series.rule_value(q, 1)
+            atoms, rec = _reach(series, prev, dict(point, **{d: val}), predicted, log)
             if "failure" not in rec:
                 t_reach = rec["wall_time"]
-                rec, history = _solve_beta(series, atoms, slope)
+                rec, history = _solve(series, atoms, slope)
                 rec["wall_time"] += t_reach
-                slope = _secant_slope(history) or slope
+                slope = _slope(series, history) or slope
         if "failure" in rec:
             raise RuntimeError(
                 f"series {series.name!r}: point {i} {point} not reached: {rec['failure']}"
@@ -343,30 +375,40 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             [series.name, parent] if parent is not None else
             (list(series.seed) if series.seed else "cold start")
         )
-        measurements = analyze(atoms, **series.analysis)
+        measurements = scene_of(atoms).measure(atoms, **series.analysis)
         ids[i] = store.save(atoms, series.name, i, measurements, rec, history, series.mode)
         states[i] = atoms
-        _report(log, series, i, measurements, rec, n_done, total, t0)
+        _report(log, series, i, atoms, measurements, rec, n_done, total, t0)
     return [ids[i] for i in range(total)]
 
 
-def _check_stored(series: Series, row, point: dict, a_ref: float | None) -> None:
+def _fmt(p: dict) -> str:
+    return ", ".join(f"{k}={v:.4g}" for k, v in p.items())
+
+
+def _check_stored(series: Series, row, point: dict, ref_value: float | None) -> None:
     """A stored point must be the one this series would compute: resuming a store made
-    with other settings (a changed grid, rule or beta tolerance) would otherwise mix
-    two studies without a word."""
+    with other settings (a changed grid, rule or tolerance) would otherwise mix two
+    studies without a word."""
+    from_store = row.get("scene", "crescent")  # rows from before scenes were named
+    params = _row_parameters(row)
     why = None
-    if not (math.isclose(row.thickness, point["thickness"], rel_tol=1e-9)
-            and math.isclose(row.separation, point["separation"], rel_tol=1e-9)):
-        why = f"it is h={row.thickness:g}, S={row.separation:g}"
-    elif series.mode == "rule" and a_ref is not None and not math.isclose(
-            row.amplitude, series.rule_amplitude(point, a_ref), rel_tol=1e-9):
-        why = (f"its A={row.amplitude:.6g}, the rule gives "
-               f"{series.rule_amplitude(point, a_ref):.6g}")
-    elif series.mode == "beta" and not (
-            abs(row.get("beta", math.nan) - series.beta) <= series.beta_tol):
-        why = f"its beta {row.get('beta')} is not within {series.beta_tol} of {series.beta}"
-    elif series.seed is None and row.data["measurements"]["scene"].get("span") != series.span:
-        why = f"its centres' span is {row.data['measurements']['scene'].get('span')}"
+    d = series.derived
+    if from_store != series.scene:
+        why = f"it is a {from_store} state"
+    elif not all(math.isclose(params[k], v, rel_tol=1e-9) for k, v in point.items()):
+        why = "it is " + _fmt({k: params[k] for k in point})
+    elif series.mode == "rule" and ref_value is not None and not math.isclose(
+            params[d], series.rule_value(point, ref_value), rel_tol=1e-9):
+        why = (f"its {d}={params[d]:.6g}, the rule gives "
+               f"{series.rule_value(point, ref_value):.6g}")
+    elif series.mode == "hold" and not (abs(row.get(series.hold["quantity"], math.nan)
+                                  - series.hold["value"]) <= series.hold["tol"]):
+        q = series.hold["quantity"]
+        why = f"its {q} {row.get(q)} is not within {series.hold['tol']} of {series.hold['value']}"
+    elif series.seed is None and any(params.get(k) != v for k, v in series.fixed.items()):
+        why = "its fixed parameters are " + ", ".join(
+            f"{k}={params.get(k)}" for k in series.fixed)
     if why:
         raise RuntimeError(
             f"series {series.name!r}: the stored point {row.index} is not this series' "
@@ -374,22 +416,29 @@ def _check_stored(series: Series, row, point: dict, a_ref: float | None) -> None
         )
 
 
+def _row_parameters(row) -> dict:
+    rec = row.data.get("scene")
+    if isinstance(rec, dict) and "parameters" in rec:
+        return rec["parameters"]
+    return row.data["measurements"]["scene"]  # stored before the scene record existed
+
+
 def _reach(series, prev, target, predicted, log):
     if prev is None:
         return _cold(series, target)
     return advance(prev, target, series.fmax, start=predicted, log=log,
-                   tip_margin=series.analysis.get("dent_margin", 4.0))
+                   options=series.analysis)
 
 
-def _report(log, series, i, measurements, rec, n_done, total, t0) -> None:
+def _report(log, series, i, atoms, measurements, rec, n_done, total, t0) -> None:
     if not log:
         return
-    p = measurements["scene"]
-    b = measurements.get("beta", {}).get("beta", float("nan"))
-    w = measurements.get("width", {}).get("width", float("nan"))
+    scene = scene_of(atoms)
+    p = {k: getattr(scene, k) for k in series.swept + ([series.derived] if series.derived
+                                                        else [])}
+    said = scene.headline(measurements)
     log.write(
-        f"[{series.name}] {n_done}/{total} h={p['thickness']:.4g} S={p['separation']:.4g} "
-        f"A={p['amplitude']:.4g}: beta {b:.4f}, width {w:.3f} a, "
+        f"[{series.name}] {n_done}/{total} {_fmt(p)}: {said + ', ' if said else ''}"
         f"{'converged' if rec['converged'] else 'NOT converged'}, "
         f"{rec['wall_time']:.1f} s (elapsed {time.perf_counter() - t0:.0f} s)\n"
     )

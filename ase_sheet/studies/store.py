@@ -1,9 +1,10 @@
 """The results store: one ase.db row per relaxed state, so a study resumes.
 
-Rows carry the atoms (with their MirrorSymmetry constraint and, in ``data``, the sheet
-topology), key-value pairs for ``ase db study.db`` listings (series, index, side,
-thickness, separation, amplitude, beta, width, Rc1..3, energies, converged, method,
-wall time, code version) and the full measurement dict in ``data``.  Any database
+Rows carry the atoms (with their constraints and, in ``data``, the sheet topology and
+the scene record), key-value pairs for ``ase db study.db`` listings (series, index,
+scene, its numeric parameters, what the scene's ``record`` adds (the crescent: beta,
+width, Rc1..3), energies, converged, method, wall time, code version) and the full
+measurement dict in ``data``.  Any database
 ASE supports works (a SQLite path by default, or a server URL).
 """
 
@@ -16,6 +17,7 @@ from ase import Atoms
 from .. import __version__
 from ..calculator import SheetCalculator
 from ..io import read_row, write_row
+from ..scenes import scene_class, scene_of
 
 
 class StudyStore:
@@ -50,45 +52,60 @@ class StudyStore:
         index: int,
         measurements: dict,
         relax: dict,
-        amplitude_search: list | None = None,
+        search: list | None = None,
         mode: str = "rule",
     ) -> int:
         """Store a relaxed point (refuses a duplicate: a point is computed once).
-        ``amplitude_search``: the find_amplitude trials of a fixed-beta point."""
+        ``search``: the trials of a held quantity (:func:`~ase_sheet.scenes.hold`)."""
         if self.find(series, index) is not None:
             raise RuntimeError(f"{self.url}: point {series}#{index} is already stored")
-        scene = atoms.info["crescent"]
+        scene = scene_of(atoms)
         kvp: dict[str, Any] = {
             "series": series,
             "index": int(index),
             "mode": mode,
-            "side": int(scene["side"]),
-            "thickness": float(scene["thickness"]),
-            "separation": float(scene["separation"]),
-            "amplitude": float(scene["amplitude"]),
+            "scene": scene.name,
+        }
+        # the scene's numeric parameters, for listings (``ase db study.db side=60``)
+        for k, v in scene.todict().items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in kvp:
+                kvp[k] = int(v) if isinstance(v, int) else float(v)
+        kvp.update({
             "energy_total": float(relax["energy"]),
             "converged": bool(relax["converged"]),
             "method": relax["method"],
             "wall_time": float(relax["wall_time"]),
             "fmax_reached": float(relax["fmax"]),
             "code_version": __version__,
-            "crescent": bool(measurements["flags"]["crescent_found"]),
-        }
-        for k, v in measurements["state"]["energy_split"].items():
-            kvp[f"E_{k}"] = float(v)
-        if "beta" in measurements:
-            kvp["beta"] = float(measurements["beta"]["beta"])
-            kvp["width"] = float(measurements["width"]["width"])
-            for j, v in enumerate(measurements["crescent_radius"].values()):
-                kvp[f"Rc{j + 1}"] = float(v)
+        })
+        kvp.update(scene.record(measurements))
         clean = {k: v for k, v in measurements.items() if not k.startswith("_")}
-        data = {"measurements": clean, "relax": relax, "amplitude_search": amplitude_search or []}
+        rec = atoms.info["scene"]
+        data = {"measurements": clean, "relax": relax, "search": search or [],
+                "scene": {**rec, "parameters": scene.todict()}}
         return write_row(self.db, atoms, data=data, **kvp)
 
+    @staticmethod
+    def parameters(row) -> dict:
+        """The scene parameters of a stored state."""
+        rec = row.data.get("scene")
+        if isinstance(rec, dict) and "parameters" in rec:
+            return dict(rec["parameters"])
+        return dict(row.data["measurements"]["scene"])  # stored before scenes were named
+
+    @staticmethod
+    def search(row) -> list[dict]:
+        """The held quantity's trials of a stored point ([] if none)."""
+        return list(row.data.get("search") or row.data.get("amplitude_search") or [])
+
     def atoms(self, row) -> Atoms:
-        """The stored state with its calculator rebuilt (ready to continue from)."""
+        """The stored state with its calculator and scene record rebuilt (ready to
+        continue from)."""
         atoms = read_row(row)
         atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
-        atoms.info["crescent"] = dict(row.data["measurements"]["scene"])
+        rec = row.data.get("scene") or {"name": "crescent"}
+        cls = scene_class(rec["name"], rec.get("module"))
+        cls.from_dict(self.parameters(row)).write_info(atoms)
         atoms.info["relaxation"] = dict(row.data["relax"])
         return atoms
+

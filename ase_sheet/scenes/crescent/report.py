@@ -1,23 +1,19 @@
-"""analyze(): every crescent measurement of one state, as a JSON-ready dict, plus figures.
-
-Reads an Atoms or a ``.traj`` (path and frame).  The calculator is rebuilt from the
-parameters stored in the trajectory, so per-node stretching energies and exact
-constrained forces are recomputed rather than trusted from the file.
+"""analyze(): every crescent measurement of one state (paper Sec. IV.A), as a
+JSON-ready dict, plus the figures.  The state is read by
+:func:`ase_sheet.analysis.state.load_state` (an Atoms or a ``.traj`` frame).
 """
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
-from ase import Atoms
 
-from ..calculator import SheetCalculator
-from ..lattice import INFO_KEY, Topology
-from ..relaxation import convergence_of
-from .crescent import (
+from ...analysis.state import load_state
+from ...lattice import Topology
+from ...relaxation import convergence_of
+from .measure import (
     TIP_PROMINENCE,
     check_crescent,
     crescent_radius,
@@ -29,59 +25,6 @@ from .profile import deformation_angle
 
 #: Width (in lattice spacings) below which a crescent is flagged as lattice-limited.
 LATTICE_WIDTH = 3.0
-
-
-class StateError(ValueError):
-    """A file or frame that holds no usable sheet state (the message names it)."""
-
-
-def load_state(source, frame: int = -1) -> Atoms:
-    """Atoms with a live SheetCalculator from an Atoms or a .traj path.
-
-    Raises :class:`StateError` naming the file and frame for a file ASE cannot read
-    (truncated, corrupted, not a trajectory), a frame that is not an ase_sheet sheet,
-    or positions that are non-finite or absurd (a corrupted frame can decode to ~1e306).
-    """
-    if isinstance(source, Atoms):
-        where = "this state"
-        atoms = source.copy()
-        params = source.calc.parameters if source.calc is not None else None
-    else:
-        import ase.io
-
-        where = f"{source}, frame {frame}"
-        try:
-            atoms = ase.io.read(str(source), index=frame)
-        except Exception as exc:  # ASE raises many types for a damaged file
-            raise StateError(
-                f"cannot read {where}: {type(exc).__name__}: {exc} "
-                "(truncated, corrupted or not a trajectory)"
-            ) from exc
-        if isinstance(atoms, list):
-            raise StateError(f"{where}: one frame is needed, not a slice")
-        params = atoms.calc.parameters if atoms.calc is not None else None
-    if INFO_KEY not in atoms.info:
-        raise StateError(f"{where} is not an ase_sheet sheet (no '{INFO_KEY}' topology "
-                         "in atoms.info)")
-    if not params or not ({"J", "thickness"} & set(params)):
-        raise StateError(f"{where}: no SheetCalculator parameters with this state: "
-                         "cannot rebuild the energy")
-    pos = atoms.positions
-    if not np.all(np.isfinite(pos)):
-        bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
-        raise StateError(f"{where}: positions are NaN or inf at nodes {bad[:10].tolist()}")
-    topo = Topology.from_atoms(atoms)
-    with np.errstate(over="ignore", invalid="ignore"):
-        length = np.linalg.norm(pos[topo.bonds[:, 1]] - pos[topo.bonds[:, 0]], axis=1)
-    worst = float(np.max(length / topo.rest_lengths))
-    if not worst < 1e6:
-        raise StateError(f"{where}: a bond is {worst:.3g} times its rest length: the frame "
-                         "is corrupted (or the state exploded)")
-    try:
-        atoms.calc = SheetCalculator.from_parameters(params)
-    except (TypeError, ValueError) as exc:
-        raise StateError(f"{where}: its calculator parameters are not usable: {exc}") from exc
-    return atoms
 
 
 def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float = 4.0) -> dict:
@@ -156,10 +99,6 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     out["_atoms"] = atoms
     out["_stretching"] = stretching
     return out
-
-
-def to_json(result: dict) -> str:
-    return json.dumps({k: v for k, v in result.items() if not k.startswith("_")}, indent=2)
 
 
 def write_figures(result: dict, stem: str | Path) -> list[str]:

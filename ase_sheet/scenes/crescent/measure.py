@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from ase import Atoms
 
-from ..lattice import Topology, rest_positions
-from .curvature import triangle_curvatures
+from ...analysis.curvature import triangle_curvatures
+from ...lattice import Topology, rest_positions
 
 #: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6 (Sec. III).
 PUSH = (-1, +1, -1, +1, -1, +1)

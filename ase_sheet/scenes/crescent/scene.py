@@ -1,0 +1,323 @@
+"""The isolated crescent of Liang (paper Sec. III): a hexagon held by six potentials.
+
+Centres at (+-S, 0, 0) (amplitude 2A) and (+-S, +-side*sqrt(3)/4, 0) (amplitude A),
+xi = 1.  The paper numbers them 1 = (S, +y), 2 = (S, 0), 3 = (S, -y), 4 = (-S, +y),
+5 = (-S, 0), 6 = (-S, -y); forces 2, 4, 6 push +z and 1, 3, 5 push -z.  A repulsive
+potential pushes the sheet away from its centre, so "pushes +z" means the sheet
+starts above that centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from ase import Atoms
+
+from ...constraints import MirrorSymmetry
+from ...lattice import hexagonal_sheet
+from ...material import J_from_thickness
+from ...terms import RepulsivePotential
+from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene, scene_of
+from ..target import hold
+from .measure import check_crescent, has_sharp_tip
+from .profile import deformation_angle
+from .report import LATTICE_WIDTH, analyze, write_figures
+from .start import cone_guess, dents
+
+#: Amplitude giving beta ~ 2.74 rad in the standard scene (side 60, h = 0.102 a,
+#: S = 30 a); measured with ``find_amplitude`` (see benchmarks/bench_relax.py).
+REFERENCE = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
+
+#: Smallest hexagon side: below it the six potentials (xi = 1 a) and the measurement
+#: margins (4 a) leave no crescent to measure.
+MIN_SIDE = 10
+
+
+def scaled_amplitude(thickness: float, separation: float, reference: dict | None = None) -> float:
+    """The paper's rules for sweeps: A ~ h^2 at fixed S (fixed deformation while the
+    bending modulus ~ h^2 changes) and A ~ 1/S at fixed h (fixed torque); Sec. IV.B-C."""
+    ref = REFERENCE if reference is None else reference
+    return ref["amplitude"] * (thickness / ref["thickness"]) ** 2 * (ref["separation"] / separation)
+
+
+def pi_minus(beta: float) -> float:
+    """log(pi - beta): the coordinate in which beta moves roughly linearly with log A
+    (pi - beta grows like A^0.05-0.1 at h = 0.102, S = 30)."""
+    return math.log(math.pi - beta)
+
+
+def pi_minus_ratio(b1: float, b0: float) -> float:
+    """log(pi - b1) - log(pi - b0) as the log of one ratio (the form the study's
+    secants have always used: stored fixed-beta states stay bit for bit)."""
+    return math.log((math.pi - b1) / (math.pi - b0))
+
+
+_MARGINS = ("tip_margin", "dent_margin")
+
+
+@register_scene
+@dataclass(frozen=True)
+class CrescentScene(Scene):
+    """The isolated crescent (paper Sec. III): a hexagonal sheet held by six repulsive
+    potentials at (+-S, 0) and (+-S, +-span), relaxed from a symmetry-breaking cone
+    (lattice units: a = 1, k = 1)."""
+
+    name = "crescent"
+    summary = "the isolated crescent (paper Sec. III): a hexagon held by six potentials"
+    log_parameters = frozenset({"thickness", "amplitude"})
+    starts = ("cone", "dents")
+    targets = {"beta": Target("amplitude", slope=0.075, tol=0.005, transform=pi_minus,
+                              help="the deformation angle (rad)", bounds=(0.0, math.pi),
+                              difference=pi_minus_ratio)}
+
+    side: int = parameter(60, "hexagon side (lattice spacings)", minimum=MIN_SIDE,
+                          exclusive=False)
+    thickness: float = parameter(0.102, "h (a)", minimum=0.0)
+    separation: float = parameter(30.0, "S (a), 0 < S < side", minimum=0.0,
+                                  default_text="side/2")
+    amplitude: float = parameter(1.0, "A (k a^10); with a held beta, where the search "
+                                 "starts", minimum=0.0,
+                                 default_text="the paper's rules, A = h^2/0.102^2 * 30/S")
+    xi: float = parameter(1.0, "range of the potentials (a)", minimum=0.0)
+    k: float = parameter(1.0, "spring constant", minimum=0.0)
+    # distance of the outer centres from the symmetry line; None: the paper's
+    # side * sqrt(3) / 4 (Sec. III), which moves them when the sheet grows
+    span: float | None = parameter(None, "outer centres' distance from the symmetry "
+                                   "line (a; default side*sqrt(3)/4)", minimum=0.0)
+
+    def validate(self) -> None:
+        if isinstance(self.side, bool) or not isinstance(self.side, (int, np.integer)):
+            raise ParameterError("side", f"crescent: side must be an integer, got {self.side!r}")
+        super().validate()
+        if not self.separation < self.side:
+            raise ParameterError("separation", "crescent: separation must lie inside the "
+                                 f"sheet (S < side = {self.side}), got {self.separation:g}")
+        if self.span is not None and not self.span < self.side * math.sqrt(3.0) / 2:
+            raise ParameterError("span", "crescent: span must lie inside the sheet (span < "
+                                 f"{self.side}*sqrt(3)/2), got {self.span:g}")
+
+    @classmethod
+    def create(cls, **given) -> CrescentScene:
+        """S defaults to side/2, A to the paper's rules at (h, S)."""
+        given = {k: v for k, v in given.items() if v is not None}
+        side = given.get("side", 60)
+        given.setdefault("separation", side / 2)
+        given.setdefault("amplitude", scaled_amplitude(given.get("thickness", 0.102),
+                                                       given["separation"])
+                         if given["separation"] > 0 else 1.0)
+        return cls(**given)
+
+    @property
+    def J(self) -> float:
+        return J_from_thickness(self.thickness, k=self.k)
+
+    def centers(self) -> np.ndarray:
+        """(6, 3) potential centres in the paper's order."""
+        s = self.separation
+        y = self.side * math.sqrt(3.0) / 4.0 if self.span is None else self.span
+        return np.array(
+            [(s, y, 0), (s, 0, 0), (s, -y, 0), (-s, y, 0), (-s, 0, 0), (-s, -y, 0)], float
+        )
+
+    def amplitudes(self) -> np.ndarray:
+        a = self.amplitude
+        return np.array([a, 2 * a, a, a, 2 * a, a])
+
+    def terms(self) -> list:
+        """The six RepulsivePotential terms, in the paper's order."""
+        return [
+            RepulsivePotential(c, a, xi=self.xi)
+            for c, a in zip(self.centers(), self.amplitudes(), strict=True)
+        ]
+
+    potentials = terms
+
+    def build(self, start: str | None = None, *, pin: bool = True,
+              cone: dict | None = None) -> Atoms:
+        """The sheet from ``start``: ``"cone"`` (symmetry-breaking developable cone,
+        :func:`~.start.cone_guess` with keyword arguments ``cone``) or ``"dents"`` (the
+        paper's start; it relaxes to the symmetric, crescent-free state).  ``pin``
+        fixes x of the centre node (the soft rigid x-translation)."""
+        start = "cone" if start is None else start
+        atoms = hexagonal_sheet(self.side)
+        pos = atoms.positions
+        if start == "cone":
+            pos[:, 2] = cone_guess(pos, self, **(cone or {}))
+        elif start == "dents":
+            pos[:, 2] = dents(pos, self)
+        else:
+            why = (" (the 'coarse' start was withdrawn: it relaxed the scene with A halved "
+                   "on a lattice of twice the spacing, not a similar scene, and the sheet "
+                   "escaped the potentials on every scene tried)" if start == "coarse" else "")
+            raise ValueError(f"start must be 'cone' or 'dents', got {start!r}{why}")
+        atoms.positions = pos
+        atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
+        self.apply(atoms)
+        return atoms
+
+    def todict(self) -> dict:
+        d = {**asdict(self), "J": self.J}
+        if d["span"] is None:  # the paper's placement: stored states stay as they were
+            del d["span"]
+        return d
+
+    from_info = Scene.from_dict.__func__  # the name older callers use
+    from_info = classmethod(from_info)
+
+    def check(self, atoms: Atoms, dent_margin: float = 4.0, **_) -> SceneCheck:
+        """A crescent: the forcing's symmetry broken, every potential pushing its way
+        (:func:`~.measure.check_crescent`), and a sharp tip on the line of symmetry
+        (:func:`~.measure.has_sharp_tip`; a tipless state is another branch)."""
+        c = check_crescent(atoms)
+        if not c.found:
+            return SceneCheck(False, c.message, details=c.todict())
+        if not has_sharp_tip(atoms, exclude=dent_margin):
+            return SceneCheck(False, "no crescent: the state is asymmetric but its line of "
+                              "symmetry has no sharp tip (a smoothly bent sheet)",
+                              branch=True, details=c.todict())
+        return SceneCheck(True, c.message, details=c.todict())
+
+    def measure(self, atoms: Atoms, tip_margin: float = 4.0, dent_margin: float = 4.0,
+                **_) -> dict:
+        """Every Sec. IV.A measurement (:func:`~.report.analyze`)."""
+        return analyze(atoms, tip_margin=tip_margin, dent_margin=dent_margin)
+
+    def quantity(self, atoms: Atoms, name: str, **options) -> float:
+        if name != "beta":
+            return super().quantity(atoms, name, **options)
+        return deformation_angle(atoms, **{k: v for k, v in options.items() if k in _MARGINS}).beta
+
+    def record(self, m: dict) -> dict:
+        kvp = {**super().record(m), "crescent": bool(m["flags"]["crescent_found"])}
+        if "beta" in m:
+            kvp["beta"] = float(m["beta"]["beta"])
+            kvp["width"] = float(m["width"]["width"])
+            for j, v in enumerate(m["crescent_radius"].values()):
+                kvp[f"Rc{j + 1}"] = float(v)
+        return kvp
+
+    def describe(self, m: dict) -> list[str]:
+        flags = m["flags"]
+        lines = [f"crescent: {flags['crescent_message']}"]
+        if "measurement_error" in flags:
+            return lines + [f"measurement failed: {flags['measurement_error']}"]
+        if not flags["crescent_found"]:
+            return lines
+        w, b = m["width"], m["beta"]
+        lines.append(f"beta = {b['beta']:.4f} rad (tip at x = {w['tip_x']:.2f} a); tip "
+                     f"curvature {w['tip_curvature']:.4f} /a, width {w['width']:.3f} a; max "
+                     f"|b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}")
+        if not flags.get("sharp_tip", True):
+            lines.append(
+                f"warning: no sharp tip (|C_tip| is {w['tip_prominence']:.1f}x the median "
+                "|C_par| along the line): this converged state is not a crescent, and its "
+                "'width' and R_c measure nothing")
+        if not flags.get("lattice_resolved", True):
+            lines.append(
+                f"warning: the crescent is {w['width']:.2f} lattice spacings wide (< "
+                f"{LATTICE_WIDTH:g}): the tip curvature approaches 1/a and the lattice no "
+                "longer acts as a continuum")
+        mixed = [k for k, ok in flags.get("crescent_line_one_sided", {}).items() if not ok]
+        if mixed:
+            lines.append(
+                "warning: R_c " + ", ".join(mixed) + ": the chosen stretching maxima lie on "
+                "both sides of the tip (a row's maximum jumped across the plateau): that "
+                "R_c is not a circle's radius")
+        rc = ", ".join(f"{k}: {v:.3f}" for k, v in m["crescent_radius"].items())
+        lines.append(f"R_c [a] ({rc}); top 3 % of nodes hold "
+                     f"{100 * m['stretching']['top3_share']:.1f} % of the stretching energy")
+        return lines
+
+    def headline(self, m: dict) -> str:
+        b = m.get("beta", {}).get("beta", float("nan"))
+        w = m.get("width", {}).get("width", float("nan"))
+        return f"beta {b:.4f}, width {w:.3f} a"
+
+    def figures(self, m: dict, stem) -> list[str]:
+        return write_figures(m, stem)
+
+    def ok(self, m: dict) -> bool:
+        """Whether the measured state is a measurable crescent."""
+        f = m["flags"]
+        return bool(f["crescent_found"] and "measurement_error" not in f
+                    and f.get("sharp_tip", True))
+
+
+def crescent(
+    side: int = 60,
+    thickness: float = 0.102,
+    separation: float = 30.0,
+    amplitude: float | None = None,
+    *,
+    xi: float = 1.0,
+    k: float = 1.0,
+    start: str = "cone",
+    pin: bool = True,
+    cone: dict | None = None,
+    span: float | None = None,
+) -> Atoms:
+    """The crescent scene, ready to relax (lattice units): ``CrescentScene(...).build()``.
+
+    ``amplitude`` None uses :func:`scaled_amplitude` (the reference amplitude scaled by
+    the paper's rules).  ``start``, ``pin``, ``cone``: see :meth:`CrescentScene.build`.
+    ``span``: distance (a) of the outer centres from the symmetry line (default: the
+    paper's side sqrt(3)/4); fix it to grow the sheet around an unchanged scene.
+    Scene parameters are in ``atoms.info["crescent"]``.
+    """
+    if amplitude is None and isinstance(thickness, (int, float)) and isinstance(
+            separation, (int, float)) and separation > 0:
+        amplitude = scaled_amplitude(thickness, separation)
+    scene = CrescentScene(side, thickness, separation,
+                          amplitude if amplitude is None else float(amplitude), xi, k,
+                          None if span is None else float(span))
+    return scene.build(start, pin=pin, cone=cone)
+
+
+def set_scene(
+    atoms: Atoms,
+    thickness: float | None = None,
+    separation: float | None = None,
+    amplitude: float | None = None,
+) -> None:
+    """Move a crescent scene to new h, S and/or A in place, keeping its positions (the
+    start of a continuation step).  The calculator is updated (results discarded), or
+    built if the atoms have none (e.g. after ``atoms.copy()``)."""
+    new = {"thickness": thickness, "separation": separation, "amplitude": amplitude}
+    scene = scene_of(atoms).replace(**{k: float(v) for k, v in new.items() if v is not None})
+    scene.apply(atoms)
+
+
+def set_amplitude(atoms: Atoms, amplitude: float) -> None:
+    """Change A of a crescent scene in place (potentials rebuilt, results discarded)."""
+    set_scene(atoms, amplitude=amplitude)
+
+
+def find_amplitude(
+    atoms: Atoms,
+    beta: float,
+    tol: float = 0.005,
+    fmax: float = 1e-7,
+    max_iter: int = 10,
+    exponent: float = 0.075,
+    log=None,
+    beta_options: dict | None = None,
+    **relax_options,
+) -> tuple[float, list[dict]]:
+    """Find A giving deformation angle ``beta`` (rad) by continuation, in place: the
+    generic :func:`~ase_sheet.scenes.target.hold` of the scene's ``beta`` target.
+
+    Measured here (h = 0.102, S = 30): pi - beta grows roughly like A^0.05-0.1, so A
+    spans decades for a few tenths of a radian; the secants run in (log A,
+    log(pi - beta)) from the slope ``exponent``.  A trial that loses the crescent's
+    sharp tip (a tipless branch can have the target beta) is not measured.
+    ``beta_options`` (tip_margin, dent_margin) go to
+    :func:`~ase_sheet.scenes.crescent.profile.deformation_angle` and the tip test (its
+    margins are a measurement choice: use the same ones when comparing scenes).
+    Returns (A, history); raises RuntimeError if it fails.
+    """
+    if not (0 < beta < math.pi):
+        raise ValueError(f"beta must lie in (0, pi), got {beta!r}")
+    return hold(atoms, "beta", beta, tol, fmax=fmax, max_iter=max_iter, slope=exponent,
+                log=log, options=beta_options, **relax_options)
