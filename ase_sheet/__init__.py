@@ -30,12 +30,15 @@ _LAZY = {
     "SphereIndenter": ".terms",
     "RingSupport": ".terms",
     "BodyForce": ".terms",
+    "PairSpring": ".terms",
     "material": ".material",
     "meshes": ".meshes",
     "relax": ".relaxation",
     "RelaxResult": ".relaxation",
     "SheetNewton": ".newton",
     "crescent": ".scenes",
+    "Scene": ".scenes",
+    "register_scene": ".scenes",
 }
 
 __all__ = ["__version__", *_LAZY]
@@ -47,10 +50,11 @@ if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
     from .lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401
     from .newton import SheetNewton  # noqa: F401
     from .relaxation import RelaxResult, relax  # noqa: F401
-    from .scenes import crescent  # noqa: F401
+    from .scenes import Scene, crescent, register_scene  # noqa: F401
     from .terms import (  # noqa: F401
         BodyForce,
         ExternalTerm,
+        PairSpring,
         PlaneWall,
         RepulsivePotential,
         RingSupport,

@@ -45,15 +45,16 @@ class SheetCalculator(Calculator):
     The topology is read from ``atoms.info`` the first time the calculator sees the
     sheet and never enters ``parameters`` (ASE writes ``todict()`` into every frame).
 
-    Results: ``energy``, ``free_energy`` (= energy, no entropy), ``forces`` (N, 3),
-    ``energies`` (N,) per node: half of each spring to each end, a quarter of each
-    hinge to each of its four nodes, each node's own external energy.  The split into
-    parts is :meth:`get_energy_split`; per-node parts are :meth:`get_node_energies`.
-    Exact derivatives: :meth:`get_hessian` (sparse 3N x 3N) and
-    :meth:`hessian_vector_product`.
+    Results (ASE properties only): ``energy``, ``free_energy`` (= energy, no entropy),
+    ``forces`` (N, 3), ``energies`` (N,) per node: half of each spring to each end, a
+    quarter of each hinge to each of its four nodes, each node's own external energy;
+    ``hessian``: the exact d2E/dr dr, sparse (3N, 3N) (also :meth:`get_hessian` and
+    :meth:`hessian_vector_product`).  The split into parts is
+    :meth:`get_energy_split`, per-node parts :meth:`get_node_energies`, each term's net
+    force :meth:`get_term_forces`: kept beside the results and cleared with them.
     """
 
-    implemented_properties = ["energy", "free_energy", "forces", "energies"]
+    implemented_properties = ["energy", "free_energy", "forces", "energies", "hessian"]
     default_parameters: dict[str, Any] = {
         "k": 1.0,
         "J": None,
@@ -78,6 +79,7 @@ class SheetCalculator(Calculator):
         self._template: Atoms | None = None
         self._topo: Topology | None = None
         self._scratch = None
+        self._extra: dict = {}  # energy split, node parts, term forces: not ASE properties
         self.terms: list[ExternalTerm] = []
         super().__init__(
             k=k,
@@ -230,6 +232,10 @@ class SheetCalculator(Calculator):
         ):
             self._template = atoms.copy()
 
+    def reset(self) -> None:
+        super().reset()
+        self._extra = {}
+
     def check_state(self, atoms: Atoms, tol: float = 1e-15) -> list[str]:
         """Only positions (and the atom count) matter to this calculator; exact compare.
 
@@ -252,11 +258,14 @@ class SheetCalculator(Calculator):
             if atoms is None:
                 raise ValueError("no atoms: pass the sheet")
         elif self.check_state(atoms):
-            self.results = {}
+            self.results, self._extra = {}, {}
         if name not in self.results:
             if not allow_calculation:
                 return None
-            self.calculate(atoms, [name], [])
+            if name == "hessian":
+                self.results["hessian"] = self._hessian(atoms)
+            else:
+                self.calculate(atoms, [name], [])
         result = self.results[name]
         return result.copy() if isinstance(result, np.ndarray) else result
 
@@ -267,7 +276,7 @@ class SheetCalculator(Calculator):
             if atoms is None:
                 raise ValueError("no atoms: pass the sheet")
         self._bind(atoms)
-        self.results = {}
+        self.results, self._extra = {}, {}
         self._remember(atoms)
         self.n_evaluations += 1
         pos = self._positions
@@ -282,7 +291,7 @@ class SheetCalculator(Calculator):
         energy = es + eb + ep
         if not np.isfinite(energy):
             # NaN/inf positions always poison the energy; name them if that is the cause
-            self.results = {}
+            self.results, self._extra = {}, {}
             self._positions = None
             _checked_positions(atoms)
             raise FloatingPointError(
@@ -292,11 +301,11 @@ class SheetCalculator(Calculator):
         self.results["energy"] = energy
         self.results["free_energy"] = energy
         self.results["forces"] = forces
-        self.results["energy_split"] = {"stretching": es, "bending": eb, "potential": ep}
-        self.results["term_forces"] = net
+        self._extra["energy_split"] = {"stretching": es, "bending": eb, "potential": ep}
+        self._extra["term_forces"] = net
         if want:
             self.results["energies"] = e_s + e_b + e_p
-            self.results["node_energies"] = {"stretching": e_s, "bending": e_b, "potential": e_p}
+            self._extra["node_energies"] = {"stretching": e_s, "bending": e_b, "potential": e_p}
 
     def evaluate(self, pos, forces, e_s, e_b, e_p, want: bool):
         """Run the kernels on raw arrays (the hot path, no ASE): adds into ``forces``
@@ -349,7 +358,7 @@ class SheetCalculator(Calculator):
             if atoms is None:
                 raise ValueError("no atoms: pass the sheet")
         self.get_property(prop, atoms)
-        return self.results[key]
+        return self._extra[key]
 
     def get_energy_split(self, atoms: Atoms | None = None) -> dict[str, float]:
         """Totals {'stretching', 'bending', 'potential'} (energy units)."""
@@ -372,38 +381,48 @@ class SheetCalculator(Calculator):
 
     # ----------------------------------------------------------------- second order
     def get_hessian(self, atoms: Atoms | None = None):
-        """Exact Hessian d2E/dr dr as ``scipy.sparse.csr_matrix`` (3N, 3N), symmetric.
-
-        Row/column 3i + c is node i, Cartesian component c.
+        """Exact Hessian d2E/dr dr as ``scipy.sparse.csr_matrix`` (3N, 3N), symmetric
+        (the ``hessian`` property).  Row/column 3i + c is node i, Cartesian component c.
         """
-        if atoms is None:
-            atoms = self.atoms
-        if atoms is None:
-            raise ValueError("no atoms: pass the sheet")
+        return self.get_property("hessian", atoms)
+
+    def _hessian(self, atoms: Atoms):
         if self.check_state(atoms):
             self.calculate(atoms, ["forces"])
-        cached = self.results.get("hessian")
-        if cached is not None:
-            return cached
         topo = self._bind(atoms)
         pos = self._positions
         pat = pattern_of(topo)
         data = np.zeros(pat.nnz)
         spring_hessian(pos, topo.bonds, self._k, self._rest(topo), pat.bond_slots, data)
         hinge_hessian(pos, topo.hinges, self._J, pat.hinge_slots, data)
+        couplings = []
         if self.terms:
             blocks = np.zeros((len(atoms), 3, 3))
             for term in self.terms:
                 term.hessian_blocks(pos, blocks)
+                c = term.hessian_couplings(pos)
+                if c is not None:
+                    couplings.append(c)
             data[pat.node_slots.ravel()] += blocks.ravel()
         hess = pat.matrix(data)
-        self.results["hessian"] = hess
+        if couplings:
+            hess = hess + _coupling_matrix(couplings, 3 * len(atoms))
         return hess
 
     def hessian_vector_product(self, v: np.ndarray, atoms: Atoms | None = None) -> np.ndarray:
         """H v for v of shape (3N,) or (N, 3); same shape out.  Uses the cached Hessian."""
         v = np.asarray(v, dtype=float)
         return (self.get_hessian(atoms) @ v.ravel()).reshape(v.shape)
+
+
+def _coupling_matrix(couplings: list, n: int):
+    """The sum of terms' (rows, cols, values) node-coupling blocks as a CSR (n, n)."""
+    import scipy.sparse as sp
+
+    rows = np.concatenate([np.asarray(c[0], dtype=np.int64) for c in couplings])
+    cols = np.concatenate([np.asarray(c[1], dtype=np.int64) for c in couplings])
+    vals = np.concatenate([np.asarray(c[2], dtype=float) for c in couplings])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
 
 
 def _numbers(name: str, value) -> np.ndarray:

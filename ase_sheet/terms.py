@@ -62,7 +62,10 @@ class ExternalTerm(ABC):
     rows vectorise) and, if ``node_energies`` is given, each node's energy into it (N,);
     it returns U.  ``hessian_blocks`` adds d2U/dr_i dr_i into ``blocks`` (N, 3, 3).
     ``todict`` returns ``self.term_dict(**kwargs)``: the keyword arguments that rebuild
-    the term.  The calculator computes the term's net force on the sheet
+    the term.  A term that couples nodes (U depends on r_i and r_j together) also
+    overrides ``hessian_couplings``: its d2U/dr_i dr_j blocks for i != j as sparse
+    triplets (rows, cols, values) indexing the (3N, 3N) Hessian (row 3i + c).  The
+    calculator computes the term's net force on the sheet
     (``calc.get_term_forces()``); a term whose kernel already sums it may set
     ``provides_net_force = True`` and keep it in ``self.net_force`` (3,).
     """
@@ -82,6 +85,11 @@ class ExternalTerm(ABC):
     @abstractmethod
     def todict(self) -> dict[str, Any]:
         """``self.term_dict(**kwargs)`` with the arguments that rebuild this term."""
+
+    def hessian_couplings(self, positions: np.ndarray):
+        """Off-diagonal node blocks d2U/dr_i dr_j (i != j) as (rows, cols, values) of
+        the (3N, 3N) Hessian, or None (default: the term acts on each node alone)."""
+        return None
 
     def term_dict(self, **kwargs) -> dict[str, Any]:
         """The stored form: class name, its module and JSON-ready ``kwargs``."""
@@ -273,8 +281,13 @@ class RingSupport(_Penalty):
         q = pos - self._c
         s = q.copy()
         s[:, 2] = 0.0
-        rs = np.maximum(np.linalg.norm(s, axis=1), 1e-300)
-        shat = s / rs[:, None]
+        rs = np.linalg.norm(s, axis=1)
+        axis = rs < 1e-12 * self._R
+        # on the axis every point of the circle is nearest: take any (the x one), so
+        # that rho = sqrt(R^2 + z^2) and not |z| (the circle is not at its centre)
+        shat = np.where(axis[:, None], np.array([1.0, 0.0, 0.0]),
+                        s / np.where(axis, 1.0, rs)[:, None])
+        rs = np.where(axis, 1e-300, rs)
         d = q - self._R * shat  # from the nearest point of the circle to the node
         rho = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
         return d, rho, shat, rs
@@ -318,3 +331,71 @@ class BodyForce(ExternalTerm):
 
     def todict(self):
         return self.term_dict(force=self._f.tolist())
+
+
+def node_block_triplets(a: np.ndarray, b: np.ndarray, blocks: np.ndarray):
+    """(rows, cols, values) placing ``blocks`` (M, 3, 3) at node pairs (a[m], b[m]) of a
+    (3N, 3N) matrix (row 3 a + c, column 3 b + d)."""
+    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+    c = np.arange(3)
+    rows = (3 * a[:, None, None] + c[None, :, None]) + 0 * c[None, None, :]
+    cols = (3 * b[:, None, None] + c[None, None, :]) + 0 * c[None, :, None]
+    return rows.ravel(), cols.ravel(), np.asarray(blocks, dtype=float).ravel()
+
+
+@register_term
+class PairSpring(ExternalTerm):
+    """Harmonic springs between chosen node pairs: U = stiffness/2 sum_p (|r_j - r_i| -
+    rest_p)^2 over ``pairs`` (P, 2), with ``rest`` scalar or (P,) (length units).  A
+    tether, a soft join of two cut edges, or a pull between two clamps; it couples the
+    nodes of each pair (:meth:`hessian_couplings`).  Its net force on the sheet is
+    zero: it is internal."""
+
+    def __init__(self, pairs, rest, stiffness: float = 1.0):
+        self._p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        if len(self._p) == 0 or np.any(self._p < 0) or np.any(self._p[:, 0] == self._p[:, 1]):
+            raise ValueError("pairs must be (P, 2) node indices >= 0, two different nodes each")
+        self._L = np.broadcast_to(np.asarray(rest, dtype=float), (len(self._p),)).copy()
+        if not np.all(np.isfinite(self._L)) or np.any(self._L < 0):
+            raise ValueError(f"rest must be finite lengths >= 0, got {rest!r}")
+        self._k = _checked_positive("stiffness", stiffness)
+
+    pairs = property(lambda self: self._p.copy(), doc="(P, 2) node pairs")
+
+    def _stretch(self, pos):
+        d = pos[self._p[:, 1]] - pos[self._p[:, 0]]
+        L = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        return d, L, L - self._L
+
+    def energy_forces(self, pos_t, forces_t, node_energies):
+        d, L, x = self._stretch(pos_t.T)
+        f = (self._k * x / L)[:, None] * d  # on node i; minus that on node j
+        np.add.at(forces_t.T, self._p[:, 0], f)
+        np.add.at(forces_t.T, self._p[:, 1], -f)
+        e = 0.5 * self._k * x * x
+        if node_energies is not None:
+            np.add.at(node_energies, self._p[:, 0], 0.5 * e)
+            np.add.at(node_energies, self._p[:, 1], 0.5 * e)
+        return float(e.sum())
+
+    def _blocks(self, positions):
+        d, L, x = self._stretch(positions)
+        u = d / L[:, None]
+        uu = u[:, :, None] * u[:, None, :]
+        return self._k * (uu + (x / L)[:, None, None] * (np.eye(3) - uu))
+
+    def hessian_blocks(self, positions, blocks):
+        K = self._blocks(positions)
+        np.add.at(blocks, self._p[:, 0], K)
+        np.add.at(blocks, self._p[:, 1], K)
+
+    def hessian_couplings(self, positions):
+        K = self._blocks(positions)
+        i, j = self._p[:, 0], self._p[:, 1]
+        r1, c1, v1 = node_block_triplets(i, j, -K)
+        r2, c2, v2 = node_block_triplets(j, i, -K)
+        return np.concatenate([r1, r2]), np.concatenate([c1, c2]), np.concatenate([v1, v2])
+
+    def todict(self):
+        return self.term_dict(pairs=self._p.tolist(), rest=self._L.tolist(),
+                              stiffness=self._k)

@@ -194,3 +194,24 @@ def test_wrong_sized_arrays_are_rejected():
     atoms.calc = SheetCalculator(k=np.ones(5), J=0.1)
     with pytest.raises(ValueError, match="k has 5 values"):
         atoms.get_forces()
+
+
+def test_results_hold_ase_properties_only_and_the_hessian_is_one(small_loaded):
+    """The calculator stays an ASE calculator: ``results`` keeps declared properties
+    only (the energy split, node parts and term forces sit beside them and go with
+    them), and the Hessian is the declared ``hessian`` property, cached until the
+    positions move."""
+    atoms = small_loaded
+    calc = atoms.calc
+    atoms.get_potential_energies()
+    split = calc.get_energy_split(atoms)
+    H = calc.get_property("hessian", atoms)
+    assert set(calc.results) <= set(calc.implemented_properties)
+    assert {"energy", "forces", "energies", "hessian"} <= set(calc.results)
+    assert calc.get_hessian(atoms) is H  # cached, not rebuilt
+    assert H.shape == (3 * len(atoms),) * 2 and abs(H - H.T).max() < 1e-12
+    assert sum(split.values()) == pytest.approx(atoms.get_potential_energy(), rel=1e-14)
+    atoms.positions = atoms.positions + 1e-3
+    assert calc.get_hessian(atoms) is not H  # a new state, a new Hessian
+    calc.reset()
+    assert calc.results == {} and calc._extra == {}

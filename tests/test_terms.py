@@ -208,3 +208,66 @@ def test_sphere_indenter_under_displacement_control_reports_its_force():
         clamp = atoms.get_forces(apply_constraint=False)[r > 7.0].sum(axis=0)
         assert clamp[2] == pytest.approx(fz, abs=(r <= 7.0).sum() * 1e-8)
     assert 0 < forces[0] < forces[1] < forces[2]
+
+
+def test_a_node_coupling_term_adds_its_cross_blocks_to_the_hessian():
+    """PairSpring couples the two nodes of each pair: the whole Hessian (diagonal and
+    cross blocks) against central differences of the forces, node by node.  Negative
+    control: the same term without its ``hessian_couplings`` (the one-body contract
+    only) misses the cross blocks by their full size."""
+    from ase_sheet import PairSpring
+
+    rng = np.random.default_rng(3)
+    atoms = hexagonal_sheet(3)
+    atoms.positions += 0.2 * rng.standard_normal(atoms.positions.shape)
+    pairs = [(0, 7), (3, 12), (7, 18)]  # node 7 in two springs
+    term = PairSpring(pairs, rest=[1.5, 2.0, 0.5], stiffness=2.0)
+    atoms.calc = SheetCalculator(k=0.0, J=0.0, potentials=[term])
+    f = atoms.get_forces()
+    assert np.abs(f).max() > 0.1
+    np.testing.assert_allclose(atoms.calc.get_term_forces(atoms)[0], 0.0, atol=1e-12)  # internal
+    h, pos = 1e-6, atoms.positions.copy()
+    n = len(atoms)
+    H_fd = np.zeros((3 * n, 3 * n))
+    E_fd = np.zeros((n, 3))
+    for i in sorted({p for pair in pairs for p in pair}):
+        for c in range(3):
+            out = []
+            for sign in (1, -1):
+                moved = pos.copy()
+                moved[i, c] += sign * h
+                atoms.positions = moved
+                out.append((atoms.get_potential_energy(), atoms.get_forces().ravel()))
+            E_fd[i, c] = -(out[0][0] - out[1][0]) / (2 * h)
+            H_fd[:, 3 * i + c] = -(out[0][1] - out[1][1]) / (2 * h)
+    atoms.positions = pos
+    np.testing.assert_allclose(f, E_fd, atol=1e-7)
+    H = atoms.calc.get_hessian(atoms).toarray()
+    np.testing.assert_allclose(H, H_fd, atol=1e-6)
+    cross = abs(H[0:3, 21:24]).max()  # nodes 0 and 7
+    assert cross > 0.5
+    one_body = PairSpring(pairs, rest=[1.5, 2.0, 0.5], stiffness=2.0)
+    one_body.hessian_couplings = lambda positions: None
+    atoms.calc = SheetCalculator(k=0.0, J=0.0, potentials=[one_body])
+    H1 = atoms.calc.get_hessian(atoms).toarray()
+    diag = np.kron(np.eye(n), np.ones((3, 3))).astype(bool)
+    np.testing.assert_allclose(H1[diag], H_fd[diag], atol=1e-6)  # the node blocks agree
+    assert abs(H1 - H_fd).max() == pytest.approx(abs(H_fd[~diag]).max(), abs=1e-6)
+    again = term_from_dict(term.todict())
+    assert type(again) is PairSpring and again.todict() == term.todict()
+
+
+def test_the_ring_support_does_not_act_on_its_axis():
+    """A node on the ring's axis is R from the circle, not at it: a sheet's centre node
+    just below the ring's plane feels nothing (it was pushed away as if it touched the
+    rim, which held the centre of a sheet on a ring).  Positive control: a node on
+    the rim at the same height is pushed."""
+    from ase_sheet import RingSupport
+
+    ring = RingSupport((0.0, 0.0, 0.0), 5.0, tube=0.5, stiffness=10.0)
+    pos_t = np.array([[0.0, 5.0], [0.0, 0.0], [-0.3, -0.3]])  # the axis, the rim
+    forces_t = np.zeros_like(pos_t)
+    e = np.zeros(2)
+    ring.energy_forces(pos_t, forces_t, e)
+    assert e[0] == 0.0 and np.all(forces_t[:, 0] == 0.0)
+    assert e[1] == pytest.approx(0.5 * 10.0 * 0.2**2) and forces_t[2, 1] < 0
