@@ -96,6 +96,16 @@ class Stalled(RuntimeError):
     """Neither the energy nor the largest force improved over a window of steps."""
 
 
+class Uphill(RuntimeError):
+    """A prelude raised the energy well above its start (ASE's L-BFGS takes its steps
+    without a line search)."""
+
+
+#: A prelude stops once the energy exceeds its start by this fraction (or 1e-9 k a^2
+#: when the start energy is ~0): it is making the start worse, not better.
+UPHILL = 1e-3
+
+
 class _Guard:
     """Stops a run whose nodes have run away (a FIRE or MD step far too large) before
     its state goes non-finite.  Also stops a run that makes no progress: no
@@ -104,9 +114,11 @@ class _Guard:
     ran its 10^6 steps).  Keeps the last finite positions, so a step into a
     degenerate state can be undone."""
 
-    def __init__(self, atoms: Atoms, window: int):
+    def __init__(self, atoms: Atoms, window: int, uphill: bool = False):
         self.atoms = atoms
         pos = atoms.positions
+        e0 = atoms.get_potential_energy()
+        self.ceiling = e0 + max(UPHILL * abs(e0), 1e-9) if uphill else np.inf
         self.scale = 1e3 * max(float(np.ptp(pos, axis=0).max()), 1.0)
         self.center = pos.mean(axis=0)
         self.step = 0
@@ -126,6 +138,9 @@ class _Guard:
             raise Diverged(
                 f"diverged: a node moved {far:.3g} a from the sheet after step {self.step}"
             )
+        if e > self.ceiling:
+            raise Uphill(f"uphill: the energy rose to {e:.6e} (above {self.ceiling:.6e}, "
+                         f"the start's plus {UPHILL:g}) at step {self.step}")
         self.good = self.atoms.positions.copy()
         f = float(np.abs(self.atoms.get_forces()).max())
         progress = False
@@ -314,14 +329,17 @@ def relax(
         plan = [(method, fmax, steps)]
         if method == "newton" and prelude is not None and prelude_fmax > fmax:
             plan.insert(0, (prelude, prelude_fmax, None))
-        for stage_method, stage_fmax, stage_steps in plan:
+        for k, (stage_method, stage_fmax, stage_steps) in enumerate(plan):
             if stage_steps is None:
                 stage_steps = 2000 if stage_method == "newton" else 1_000_000
             opts = options if stage_method == method else {}
             opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0)
             opt.attach(progress)
-            guard = _Guard(atoms, stall_window or STALL_WINDOW[stage_method])
+            prelude_stage = len(plan) > 1 and k == 0
+            start = atoms.positions.copy()
+            guard = _Guard(atoms, stall_window or STALL_WINDOW[stage_method],
+                           uphill=prelude_stage)
             opt.attach(guard)
             if traj is not None:
                 # ~0.5 MB per frame at side 60: keep files to tens of MB by default
@@ -331,6 +349,17 @@ def relax(
             why = _run(opt, stage_fmax, stage_steps)
             if why.startswith(("degenerate", "diverged")):
                 atoms.positions = guard.good  # the last finite state, not the broken one
+            stages_note = None
+            if prelude_stage and why.startswith(("uphill", "degenerate", "diverged")):
+                # the prelude made the start worse (seen: ASE's L-BFGS crumpling a flat
+                # disc on a ring, E 0 -> 14): Newton, a trust region that never goes
+                # uphill, takes over from the start itself
+                atoms.positions = start
+                stages_note = f"{why}; abandoned, Newton from the start state"
+                why = ""
+            elif prelude_stage and why.startswith("stalled"):
+                stages_note = f"{why}; Newton from there"
+                why = ""
             if not why and opt.nsteps >= stage_steps:
                 why = f"step limit ({stage_steps}) reached"
             progress(force=True)
@@ -340,7 +369,7 @@ def relax(
                     "steps": int(opt.nsteps),
                     "fmax_target": stage_fmax,
                     "wall_time": time.perf_counter() - ts,
-                    "stopped": why,
+                    "stopped": why or (stages_note or ""),
                 }
             )
             if why:

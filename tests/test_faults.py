@@ -318,3 +318,37 @@ def test_workers_exit_when_their_parent_is_killed(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_a_prelude_that_goes_uphill_is_abandoned_for_newton_from_the_start():
+    """ASE's L-BFGS has no line search: on a flat thick disc on a ring under a small
+    load it climbs (E 0 -> 19 in 300 steps, measured; the failure a new user met with
+    a point-loaded disc).  relax() stops such a prelude as soon as the energy rises
+    above its start and lets Newton run from the start itself: the same minimum as
+    Newton alone, and the stage record says what happened."""
+    import warnings
+
+    from ase.constraints import FixCartesian
+
+    from ase_sheet import BodyForce, RingSupport, SheetCalculator, meshes, relax
+
+    disc = meshes.disc(8.0)
+    centre = int(np.argmin(np.linalg.norm(disc.positions, axis=1)))
+    rim = int(np.argmax(disc.positions[:, 0]))
+
+    def fresh():
+        atoms = disc.copy()
+        atoms.set_constraint([FixCartesian(centre, (True, True, False)),
+                              FixCartesian(rim, (False, True, False))])
+        atoms.calc = SheetCalculator(thickness=2.0, potentials=[
+            RingSupport((0, 0, -0.5), 7.0, tube=0.5), BodyForce((0, 0, -2e-4))])
+        return atoms
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        climb = relax(fresh(), method="lbfgs", fmax=1e-6, steps=300, quiet=True)
+    assert climb.energy > 1.0  # the failure mode is real (start energy ~1e-29)
+    alone = relax(fresh(), prelude=None, quiet=True)
+    guarded = relax(fresh(), prelude_fmax=1e-7, quiet=True)  # make the prelude run
+    assert guarded.converged and guarded.stages[0]["stopped"].startswith("uphill")
+    assert guarded.energy == pytest.approx(alone.energy, rel=1e-10) and alone.energy < 0
