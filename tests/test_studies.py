@@ -437,3 +437,26 @@ def test_a_lock_file_left_by_a_killed_writer_does_not_block_the_store(tmp_path, 
     assert not writer.is_alive(), "the store waited for a stale lock file"
     assert [r.series for r in StudyStore(url).rows()] == ["x", "y"]
 
+
+def test_the_report_reads_the_store_in_one_query(tmp_path, seed_row, monkeypatch):
+    """write_report builds every table from one select (it made one per series, point
+    and figure: 114 for the paper study).  Control: the same tables read from the
+    store itself take one query each."""
+    from ase_sheet.studies.paper import mini_study
+    from ase_sheet.studies.report import series_table, write_report
+
+    url = tmp_path / "m.db"
+    for name in ("h_S10/rule", "h_S10/beta", "seed"):
+        seed_row(url, name)
+    store = StudyStore(url)
+    calls = []
+    cls = type(store.db)
+    real = cls.select
+    monkeypatch.setattr(cls, "select", lambda self, *a, **k: (calls.append(k), real(
+        self, *a, **k))[1])
+    write_report(mini_study(), str(url), tmp_path / "report")
+    assert len(calls) == 1 and (tmp_path / "report" / "report.md").exists()
+    calls.clear()
+    for name in ("h_S10/rule", "h_S10/beta", "seed"):
+        assert series_table(store, name) is not None
+    assert len(calls) == 3

@@ -14,10 +14,10 @@ from ..scenes.crescent import LATTICE_WIDTH
 from ..scenes.crescent.measure import TIP_PROMINENCE
 from .fit import loglog_fit
 from .paper import Study
-from .store import StudyStore
+from .store import StoreSnapshot, StudyStore
 
 
-def series_table(store: StudyStore, name: str) -> dict | None:
+def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
     """Arrays (point order) of one stored series; None if nothing is stored."""
     rows = store.rows(name)
     if not rows:
@@ -409,7 +409,7 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     """Fits, figures, report.md and results.json in ``out``; returns the results."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store = StudyStore(url)
+    store = StoreSnapshot(StudyStore(url))  # one query; everything below reads memory
     fitted = fits(study, store)
     chk = fits(study, store, checked=True)
     check = path_checks(study, store)

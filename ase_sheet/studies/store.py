@@ -109,3 +109,23 @@ class StudyStore:
         atoms.info["relaxation"] = dict(row.data["relax"])
         return atoms
 
+
+class StoreSnapshot:
+    """Every row of a store read in one query, with the :class:`StudyStore` lookups
+    (``rows``, ``find``, ``atoms``) answered from memory: a report reads the store once
+    instead of once per series, point and figure."""
+
+    def __init__(self, store: StudyStore):
+        self.url = store.url
+        self._store = store
+        self._rows = sorted(store.db.select(), key=lambda r: (r.series, r.index))
+        self._by_key = {(r.series, r.index): r for r in self._rows}
+
+    def rows(self, series: str | None = None) -> list:
+        return [r for r in self._rows if series is None or r.series == series]
+
+    def find(self, series: str, index: int):
+        return self._by_key.get((series, int(index)))
+
+    def atoms(self, row) -> Atoms:
+        return self._store.atoms(row)
