@@ -1,6 +1,12 @@
 """Kernel time per energy+forces against time per ``atoms.get_forces()`` through ASE.
 
 Usage: ``python benchmarks/bench_calculator.py [--sides 60 120] [--repeat 9]``
+       ``python benchmarks/bench_calculator.py --against /path/to/other/checkout``
+
+``--against``: the same measurement of another checkout of the package (e.g. a git
+worktree of the previous commit), run in alternating subprocesses, rounds
+interleaved so that both see the same machine noise; prints each one's best times
+and the ratio this/other.
 
 Runs on one thread (numba kernels are serial).  For each side it times, on the same
 gently curved state with the crescent scene's six potentials:
@@ -38,7 +44,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sides", type=int, nargs="+", default=[60, 120])
     ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--against", default=None, help="another checkout to compare with")
+    ap.add_argument("--rounds", type=int, default=5, help="alternations with --against")
+    ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.json:  # one measurement for --against: this process's package
+        import json
+
+        print(json.dumps([measure(side, args.repeat) for side in args.sides]))
+        return
+    if args.against:
+        return compare(args)
     ref = np.random.default_rng(0).random(2_000_000)
     (t_ref,) = best_times([ref.sum], args.repeat, 10)
     # a fixed memory-bound reference: on this shared host it has varied 2x within a day
@@ -47,6 +63,35 @@ def main() -> None:
     for side in args.sides:
         n, tk, ta = measure(side, args.repeat)
         print(f"{side:5d} {n:7d} {1e3 * tk:10.3f} {1e3 * ta:8.3f} {ta / tk:10.2f}")
+
+
+def compare(args) -> None:
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = str(Path(__file__).resolve().parents[1])
+    trees = {"this": here, "other": str(Path(args.against).resolve())}
+    best: dict = {k: {} for k in trees}
+    for r in range(args.rounds):
+        for name, tree in trees.items():
+            env = dict(os.environ, PYTHONPATH=tree)
+            out = subprocess.run(
+                [sys.executable, __file__, "--json", "--repeat", str(args.repeat),
+                 "--sides", *map(str, args.sides)],
+                env=env, capture_output=True, text=True, check=True, cwd="/").stdout
+            for n, tk, ta in json.loads(out):
+                old = best[name].get(n, (np.inf, np.inf))
+                best[name][n] = (min(old[0], tk), min(old[1], ta))
+        print(f"round {r + 1}/{args.rounds} done", flush=True)
+    print(f"this: {trees['this']}\nother: {trees['other']}")
+    print(f"{'nodes':>7} {'kernel ms':>18} {'ase ms':>18} {'ratio kernel':>13} {'ratio ase':>10}")
+    for n in best["this"]:
+        (tk, ta), (ok, oa) = best["this"][n], best["other"][n]
+        print(f"{n:7d} {1e3 * tk:8.3f} / {1e3 * ok:7.3f} {1e3 * ta:8.3f} / {1e3 * oa:7.3f} "
+              f"{tk / ok:13.3f} {ta / oa:10.3f}")
 
 
 def measure(side: int, repeat: int) -> tuple[int, float, float]:

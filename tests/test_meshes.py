@@ -172,3 +172,27 @@ def test_boat_is_a_sheet_with_two_cone_points_and_relaxes_to_a_ridge():
     assert ridge[np.argsort(stretch)[-4:]].all(), top
     with pytest.raises(ValueError, match="apex"):
         boat(24.0, 12.0, 1.0)
+
+
+def test_analyze_measures_a_sheet_without_a_scene_generically(tmp_path, capsys):
+    """A sheet built by hand (a disc under gravity on a wall, no scene record): `analyze`
+    reports its convergence and energies instead of failing inside crescent code (it
+    raised 'rest positions are kept for hexagonal sheets only' before scenes)."""
+    import json
+
+    from ase.constraints import FixAtoms
+
+    from ase_sheet import BodyForce, PlaneWall, SheetCalculator, meshes, relax
+    from ase_sheet.cli import main
+
+    atoms = meshes.disc(5.0)
+    atoms.set_constraint(FixAtoms(indices=meshes.boundary_nodes(atoms)))
+    atoms.calc = SheetCalculator(thickness=0.5, potentials=[
+        BodyForce((0, 0, -1e-3)), PlaneWall((0, 0, -0.2), (0, 0, 1), stiffness=5.0)])
+    path = tmp_path / "disc.traj"
+    assert relax(atoms, fmax=1e-9, trajectory=str(path), quiet=True).converged
+    assert main(["analyze", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "generic measurements only" in out and "converged" in out
+    got = json.loads((tmp_path / "disc_analysis.json").read_text())
+    assert got["flags"]["converged"] and got["state"]["energy_split"]["potential"] < 0
