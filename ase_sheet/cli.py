@@ -93,7 +93,7 @@ def _scene(args) -> int:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
     if measurements is not None:
-        for line in scene.describe(measurements)[1:]:
+        for line in scene.describe(measurements):
             print(line)
     elif error:
         print(f"not measured: {error}")
@@ -137,8 +137,10 @@ def _analyze(args) -> int:
         f"state: fmax {state['fmax']:.2e}, net force {state['net_force']:.2e}, "
         f"{'converged' if flags['converged'] else 'NOT converged'} ({flags['converged_note']})"
     )
-    for line in ([] if scene is None else scene.describe(result)):
-        print(line)
+    if scene is not None:
+        print(f"{scene.name}: {scene.check(atoms).message}")
+        for line in scene.describe(result):
+            print(line)
     print("wrote " + ", ".join([str(json_path), *figures]))
     ok = flags["converged"] and (scene is None or scene.ok(result))
     return 0 if ok else 1

@@ -101,9 +101,12 @@ class Uphill(RuntimeError):
     without a line search)."""
 
 
-#: A prelude stops once the energy exceeds its start by this fraction (or 1e-9 k a^2
-#: when the start energy is ~0): it is making the start worse, not better.
-UPHILL = 1e-3
+#: A prelude stops once its energy has stayed above the start's for this many steps
+#: in a row: it is making the start worse, not better.  L-BFGS's first steps often
+#: climb for a step or two and recover (continuation points of the crescent study:
+#: +18-94 % at step 2), which must not count; the flat disc it wrecked stayed ~1e4
+#: times above its start for its whole 2000-step stall window.
+UPHILL_STEPS = 200
 
 
 class _Guard:
@@ -117,8 +120,9 @@ class _Guard:
     def __init__(self, atoms: Atoms, window: int, uphill: bool = False):
         self.atoms = atoms
         pos = atoms.positions
-        e0 = atoms.get_potential_energy()
-        self.ceiling = e0 + max(UPHILL * abs(e0), 1e-9) if uphill else np.inf
+        self.start_energy = atoms.get_potential_energy()
+        self.uphill = uphill
+        self.above = 0  # consecutive steps above the start energy
         self.scale = 1e3 * max(float(np.ptp(pos, axis=0).max()), 1.0)
         self.center = pos.mean(axis=0)
         self.step = 0
@@ -138,9 +142,10 @@ class _Guard:
             raise Diverged(
                 f"diverged: a node moved {far:.3g} a from the sheet after step {self.step}"
             )
-        if e > self.ceiling:
-            raise Uphill(f"uphill: the energy rose to {e:.6e} (above {self.ceiling:.6e}, "
-                         f"the start's plus {UPHILL:g}) at step {self.step}")
+        self.above = self.above + 1 if e > self.start_energy else 0
+        if self.uphill and self.above >= UPHILL_STEPS:
+            raise Uphill(f"uphill: the energy stayed above its start ({self.start_energy:.6e})"
+                         f" for {UPHILL_STEPS} steps (now {e:.6e}, step {self.step})")
         self.good = self.atoms.positions.copy()
         f = float(np.abs(self.atoms.get_forces()).max())
         progress = False
@@ -350,7 +355,10 @@ def relax(
             if why.startswith(("degenerate", "diverged")):
                 atoms.positions = guard.good  # the last finite state, not the broken one
             stages_note = None
-            if prelude_stage and why.startswith(("uphill", "degenerate", "diverged")):
+            if prelude_stage and not why.startswith(("uphill", "degenerate", "diverged")) \
+                    and atoms.get_potential_energy() > guard.start_energy:
+                why = f"it ended above its start energy ({why or 'converged'})"
+            if prelude_stage and why.startswith(("uphill", "degenerate", "diverged", "it ended")):
                 # the prelude made the start worse (seen: ASE's L-BFGS crumpling a flat
                 # disc on a ring, E 0 -> 14): Newton, a trust region that never goes
                 # uphill, takes over from the start itself

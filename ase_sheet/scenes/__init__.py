@@ -17,7 +17,7 @@ from .crescent import CrescentScene, crescent
 from .target import hold
 
 __all__ = [
-    "CrescentScene", "ParameterError", "Scene", "SceneCheck", "Target", "crescent", "hold",
-    "load_plugins", "parameter", "register_scene", "registered_scenes", "scene_class",
-    "scene_of",
+    "CrescentScene", "ParameterError", "Scene", "SceneCheck", "Target",
+    "crescent", "hold", "load_plugins", "parameter", "register_scene", "registered_scenes",
+    "scene_class", "scene_of",
 ]

@@ -273,8 +273,8 @@ class Scene(ABC):
         return {f"E_{k}": float(v) for k, v in split.items()}
 
     def describe(self, measurements: dict) -> list[str]:
-        """Lines the CLI prints about a measured state (default: none beyond the
-        energies)."""
+        """Lines the CLI prints about a measured state, after the check's message
+        (default: none beyond the energies)."""
         return []
 
     def headline(self, measurements: dict) -> str:

@@ -200,9 +200,9 @@ class CrescentScene(Scene):
 
     def describe(self, m: dict) -> list[str]:
         flags = m["flags"]
-        lines = [f"crescent: {flags['crescent_message']}"]
+        lines: list[str] = []
         if "measurement_error" in flags:
-            return lines + [f"measurement failed: {flags['measurement_error']}"]
+            return [f"measurement failed: {flags['measurement_error']}"]
         if not flags["crescent_found"]:
             return lines
         w, b = m["width"], m["beta"]
