@@ -234,7 +234,7 @@ class Scene(ABC):
         calculator updated (its results discarded) or built, the record rewritten."""
         kw = self.calculator_kwargs()
         if isinstance(atoms.calc, SheetCalculator):
-            atoms.calc.set(**{k: v for k, v in kw.items() if k != "k"})
+            atoms.calc.set(**kw)
         else:
             atoms.calc = SheetCalculator(**kw)
         self.write_info(atoms)
