@@ -206,9 +206,10 @@ class CrescentScene(Scene):
         if not flags["crescent_found"]:
             return lines
         w, b = m["width"], m["beta"]
-        lines.append(f"beta = {b['beta']:.4f} rad (tip at x = {w['tip_x']:.2f} a); tip "
-                     f"curvature {w['tip_curvature']:.4f} /a, width {w['width']:.3f} a; max "
-                     f"|b2|,|b3| = {w['fit_quality_max_b2_b3']:.1e}")
+        lines.append(f"beta = {b['beta']:.4f} rad (tip at x = {b['tip_x']:.2f} a)")
+        lines.append(f"tip curvature {w['tip_curvature']:.4f} /a (at x = {w['tip_x']:.2f} a), "
+                     f"width {w['width']:.3f} a; max |b2|,|b3| = "
+                     f"{w['fit_quality_max_b2_b3']:.1e}")
         if not flags.get("sharp_tip", True):
             lines.append(
                 f"warning: no sharp tip (|C_tip| is {w['tip_prominence']:.1f}x the median "
