@@ -1,6 +1,7 @@
-"""Command line: ``ase-sheet crescent`` (relax a crescent scene) and
-``ase-sheet analyze run.traj`` (measure it: JSON and PNG figures next to the file),
-``ase-sheet study paper`` (the scaling study: store, fits, figures, report),
+"""Command line: one subcommand per registered scene (``ase-sheet crescent``, and any
+scene a package or ``ASE_SHEET_SCENES`` offers), ``ase-sheet analyze run.traj``
+(measure a state with its scene's measurements: JSON and PNG figures next to the
+file), ``ase-sheet study paper`` (the scaling study: store, fits, figures, report),
 ``ase-sheet compare a.db b.db`` (two stores state by state), ``ase-sheet export
 state.traj state.vtu`` (the sheet and its fields for ParaView).
 
@@ -8,9 +9,10 @@ state.traj state.vtu`` (the sheet and its fields for ParaView).
                        [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
                        [--start cone] [-o crescent.traj] [--quiet]
 
-Writes the trajectory and a JSON summary next to it (``crescent.json``), prints beta,
-the energy and the convergence status; exits with 1 if the relaxation did not converge
-or no crescent formed (the results are still written).
+A scene command's options come from the scene's parameters.  It writes the trajectory
+and a JSON summary next to it (``crescent.json``), prints the check, the scene's
+measurements, the energy and the convergence status; exits with 1 if the relaxation
+did not converge or the check failed (the results are still written).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ def _scene(args) -> int:
 
     from . import __version__
     from .relaxation import ConvergenceWarning, relax
-    from .scenes import hold
+    from .scenes import hold, scene_of
 
     scene = args.scene_obj
     out = Path(args.output)
@@ -57,8 +59,6 @@ def _scene(args) -> int:
         result = relax(
             atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet
         )
-    from .scenes import scene_of
-
     scene = scene_of(atoms)  # a held quantity moved a parameter
     check = scene.check(atoms)
     measurements, error = None, None

@@ -132,8 +132,6 @@ class CrescentScene(Scene):
             for c, a in zip(self.centers(), self.amplitudes(), strict=True)
         ]
 
-    potentials = terms
-
     def build(self, start: str | None = None, *, pin: bool = True,
               cone: dict | None = None) -> Atoms:
         """The sheet from ``start``: ``"cone"`` (symmetry-breaking developable cone,
@@ -162,9 +160,6 @@ class CrescentScene(Scene):
         if d["span"] is None:  # the paper's placement: stored states stay as they were
             del d["span"]
         return d
-
-    from_info = Scene.from_dict.__func__  # the name older callers use
-    from_info = classmethod(from_info)
 
     def check(self, atoms: Atoms, dent_margin: float = 4.0, **_) -> SceneCheck:
         """A crescent: the forcing's symmetry broken, every potential pushing its way
