@@ -22,18 +22,22 @@ import json
 import math
 import os
 import sys
+import warnings
 from pathlib import Path
+
+# parse_args builds one subcommand per registered scene, so every command imports the
+# scenes (and with them the calculator, relaxation and state loading) anyway: these
+# are not worth hiding in functions.  The studies stay lazy.
+from . import __version__
+from .analysis.state import StateError, load_state, state_summary, to_json
+from .relaxation import ConvergenceWarning, relax
+from .scenes import ParameterError, hold, load_plugins, registered_scenes, scene_of
+from .scenes.crescent import MIN_SIDE
 
 
 def _scene(args) -> int:
     """Build a registered scene from its options, relax it (holding a target quantity
     if asked), check, measure, and write the trajectory and a JSON summary."""
-    import warnings
-
-    from . import __version__
-    from .relaxation import ConvergenceWarning, relax
-    from .scenes import hold, scene_of
-
     scene = args.scene_obj
     out = Path(args.output)
     log = None if args.quiet else sys.stdout
@@ -105,9 +109,6 @@ def _scene(args) -> int:
 
 
 def _analyze(args) -> int:
-    from .analysis.state import StateError, load_state, state_summary, to_json
-    from .scenes import scene_of
-
     path = Path(args.trajectory)
     if not path.exists():
         print(f"no such file: {path}", file=sys.stderr)
@@ -148,7 +149,6 @@ def _analyze(args) -> int:
 
 def _export(args) -> int:
     from .analysis.fields import write_fields
-    from .analysis.state import StateError, load_state
 
     if not Path(args.trajectory).exists():
         print(f"no such file: {args.trajectory}", file=sys.stderr)
@@ -323,8 +323,6 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
 def _scene_from_args(parser: argparse.ArgumentParser, args) -> None:
     """Build the scene (its own defaults and cross-checks); a bad value exits 2 naming
     the option, and the namespace gets every resolved parameter."""
-    from .scenes import ParameterError
-
     cls = args.scene_class
     given = {name: getattr(args, name) for name in cls.parameters()}
     try:
@@ -342,9 +340,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     """The command line, validated (argparse exits with 2 and names a bad option); a
     scene command's namespace holds the built scene (``scene_obj``) and its resolved
     parameters (e.g. the crescent's S = side / 2)."""
-    from .scenes import load_plugins, registered_scenes
-    from .scenes.crescent import MIN_SIDE
-
     load_plugins()
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
     sub = ap.add_subparsers(dest="command", required=True)

@@ -97,14 +97,14 @@ class Stalled(RuntimeError):
 
 
 class Uphill(RuntimeError):
-    """A prelude raised the energy well above its start (ASE's L-BFGS takes its steps
-    without a line search)."""
+    """A prelude kept the energy above its start (ASE's L-BFGS takes its steps without
+    a line search)."""
 
 
 #: A prelude stops once its energy has stayed above the start's for this many steps
 #: in a row: it is making the start worse, not better.  L-BFGS's first steps often
 #: climb for a step or two and recover (continuation points of the crescent study:
-#: +18-94 % at step 2), which must not count; the flat disc it wrecked stayed ~1e4
+#: +15-94 % at step 2), which must not count; the flat disc it wrecked stayed ~1e4
 #: times above its start for its whole 2000-step stall window.
 UPHILL_STEPS = 200
 
@@ -114,8 +114,9 @@ class _Guard:
     its state goes non-finite.  Also stops a run that makes no progress: no
     energy decrease beyond round-off and no new lowest fmax for ``window`` steps
     (an L-BFGS run on a sheet whose nodes had fallen into an attractive well once
-    ran its 10^6 steps).  Keeps the last finite positions, so a step into a
-    degenerate state can be undone."""
+    ran its 10^6 steps).  With ``uphill`` (a prelude), also stops a run whose energy
+    stayed above the start's for :data:`UPHILL_STEPS` steps.  Keeps the last finite
+    positions, so a step into a degenerate state can be undone."""
 
     def __init__(self, atoms: Atoms, window: int, uphill: bool = False):
         self.atoms = atoms

@@ -5,7 +5,7 @@ import pytest
 
 from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.paper import crescent_series
-from ase_sheet.studies.series import run_series
+from ase_sheet.studies.series import Series, run_series
 from ase_sheet.studies.store import StudyStore
 
 
@@ -136,6 +136,8 @@ def test_a_solved_reference_amplitude_seeds_rule_and_beta_series(tmp_path, seed_
     assert rows[1].amplitude == pytest.approx(row.amplitude * (0.11 / 0.102) ** 2)
     with pytest.raises(ValueError, match="needs a seed"):
         crescent_series("x", 20, pts, amplitude="seed")
+    with pytest.raises(ValueError, match="both swept and fixed"):
+        Series("x", [{"side": 20}], scene="crescent", fixed={"side": 20})
 
 
 def test_run_order_goes_outward_from_the_seed():

@@ -79,6 +79,9 @@ class Series:
         cls = scene_class(self.scene)
         names = set(cls.parameters())
         keys = list(self.points[0])
+        both = sorted(set(keys) & set(self.fixed))
+        if both:
+            raise ValueError(f"{where}: {both} are both swept and fixed")
         for p in self.points:
             if list(p) != keys:
                 raise ValueError(f"{where}: every point needs the keys {keys}, got {p!r}")
