@@ -33,6 +33,7 @@ from .analysis.state import StateError, load_state, state_summary, to_json
 from .relaxation import ConvergenceWarning, relax
 from .scenes import ParameterError, hold, load_plugins, registered_scenes, scene_of
 from .scenes.crescent import MIN_SIDE
+from .scenes.multilevel import levels_of, multilevel_start
 
 
 def _scene(args) -> int:
@@ -41,11 +42,21 @@ def _scene(args) -> int:
     scene = args.scene_obj
     out = Path(args.output)
     log = None if args.quiet else sys.stdout
-    atoms = scene.build(args.start)
+    levels = args.coarse_levels
+    if levels is None:  # the scene's default, where this scene has that many
+        levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
     if log:
         shown = ", ".join(f"{k} = {v:.5g}" if isinstance(v, float) else f"{k} = {v}"
                           for k, v in scene.todict().items() if v is not None)
-        log.write(f"{scene.name}: {len(atoms)} nodes, {shown}, method {args.method}\n")
+        log.write(f"{scene.name}: {shown}, method {args.method}, coarse levels {levels}\n")
+    try:
+        atoms, coarse = multilevel_start(scene, levels, args.start, log=log)
+    except ValueError as exc:  # more levels than the scene offers
+        print(f"ase-sheet {scene.name}: error: --coarse-levels: {exc}", file=sys.stderr)
+        return 2
+    started_coarse = bool(coarse) and not coarse[-1].get("dropped")
+    if log:
+        log.write(f"{scene.name}: {len(atoms)} nodes\n")
     history, search_error = None, None
     held = {q: getattr(args, f"hold_{q}") for q in scene.targets}
     held = {q: v for q, v in held.items() if v is not None}
@@ -60,8 +71,11 @@ def _scene(args) -> int:
                                   log=log, method=args.method)
             except RuntimeError as exc:  # reported; the state reached is still written
                 search_error = str(exc)
+        # a prolonged coarse state needs no L-BFGS prelude (measured on the standard
+        # crescent: 42 s in all without it, 49 s with it, the same state)
         result = relax(
-            atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet
+            atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet,
+            prelude=None if started_coarse else "lbfgs",
         )
     scene = scene_of(atoms)  # a held quantity moved a parameter
     check = scene.check(atoms)
@@ -77,6 +91,7 @@ def _scene(args) -> int:
         "ase_sheet": __version__,
         "scene": {"name": scene.name, **scene.todict()},
         "relaxation": result.todict(),
+        "coarse_levels": coarse,
         "check": check.todict(),
         "measurements": clean,
         "measurement_error": error,
@@ -88,10 +103,11 @@ def _scene(args) -> int:
     json_path = out.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=2))
     status = "converged" if result.converged else f"NOT converged ({result.message})"
+    before = "".join(f" after {c['wall_time']:.1f} s on {c['nodes']} nodes" for c in coarse)
     print(
         f"status: {status}: fmax {result.fmax:.2e} (target {result.target_fmax:.0e}), "
         f"net force {max(abs(v) for v in result.net_force):.2e}, "
-        f"{result.steps} steps, {result.wall_time:.1f} s"
+        f"{result.steps} steps, {result.wall_time:.1f} s{before}"
     )
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
@@ -256,6 +272,7 @@ def _checked(kind, test, what):
 
 
 _positive = _checked(float, lambda v: math.isfinite(v) and v > 0, "a positive number")
+_levels = _checked(int, lambda v: v >= 0, "an integer >= 0")
 _count = _checked(int, lambda v: v >= 1, "an integer >= 1")
 _margin = _checked(float, lambda v: math.isfinite(v) and v >= 0, "a length >= 0 (a)")
 _finite = _checked(float, math.isfinite, "a finite number")
@@ -312,6 +329,9 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
                        metavar=q.upper(),
                        help=f"hold {q} at this value by adjusting {spec.parameter} "
                        f"(tolerance {spec.tol:g}){': ' + spec.help if spec.help else ''}")
+    c.add_argument("--coarse-levels", type=_levels, default=None, metavar="N",
+                   help="relax the same scene on N coarser lattices first (a multilevel "
+                   f"start; default {cls.coarse_levels}; 0: the start state itself)")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
     c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
     c.add_argument("-o", "--output", default=f"{cls.name}.traj")

@@ -1,6 +1,14 @@
 """Every relaxation method on the standard crescent scene, from the same starts.
 
 Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/bench_relax.md]``
+or ``python benchmarks/bench_relax.py --start cold [--out docs/bench_relax_cold.md]``
+
+``--start cold`` times the standard scene from scratch, side by side in one run: the
+cone start as relax() runs it (L-BFGS prelude to fmax 1e-3, then Newton) and the
+multilevel start (``ase_sheet.scenes.multilevel``: the same scene on a lattice of
+twice the spacing, relaxed the same way to fmax 1e-6, prolonged, then Newton), each
+phase with its wall time, steps, factorisations, Hessians and CG iterations, and the
+energy reached against the first path's.
 
 Scene: side 60, h = 0.102 a, S = 30 a, A = 1 (beta = 2.742 rad; ``--amplitude``).  Two starts:
 
@@ -117,6 +125,83 @@ def table(rows: list[dict], e_ref: float) -> str:
     return "\n".join(lines)
 
 
+def _phases(atoms, label: str, prelude: bool, fmax: float) -> list[dict]:
+    """Relax ``atoms`` as relax() does (optional L-BFGS prelude to 1e-3, then Newton to
+    ``fmax``), one dict per phase."""
+    from ase_sheet.relaxation import make_optimizer
+
+    out = []
+    if prelude:
+        t = time.perf_counter()
+        opt = make_optimizer("lbfgs", atoms)
+        opt.run(fmax=1e-3, steps=10**6)
+        out.append({"phase": f"{label}: L-BFGS prelude", "nodes": len(atoms),
+                    "steps": opt.nsteps, "wall": time.perf_counter() - t})
+    t = time.perf_counter()
+    opt = make_optimizer("newton", atoms, net_tol=fmax)
+    opt.run(fmax=fmax, steps=2000)
+    out.append({"phase": f"{label}: Newton", "nodes": len(atoms), "steps": opt.nsteps,
+                "wall": time.perf_counter() - t, "factorizations": opt.factorizations,
+                "t_factor": opt.t_factor, "t_hessian": opt.t_hessian,
+                "cg": opt.cg_iterations, "rejected": opt.rejected,
+                "energy": atoms.get_potential_energy(),
+                "fmax": float(np.abs(atoms.get_forces()).max())})
+    return out
+
+
+def cold(args) -> list[str]:
+    """The standard scene from scratch: the cone start and the multilevel start."""
+    from threadpoolctl import threadpool_limits
+
+    from ase_sheet.newton import net_external_force
+    from ase_sheet.scenes.crescent import CrescentScene
+    from ase_sheet.scenes.multilevel import COARSE_FMAX
+
+    scene = CrescentScene.create(side=args.side, amplitude=args.amplitude)
+    rows, totals = [], {}
+    with threadpool_limits(limits=1, user_api="blas"):  # as relax() runs
+        for path in args.paths:
+            t0 = time.perf_counter()
+            if path == "cone":
+                atoms = scene.build()
+                rows += _phases(atoms, "cone", True, 1e-9)
+            else:
+                coarse = scene.coarser()
+                catoms = coarse.build()
+                rows += _phases(catoms, f"multilevel, side {coarse.side}", True, COARSE_FMAX)
+                t = time.perf_counter()
+                atoms = scene.prolong(catoms)
+                rows.append({"phase": "multilevel: prolongation", "nodes": len(atoms),
+                             "wall": time.perf_counter() - t})
+                rows += _phases(atoms, f"multilevel, side {scene.side}", False, 1e-9)
+            totals[path] = {"wall": time.perf_counter() - t0,
+                            "energy": atoms.get_potential_energy(),
+                            "net": float(np.abs(net_external_force(atoms)).max()),
+                            "fmax": float(np.abs(atoms.get_forces()).max())}
+            print(f"[{path}] {totals[path]['wall']:.1f} s, E = {totals[path]['energy']:.12e}",
+                  flush=True)
+    e_ref = totals[args.paths[0]]["energy"]
+    lines = ["| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
+             "| rejected | E reached | fmax |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        fac = f"{r['factorizations']} ({r['t_factor']:.1f})" if "factorizations" in r else "-"
+        lines.append(
+            f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} | {r['wall']:.1f} | {fac} "
+            f"| {r['t_hessian']:.1f} | {r['cg']} | {r['rejected']} | {r['energy']:.12e} "
+            f"| {r['fmax']:.1e} |" if "factorizations" in r else
+            f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} | {r['wall']:.1f} "
+            "| - | - | - | - | - | - |")
+    lines += ["", "| path | wall s | E | (E - E_first)/E_first | fmax | net force |",
+              "|---|---|---|---|---|---|"]
+    for path, t in totals.items():
+        lines.append(f"| {path} | {t['wall']:.1f} | {t['energy']:.12e} "
+                     f"| {t['energy'] / e_ref - 1:+.1e} | {t['fmax']:.1e} | {t['net']:.1e} |")
+    first = totals[args.paths[0]]["wall"]
+    for path, t in list(totals.items())[1:]:
+        lines.append(f"\n{path}: {first / t['wall']:.2f}x faster than {args.paths[0]}")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--side", type=int, default=60)
@@ -124,9 +209,23 @@ def main() -> None:
     ap.add_argument("--amplitude", type=float, default=1.0, help="A of the first start")
     ap.add_argument("--methods", nargs="+", default=["cg", "lbfgs", "fire"])
     ap.add_argument("--starts", nargs="+", default=["cone", "continuation"])
+    ap.add_argument("--start", choices=["cold"], default=None,
+                    help="cold: time the scene from scratch per phase (cone vs multilevel)")
+    ap.add_argument("--paths", nargs="+", default=["cone", "multilevel"],
+                    choices=["cone", "multilevel"], help="with --start cold: paths to time")
     ap.add_argument("--out", default=None, help="also write the tables to this Markdown file")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    if args.start == "cold":
+        text = "\n".join(cold(args))
+        print(text)
+        if args.out:
+            Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.out).write_text(
+                f"# bench_relax --start cold: side {args.side}, h = 0.102 a, S = "
+                f"{args.side / 2:g} a, A = {args.amplitude:g}\n\ncommand: `python "
+                f"benchmarks/bench_relax.py {' '.join(sys.argv[1:])}`\n\n{text}\n")
+        return
 
     from ase_sheet.scenes import crescent
     from ase_sheet.scenes.crescent import check_crescent, deformation_angle, set_amplitude

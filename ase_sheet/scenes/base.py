@@ -178,6 +178,9 @@ class Scene(ABC):
     starts: ClassVar[tuple] = ("flat",)
     #: quantities a series may hold (name -> Target)
     targets: ClassVar[dict] = {}
+    #: coarser levels a cold start relaxes first by default (:mod:`.multilevel`;
+    #: needs :meth:`coarser` and :meth:`prolong`)
+    coarse_levels: ClassVar[int] = 0
 
     # ---- what a scene writes -------------------------------------------------------
     @abstractmethod
@@ -280,6 +283,16 @@ class Scene(ABC):
     def headline(self, measurements: dict) -> str:
         """The measurement a progress line shows (default: none)."""
         return ""
+
+    def coarser(self) -> Scene | None:
+        """The same physical scene on a lattice of twice the spacing (a multilevel
+        start's coarser level, :mod:`.multilevel`), or None where there is none."""
+        return None
+
+    def prolong(self, coarse: Atoms) -> Atoms:
+        """This scene's sheet (constraints, calculator, record as :meth:`build` makes
+        them) with positions carried over from a state of :meth:`coarser`."""
+        raise NotImplementedError(f"{self.name}: no prolongation from a coarser scene")
 
     def figures(self, measurements: dict, stem) -> list[str]:
         """PNG files drawn from :meth:`measure`'s output next to ``stem``; default none."""

@@ -25,6 +25,7 @@ from .measure import check_crescent, has_sharp_tip
 from .profile import deformation_angle
 from .report import LATTICE_WIDTH, analyze, write_figures
 from .start import cone_guess, dents
+from .transfer import prolong
 
 #: Amplitude giving beta ~ 2.74 rad in the standard scene (side 60, h = 0.102 a,
 #: S = 30 a); measured with ``find_amplitude`` (see benchmarks/bench_relax.py).
@@ -33,6 +34,23 @@ REFERENCE = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
 #: Smallest hexagon side: below it the six potentials (xi = 1 a) and the measurement
 #: margins (4 a) leave no crescent to measure.
 MIN_SIDE = 10
+
+#: Smallest potential range (a) a coarser level may have: at xi = 0.25 a (side 15 below
+#: the standard scene) the sheet slipped past the centres between its nodes and the
+#: relaxed state held no crescent (E 7e-10); at xi = 0.5 a (side 30) it held.
+MIN_COARSE_XI = 0.5
+
+#: Smallest side a coarser level may have: the small test scene's coarser level (side
+#: 10, S = 5 a, xi = 0.5 a) escaped its potentials (the check failed and the start fell
+#: back to the cone); the standard scene's (side 30) held.  Sides between: not measured.
+MIN_COARSE_SIDE = 30
+
+#: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
+#: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
+#: so A / 256 makes the potential energy, like the stretching (k fixed) and bending
+#: (J ~ h^2) energies, a quarter of the finer scene's.  Measured: the standard scene's
+#: coarser level relaxes to 1.8664e-3 = 0.2503 of 7.4581e-3.
+COARSER_AMPLITUDE = 1.0 / 256.0
 
 
 def scaled_amplitude(thickness: float, separation: float, reference: dict | None = None) -> float:
@@ -142,7 +160,10 @@ class CrescentScene(Scene):
         atoms = hexagonal_sheet(self.side)
         pos = atoms.positions
         if start == "cone":
-            pos[:, 2] = cone_guess(pos, self, **(cone or {}))
+            # the cone's lengths in units of xi, so that a similar (coarser) scene
+            # starts from a similar shape; xi = 1 gives cone_guess's defaults
+            lengths = {"core": 3.0 * self.xi, "dent": 0.5 * self.xi, "width": 4.0 * self.xi}
+            pos[:, 2] = cone_guess(pos, self, **{**lengths, **(cone or {})})
         elif start == "dents":
             pos[:, 2] = dents(pos, self)
         else:
@@ -153,6 +174,31 @@ class CrescentScene(Scene):
         atoms.positions = pos
         atoms.set_constraint(MirrorSymmetry.from_atoms(atoms, pin="center" if pin else None))
         self.apply(atoms)
+        return atoms
+
+    coarse_levels = 1
+
+    def coarser(self) -> CrescentScene | None:
+        """The similar scene on a lattice of twice the spacing: side, h, S, xi and span
+        halved in lattice units, A times :data:`COARSER_AMPLITUDE`; None when the side
+        is odd or the result would have side < :data:`MIN_COARSE_SIDE` or xi <
+        :data:`MIN_COARSE_XI`."""
+        if self.side % 2 or self.side // 2 < MIN_COARSE_SIDE or self.xi / 2 < MIN_COARSE_XI:
+            return None
+        return self.replace(
+            side=self.side // 2, thickness=self.thickness / 2,
+            separation=self.separation / 2, amplitude=self.amplitude * COARSER_AMPLITUDE,
+            xi=self.xi / 2, span=None if self.span is None else self.span / 2)
+
+    def prolong(self, coarse: Atoms) -> Atoms:
+        """This scene's sheet with the positions of ``coarse`` (a state of
+        :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
+        (:func:`~.transfer.prolong`), lengths doubled; the mirror pin as ``coarse``'s."""
+        side = scene_of(coarse).side
+        pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
+                     for c in coarse.constraints)
+        atoms = self.build(pin=pinned)
+        atoms.positions = prolong(coarse.positions, side)
         return atoms
 
     def todict(self) -> dict:

@@ -1,0 +1,81 @@
+"""A multilevel cold start: relax the same physical scene on coarser lattices first.
+
+A scene that offers :meth:`~.base.Scene.coarser` (a similar scene on a lattice of twice
+the spacing) and :meth:`~.base.Scene.prolong` (its state carried onto the finer
+lattice) can start cold from the coarsest level: each level costs a fraction of the
+next (a quarter of the nodes), and the finer level starts from the coarser one's
+shape instead of a guess.  The coarse states are starts, never results: the caller
+relaxes the sheet this returns, and a coarse state that fails its scene's check (the
+sheet on another branch) is dropped for the scene's own cold start.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ase import Atoms
+
+from ..relaxation import relax
+from .base import Scene
+
+#: Force tolerance (k a) of the coarser levels: a start needs no more (measured on the
+#: standard crescent: the same final state as with 1e-9, a few Newton steps fewer).
+COARSE_FMAX = 1e-6
+
+
+def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
+    """``[scene, scene.coarser(), ...]`` with ``levels`` coarser scenes; when the scene
+    offers fewer, ValueError naming how many (``at_most``: the ones it offers)."""
+    if isinstance(levels, bool) or not isinstance(levels, int) or levels < 0:
+        raise ValueError(f"levels must be an int >= 0, got {levels!r}")
+    chain = [scene]
+    for _ in range(levels):
+        coarser = chain[-1].coarser()
+        if coarser is None and at_most:
+            break
+        if coarser is None:
+            raise ValueError(f"{scene.name}: this scene offers {len(chain) - 1} coarser "
+                             f"level(s), not {levels}")
+        chain.append(coarser)
+    return chain
+
+
+def multilevel_start(scene: Scene, levels: int, start: str | None = None,
+                     fmax: float = COARSE_FMAX, log=None) -> tuple[Atoms, list[dict]]:
+    """A start for ``scene``: its ``levels`` coarser scenes relaxed in turn from the
+    coarsest one's ``start`` (Newton with relax()'s L-BFGS prelude on the coarsest,
+    plain Newton after each prolongation) to ``fmax``, the last prolonged onto
+    ``scene``'s sheet.  ``levels = 0`` is ``scene.build(start)``.
+
+    Returns ``(atoms, report)``: the unrelaxed sheet of ``scene`` and one dict per
+    coarse level (nodes, status, energy, steps, wall time, the check's verdict).  When
+    a level's state fails its scene's check, the report says so and ``atoms`` is
+    ``scene.build(start)`` instead: a coarse branch must not choose the fine one.
+    """
+    chain = levels_of(scene, levels)
+    if levels == 0:
+        return scene.build(start), []
+    report: list[dict] = []
+    atoms = None
+    for depth, level in enumerate(reversed(chain[1:])):
+        t0 = time.perf_counter()
+        atoms = level.build(start) if depth == 0 else level.prolong(atoms)
+        result = relax(atoms, fmax=fmax, net_tol=fmax, log=log, quiet=log is None,
+                       prelude="lbfgs" if depth == 0 else None)
+        check = level.check(atoms)
+        report.append({
+            "level": levels - depth, "nodes": len(atoms), "status": result.status,
+            "energy": result.energy, "fmax": result.fmax,
+            "steps": [(s["method"], s["steps"]) for s in result.stages],
+            "wall_time": time.perf_counter() - t0, "check": check.message, "ok": check.ok,
+        })
+        if log is not None:
+            log.write(f"level {levels - depth} ({len(atoms)} nodes): {result.status}, "
+                      f"E {result.energy:.10e}, {check.message}, "
+                      f"{report[-1]['wall_time']:.1f} s\n")
+        if not check.ok:
+            report[-1]["dropped"] = True
+            if log is not None:
+                log.write("the coarse state fails the scene's check: cold start instead\n")
+            return scene.build(start), report
+    return scene.prolong(atoms), report

@@ -1,0 +1,104 @@
+"""The multilevel cold start: coarser similar scenes, prolongation, the fallback."""
+
+import numpy as np
+import pytest
+
+from ase_sheet.scenes.crescent import CrescentScene, restrict
+from ase_sheet.scenes.crescent import scene as crescent_scene
+from ase_sheet.scenes.multilevel import levels_of, multilevel_start
+
+
+def test_the_coarser_crescent_halves_every_length_and_refuses_what_escapes():
+    fine = CrescentScene.create()  # the standard scene
+    c = fine.coarser()
+    assert (c.side, c.thickness, c.separation, c.xi, c.k) == (30, 0.051, 15.0, 0.5, 1.0)
+    assert c.amplitude == pytest.approx(1.0 / 256, rel=1e-15)
+    assert c.coarser() is None  # xi would be 0.25 a: the sheet slipped past the centres
+    assert CrescentScene.create(side=61, separation=30).coarser() is None  # odd side
+    assert CrescentScene.create(side=40).coarser() is None  # side 20 < MIN_COARSE_SIDE
+    assert CrescentScene.create(side=80, span=30.0).coarser().span == 15.0
+    with pytest.raises(ValueError, match="offers 1 coarser level"):
+        levels_of(fine, 2)
+    assert len(levels_of(fine, 3, at_most=True)) == 2
+    with pytest.raises(ValueError, match="levels must be"):
+        levels_of(fine, -1)
+
+
+def _smooth(atoms, lift):
+    """A smooth, doubly curved shape held ``lift`` a above the centres' plane (in the
+    scene's own lattice units)."""
+    p = atoms.positions
+    r2 = (p[:, 0] ** 2 + p[:, 1] ** 2) / (len(atoms) ** 0.5) ** 2
+    p[:, 2] = lift + 0.8 * np.sin(3.0 * r2) * (len(atoms) ** 0.5 / 105.0)
+    atoms.positions = p
+    return atoms
+
+
+def test_the_coarser_scene_has_a_quarter_of_every_energy_of_the_same_shape():
+    """The similarity the multilevel start rests on: the same physical shape on the
+    coarser scene (the fine state restricted) has a quarter of each energy.  Negative
+    control: the lattice check's A * 512^-1 per halving (fixed xi) halves the
+    potential's share instead."""
+    fine = CrescentScene.create()
+    fa = _smooth(fine.build(), lift=4.0)
+    coarse = fine.coarser()
+    ca = coarse.build()
+    ca.positions = restrict(fa.positions, fine.side)
+    ef, ec = fa.calc.get_energy_split(fa), ca.calc.get_energy_split(ca)
+    for term in ("stretching", "bending", "potential"):
+        assert ef[term] > 0
+        assert ec[term] / ef[term] == pytest.approx(0.25, rel=0.01), term
+    other = coarse.replace(amplitude=fine.amplitude / 512, xi=fine.xi).build()
+    other.positions = ca.positions
+    ratio = other.calc.get_energy_split(other)["potential"] / ef["potential"]
+    assert ratio == pytest.approx(0.125, rel=0.05)
+
+
+def test_prolong_keeps_the_coarse_nodes_and_the_pin():
+    fine = CrescentScene.create()
+    coarse = fine.coarser()
+    for pin in (True, False):
+        ca = coarse.build(pin=pin)
+        fa = fine.prolong(ca)
+        assert len(fa) == len(fine.build())
+        mirror = fa.constraints[0]
+        assert (mirror.pin is not None) == pin
+        back = restrict(fa.positions, fine.side)
+        assert np.abs(back - ca.positions).max() < 1e-12
+        assert fa.info["crescent"]["side"] == 60  # the fine scene's record
+
+
+def test_a_coarse_state_that_fails_its_check_falls_back_to_the_cold_start(monkeypatch):
+    """Negative control of the driver: the small scene's coarser level (side 10, below
+    MIN_COARSE_SIDE, allowed here) escapes its potentials; the start must then be the
+    fine scene's own cone, not the escaped shape."""
+    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
+    atoms, report = multilevel_start(scene, 1)
+    assert len(report) == 1 and report[0]["nodes"] == 331
+    assert not report[0]["ok"] and report[0]["dropped"]
+    assert "escaped" in report[0]["check"]
+    assert np.array_equal(atoms.positions, scene.build().positions)
+    same, none = multilevel_start(scene, 0)
+    assert none == [] and np.array_equal(same.positions, atoms.positions)
+
+
+def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys):
+    from ase_sheet.cli import main
+
+    assert main(["crescent", "--side", "60", "--coarse-levels", "2", "--quiet"]) == 2
+    assert "--coarse-levels" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_standard_scene_from_its_coarser_level_reaches_the_published_state():
+    """Issue 15's criterion: the multilevel path lands in the published minimum
+    (E = 7.4581388706e-3 to 1e-10 relative; tests/test_golden.py pins it)."""
+    from ase_sheet.relaxation import relax
+
+    scene = CrescentScene.create()
+    atoms, report = multilevel_start(scene, 1)
+    assert report[0]["ok"] and report[0]["nodes"] == 2791
+    r = relax(atoms, prelude=None, quiet=True)
+    assert r.converged
+    assert r.energy == pytest.approx(7.4581388706e-3, rel=1e-10)
