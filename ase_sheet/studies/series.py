@@ -40,6 +40,7 @@ from ase import Atoms
 
 from ..relaxation import ConvergenceWarning, relax
 from ..scenes import scene_class, scene_of
+from ..scenes.multilevel import levels_of, multilevel_start
 from ..scenes.target import hold, secant_slope
 
 
@@ -199,10 +200,10 @@ def _params(atoms: Atoms) -> dict:
     return scene_of(atoms).todict()
 
 
-def _relax(atoms: Atoms, fmax: float, options: dict):
+def _relax(atoms: Atoms, fmax: float, options: dict, prelude: str | None = "lbfgs"):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        result = relax(atoms, fmax=fmax, quiet=True)
+        result = relax(atoms, fmax=fmax, quiet=True, prelude=prelude)
     return result, scene_of(atoms).check(atoms, **options)
 
 
@@ -257,10 +258,18 @@ def advance(
 
 
 def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
+    """A cold start: from the scene's coarser levels where it offers them (its default
+    :attr:`~ase_sheet.scenes.Scene.coarse_levels`, :mod:`ase_sheet.scenes.multilevel`),
+    else from its default start."""
     t0 = time.perf_counter()
-    atoms = scene_class(series.scene).create(**series.fixed, **target).build()
-    result, check = _relax(atoms, series.fmax, series.analysis)
-    rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0)
+    scene = scene_class(series.scene).create(**series.fixed, **target)
+    levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
+    atoms, coarse = multilevel_start(scene, levels)
+    started_coarse = bool(coarse) and not coarse[-1].get("dropped")
+    result, check = _relax(atoms, series.fmax, series.analysis,
+                           prelude=None if started_coarse else "lbfgs")
+    rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0,
+               coarse_levels=coarse)
     if not (result.converged and (check.ok or check.branch)):
         rec["failure"] = result.message if check.ok or check.branch else check.message
     return atoms, rec
