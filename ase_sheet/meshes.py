@@ -139,3 +139,31 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
     new = -np.ones(len(pos), dtype=np.int64)
     new[used] = np.arange(len(used))
     return sheet_from_triangles(start[used], new[tri], rest_lengths=spacing)
+
+
+def interpolate(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
+                at: np.ndarray) -> np.ndarray:
+    """Values (N, k) given at the nodes (N, 2) of a triangle mesh (T, 3), interpolated
+    linearly at ``at`` (M, 2): in the triangle containing each point, or, for a point
+    outside the mesh, extrapolated from the triangle nearest to containing it.  Used
+    to carry a state onto another mesh of the same flat domain (a finer one)."""
+    from scipy.spatial import cKDTree
+
+    points, at = np.asarray(points, float)[:, :2], np.asarray(at, float)[:, :2]
+    values = np.asarray(values, float)
+    tri = np.asarray(triangles, dtype=np.int64)
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    k = min(8, len(tri))
+    _, cand = cKDTree((a + b + c) / 3.0).query(at, k=k)
+    cand = cand.reshape(len(at), k)
+    # barycentric coordinates of every point in each candidate triangle
+    A, B, C = a[cand], b[cand], c[cand]
+    v0, v1, v2 = B - A, C - A, at[:, None, :] - A
+    den = v0[..., 0] * v1[..., 1] - v0[..., 1] * v1[..., 0]
+    l1 = (v2[..., 0] * v1[..., 1] - v2[..., 1] * v1[..., 0]) / den
+    l2 = (v0[..., 0] * v2[..., 1] - v0[..., 1] * v2[..., 0]) / den
+    lam = np.stack([1.0 - l1 - l2, l1, l2], axis=-1)
+    best = np.argmax(lam.min(axis=-1), axis=1)  # inside: all >= 0; else least outside
+    rows = np.arange(len(at))
+    t, w = tri[cand[rows, best]], lam[rows, best]
+    return np.einsum("mj,mjk->mk", w, values[t])

@@ -3,12 +3,13 @@
 Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/bench_relax.md]``
 or ``python benchmarks/bench_relax.py --start cold [--out docs/bench_relax_cold.md]``
 
-``--start cold`` times the standard scene from scratch, side by side in one run: the
-cone start as relax() runs it (L-BFGS prelude to fmax 1e-3, then Newton) and the
-multilevel start (``ase_sheet.scenes.multilevel``: the same scene on a lattice of
-twice the spacing, relaxed the same way to fmax 1e-6, prolonged, then Newton), each
-phase with its wall time, steps, factorisations, Hessians and CG iterations, and the
-energy reached against the first path's.
+``--start cold`` times a scene from scratch (default: the standard crescent; ``--scene
+dcone --set spacing=0.5``), side by side in one run: its default start as relax() runs
+it (L-BFGS prelude to fmax 1e-3, then Newton) and the multilevel start
+(``ase_sheet.scenes.multilevel``: the scene's coarser levels, the coarsest relaxed the
+same way and each finer one by Newton from its prolongation, to fmax 1e-6 below the
+scene and 1e-9 on it), each phase with its wall time, steps, factorisations, Hessians
+and CG iterations, and the state reached against the first path's.
 
 Scene: side 60, h = 0.102 a, S = 30 a, A = 1 (beta = 2.742 rad; ``--amplitude``).  Two starts:
 
@@ -150,55 +151,75 @@ def _phases(atoms, label: str, prelude: bool, fmax: float) -> list[dict]:
 
 
 def cold(args) -> list[str]:
-    """The standard scene from scratch: the cone start and the multilevel start."""
+    """A scene from scratch: its default start, and the multilevel start."""
     from threadpoolctl import threadpool_limits
 
     from ase_sheet.newton import net_external_force
-    from ase_sheet.scenes.crescent import CrescentScene
-    from ase_sheet.scenes.multilevel import COARSE_FMAX
+    from ase_sheet.scenes import scene_class
+    from ase_sheet.scenes.multilevel import COARSE_FMAX, levels_of
 
-    scene = CrescentScene.create(side=args.side, amplitude=args.amplitude)
+    given = dict(kv.split("=", 1) for kv in args.set)
+    cls = scene_class(args.scene)
+    hints = {k: v[1] for k, v in cls.parameters().items()}
+    params = {k: type(hints[k])(v) if hints.get(k) is not None else float(v)
+              for k, v in given.items()}
+    if args.scene == "crescent":
+        params.setdefault("side", args.side)
+        params.setdefault("amplitude", args.amplitude)
+    scene = cls.create(**params)
+    chain = levels_of(scene, cls.coarse_levels, at_most=True)
     rows, totals = [], {}
     with threadpool_limits(limits=1, user_api="blas"):  # as relax() runs
         for path in args.paths:
             t0 = time.perf_counter()
             if path == "cone":
                 atoms = scene.build()
-                rows += _phases(atoms, "cone", True, 1e-9)
+                rows += _phases(atoms, "default start", True, 1e-9)
             else:
-                coarse = scene.coarser()
-                catoms = coarse.build()
-                rows += _phases(catoms, f"multilevel, side {coarse.side}", True, COARSE_FMAX)
-                t = time.perf_counter()
-                atoms = scene.prolong(catoms)
-                rows.append({"phase": "multilevel: prolongation", "nodes": len(atoms),
-                             "wall": time.perf_counter() - t})
-                rows += _phases(atoms, f"multilevel, side {scene.side}", False, 1e-9)
+                atoms = None
+                for depth, level in enumerate(reversed(chain)):
+                    last = depth == len(chain) - 1
+                    label = f"multilevel, level {len(chain) - 1 - depth}"
+                    if depth:
+                        t = time.perf_counter()
+                        atoms = level.prolong(atoms)
+                        rows.append({"phase": f"{label}: prolongation", "nodes": len(atoms),
+                                     "wall": time.perf_counter() - t})
+                    else:
+                        atoms = level.build()
+                    rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX)
             totals[path] = {"wall": time.perf_counter() - t0,
                             "energy": atoms.get_potential_energy(),
                             "net": float(np.abs(net_external_force(atoms)).max()),
-                            "fmax": float(np.abs(atoms.get_forces()).max())}
+                            "fmax": float(np.abs(atoms.get_forces()).max()),
+                            "positions": atoms.positions.copy()}
             print(f"[{path}] {totals[path]['wall']:.1f} s, E = {totals[path]['energy']:.12e}",
                   flush=True)
-    e_ref = totals[args.paths[0]]["energy"]
-    lines = ["| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
+    first = args.paths[0]
+    e_ref = totals[first]["energy"]
+    lines = [f"scene: {scene.name} " + ", ".join(f"{k} = {v:g}" for k, v in scene.todict().items()
+                                                 if isinstance(v, (int, float))),
+             f"levels (0 = the scene): {len(chain) - 1} coarser", "",
+             "| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
              "| rejected | E reached | fmax |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        fac = f"{r['factorizations']} ({r['t_factor']:.1f})" if "factorizations" in r else "-"
-        lines.append(
-            f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} | {r['wall']:.1f} | {fac} "
-            f"| {r['t_hessian']:.1f} | {r['cg']} | {r['rejected']} | {r['energy']:.12e} "
-            f"| {r['fmax']:.1e} |" if "factorizations" in r else
-            f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} | {r['wall']:.1f} "
-            "| - | - | - | - | - | - |")
-    lines += ["", "| path | wall s | E | (E - E_first)/E_first | fmax | net force |",
-              "|---|---|---|---|---|---|"]
+        if "factorizations" in r:
+            lines.append(
+                f"| {r['phase']} | {r['nodes']} | {r['steps']} | {r['wall']:.1f} "
+                f"| {r['factorizations']} ({r['t_factor']:.1f}) | {r['t_hessian']:.1f} "
+                f"| {r['cg']} | {r['rejected']} | {r['energy']:.12e} | {r['fmax']:.1e} |")
+        else:
+            lines.append(f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} "
+                         f"| {r['wall']:.1f} | - | - | - | - | - | - |")
+    lines += ["", f"| path | wall s | E | (E - E_{first})/E_{first} | max node distance "
+              f"from {first}'s (a) | fmax | net force |", "|---|---|---|---|---|---|---|"]
     for path, t in totals.items():
+        dist = float(np.linalg.norm(t["positions"] - totals[first]["positions"], axis=1).max())
         lines.append(f"| {path} | {t['wall']:.1f} | {t['energy']:.12e} "
-                     f"| {t['energy'] / e_ref - 1:+.1e} | {t['fmax']:.1e} | {t['net']:.1e} |")
-    first = totals[args.paths[0]]["wall"]
+                     f"| {t['energy'] / e_ref - 1:+.1e} | {dist:.1e} | {t['fmax']:.1e} "
+                     f"| {t['net']:.1e} |")
     for path, t in list(totals.items())[1:]:
-        lines.append(f"\n{path}: {first / t['wall']:.2f}x faster than {args.paths[0]}")
+        lines.append(f"\n{path}: {totals[first]['wall'] / t['wall']:.2f}x faster than {first}")
     return lines
 
 
@@ -212,7 +233,11 @@ def main() -> None:
     ap.add_argument("--start", choices=["cold"], default=None,
                     help="cold: time the scene from scratch per phase (cone vs multilevel)")
     ap.add_argument("--paths", nargs="+", default=["cone", "multilevel"],
-                    choices=["cone", "multilevel"], help="with --start cold: paths to time")
+                    choices=["cone", "multilevel"], help="with --start cold: paths to time "
+                    "(cone: the scene's default start)")
+    ap.add_argument("--scene", default="crescent", help="with --start cold: the scene")
+    ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",
+                    help="with --start cold: scene parameters (e.g. spacing=0.5)")
     ap.add_argument("--out", default=None, help="also write the tables to this Markdown file")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -222,8 +247,7 @@ def main() -> None:
         if args.out:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
             Path(args.out).write_text(
-                f"# bench_relax --start cold: side {args.side}, h = 0.102 a, S = "
-                f"{args.side / 2:g} a, A = {args.amplitude:g}\n\ncommand: `python "
+                f"# bench_relax --start cold: {args.scene}\n\ncommand: `python "
                 f"benchmarks/bench_relax.py {' '.join(sys.argv[1:])}`\n\n{text}\n")
         return
 

@@ -102,3 +102,41 @@ def test_the_standard_scene_from_its_coarser_level_reaches_the_published_state()
     r = relax(atoms, prelude=None, quiet=True)
     assert r.converged
     assert r.energy == pytest.approx(7.4581388706e-3, rel=1e-10)
+
+
+def test_interpolate_is_exact_for_linear_fields_and_second_order_otherwise():
+    from ase_sheet import meshes
+    from ase_sheet.lattice import Topology
+
+    coarse, fine = meshes.disc(10, 1.0), meshes.disc(10, 0.5)
+    tri = Topology.from_atoms(coarse).triangles
+    x, y = coarse.positions[:, 0], coarse.positions[:, 1]
+    fx, fy = fine.positions[:, 0], fine.positions[:, 1]
+    linear = np.c_[x, y, 0.3 * x - 0.2 * y + 1.0]
+    out = meshes.interpolate(coarse.positions, tri, linear, fine.positions)
+    assert np.abs(out - np.c_[fx, fy, 0.3 * fx - 0.2 * fy + 1.0]).max() < 1e-12
+    # a quadratic is not reproduced (negative control) but, inside the coarse disc, its
+    # error is set by the coarse spacing: |f''| a^2 / 8 at most, 0.1 / 8 here; beyond
+    # the coarse disc's edge it is extrapolated
+    quad = meshes.interpolate(coarse.positions, tri, (0.05 * x**2)[:, None], fine.positions)
+    err = np.abs(quad[:, 0] - 0.05 * fx**2)
+    inside = np.hypot(fx, fy) < 9.0
+    assert 1e-3 < err[inside].max() <= 0.1 / 8 + 1e-12
+    assert err.max() < 0.1
+
+
+def test_the_dcone_coarser_doubles_the_spacing_and_prolongs_a_symmetric_state():
+    from ase_sheet.scenes import DConeScene
+
+    scene = DConeScene.create(radius=8.0, support=5.0, spacing=0.25)
+    assert scene.coarser().spacing == 0.5 and scene.coarser().coarser().spacing == 1.0
+    assert scene.coarser().coarser().coarser() is None  # spacing 2 > the tube (1 a)
+    coarse = scene.coarser().build()
+    coarse.positions[:, 2] += 0.1 * np.cos(coarse.positions[:, 0])  # y-symmetric change
+    fine = scene.prolong(coarse)
+    assert len(fine) == len(scene.mesh)
+    p = fine.positions
+    assert p[scene.centre(), 2] == -scene.depth
+    # mirror images of each other: the same z (the constraint's pairs)
+    mirror = fine.constraints[0]
+    assert np.abs(p[mirror.pairs[:, 0], 2] - p[mirror.pairs[:, 1], 2]).max() < 1e-12

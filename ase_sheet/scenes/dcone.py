@@ -35,7 +35,7 @@ from ..constraints import MirrorSymmetry
 from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
 from ..terms import RingSupport
-from .base import ParameterError, Scene, SceneCheck, parameter, register_scene
+from .base import ParameterError, Scene, SceneCheck, parameter, register_scene, scene_of
 
 
 @register_scene
@@ -120,6 +120,32 @@ class DConeScene(Scene):
         p[c, 2] = -self.depth
         atoms.set_positions(p, apply_constraint=False)
         super().apply(atoms)
+
+    # a coarser level needs the ring's cross-section resolved: measured at tube 1 a,
+    # spacing 1 (the default scene) is the coarsest the d-cone study uses
+    coarse_levels = 2
+
+    def coarser(self) -> DConeScene | None:
+        """The same disc on a mesh of twice the spacing (k and J unchanged: the
+        equilateral lattice's moduli do not depend on the spacing), or None when the
+        spacing would exceed the ring's tube radius."""
+        if 2 * self.spacing > self.tube:
+            return None
+        return self.replace(spacing=2 * self.spacing)
+
+    def prolong(self, coarse: Atoms) -> Atoms:
+        """This disc with ``coarse``'s shape (a state of :meth:`coarser`) interpolated
+        linearly at its nodes (:func:`~ase_sheet.meshes.interpolate`), mirror-symmetric,
+        the centre at -depth."""
+        flat = scene_of(coarse).mesh
+        atoms = self.build()
+        # through the constraints: an image node takes its master's mirror image (the
+        # extrapolation beyond the coarse disc's edge need not be symmetric), the
+        # centre and the pin keep their held coordinates
+        atoms.set_positions(meshes.interpolate(
+            flat.positions, Topology.from_atoms(flat).triangles, coarse.positions,
+            self.mesh.positions))
+        return atoms
 
     def todict(self) -> dict:
         return {**asdict(self), "J": self.J}
