@@ -11,7 +11,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
-    {"kernels", "lattice", "material", "hessian", "io"},
+    {"kernels", "lattice", "material", "hessian", "io", "meshes", "refinement"},
     {"terms"},
     {"constraints"},
     {"calculator"},
