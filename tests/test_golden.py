@@ -12,6 +12,10 @@ at ~1e-6 (2026-12-17: a fresh venv's numpy 2.4.6 / SciPy 1.17.1 took 979 Newton 
 instead of 983 and stopped at fmax 3.3e-10 with the width 1.0e-6 above its pinned
 value, at session 5's code as at this session's); one more step (fmax 2e-13) brought
 the width to 3.9e-8 of it.  A change that moves them is a bug until explained.
+Since session 7 the fixture relaxes the scene the way the main job (`ase-sheet
+crescent`) does, from its coarser level (docs/cold_start.md): the same state as the
+cone start's (energy to 3.4e-15, nodes to 1.6e-6 a at fmax 1e-9), so the same pinned
+values.
 """
 
 import numpy as np
@@ -19,8 +23,9 @@ import pytest
 from conftest import SMALL
 
 from ase_sheet.relaxation import relax
-from ase_sheet.scenes import crescent
+from ase_sheet.scenes import CrescentScene, crescent
 from ase_sheet.scenes.crescent import analyze
+from ase_sheet.scenes.multilevel import multilevel_start
 
 GOLDEN_COMMIT = "f2f297e"  # 2026-12-15, session 4; docs/standard_crescent.md
 GOLDEN = {
@@ -36,8 +41,10 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def standard():
-    atoms = crescent()  # side 60, h = 0.102, S = 30, A = 1
-    result = relax(atoms, fmax=1e-9, quiet=True)  # the published procedure
+    # side 60, h = 0.102, S = 30, A = 1, as the main job relaxes it
+    atoms, coarse = multilevel_start(CrescentScene.create(), 1)
+    assert coarse[0]["ok"] and coarse[0]["nodes"] == 2791
+    result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
     assert result.converged
     # measured where they no longer depend on the path (see the module docstring)
     relax(atoms, fmax=1e-11, quiet=True, prelude=None)

@@ -90,20 +90,6 @@ def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys):
     assert "--coarse-levels" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_the_standard_scene_from_its_coarser_level_reaches_the_published_state():
-    """Issue 15's criterion: the multilevel path lands in the published minimum
-    (E = 7.4581388706e-3 to 1e-10 relative; tests/test_golden.py pins it)."""
-    from ase_sheet.relaxation import relax
-
-    scene = CrescentScene.create()
-    atoms, report = multilevel_start(scene, 1)
-    assert report[0]["ok"] and report[0]["nodes"] == 2791
-    r = relax(atoms, prelude=None, quiet=True)
-    assert r.converged
-    assert r.energy == pytest.approx(7.4581388706e-3, rel=1e-10)
-
-
 def test_interpolate_is_exact_for_linear_fields_and_second_order_otherwise():
     from ase_sheet import meshes
     from ase_sheet.lattice import Topology
