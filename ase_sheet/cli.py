@@ -112,6 +112,9 @@ def _scene(args) -> int:
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
+    if started_coarse and not check.ok:
+        print(f"the state was relaxed from {len(coarse)} coarser level(s); try the start "
+              "state itself: --coarse-levels 0")
     if measurements is not None:
         for line in scene.describe(measurements):
             print(line)

@@ -188,6 +188,14 @@ def cold(args) -> list[str]:
                     else:
                         atoms = level.build()
                     rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX)
+                    check = level.check(atoms)
+                    if not last and not check.ok:  # as multilevel_start: drop it
+                        rows.append({"phase": f"{label}: fails its check ({check.message}); "
+                                     "dropped, the default start instead",
+                                     "nodes": len(atoms), "wall": 0.0})
+                        atoms = scene.build()
+                        rows += _phases(atoms, "default start", True, 1e-9)
+                        break
             totals[path] = {"wall": time.perf_counter() - t0,
                             "energy": atoms.get_potential_energy(),
                             "net": float(np.abs(net_external_force(atoms)).max()),

@@ -126,3 +126,29 @@ def test_the_dcone_coarser_doubles_the_spacing_and_prolongs_a_symmetric_state():
     # mirror images of each other: the same z (the constraint's pairs)
     mirror = fine.constraints[0]
     assert np.abs(p[mirror.pairs[:, 0], 2] - p[mirror.pairs[:, 1], 2]).max() < 1e-12
+
+
+def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkeypatch):
+    """The studies' cold start: a state reached from a coarser level that fails the
+    scene's check is not kept; the scene's own start decides (here the coarse start is
+    replaced by a flat sheet 10 a above the centres, which stays there, escaped)."""
+    from ase_sheet.studies import series as series_module
+    from ase_sheet.studies.series import Series
+
+    def fake(scene, levels, start=None, **_):
+        atoms = scene.build()
+        atoms.positions[:, 2] = 10.0
+        return atoms, [{"level": 1, "ok": True, "nodes": 0}]
+
+    monkeypatch.setattr(series_module, "multilevel_start", fake)
+    monkeypatch.setattr(crescent_scene.CrescentScene, "coarse_levels", 1)
+    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    s = Series("cold", [{"thickness": 0.102}], scene="crescent",
+               fixed={"side": 20, "separation": 10.0, "amplitude": 0.003})
+    atoms, rec = series_module._cold(s, {"thickness": 0.102})
+    assert "failure" not in rec and rec["converged"]
+    assert "escaped" in rec["coarse_levels"][0]["fine_check"]
+    assert CrescentScene.create(**SMALL_KW).check(atoms).ok
+
+
+SMALL_KW = {"side": 20, "separation": 10.0, "amplitude": 0.003}

@@ -260,7 +260,8 @@ def advance(
 def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
     """A cold start: from the scene's coarser levels where it offers them (its default
     :attr:`~ase_sheet.scenes.Scene.coarse_levels`, :mod:`ase_sheet.scenes.multilevel`),
-    else from its default start."""
+    else, or when the state reached that way fails the scene's check, from its default
+    start."""
     t0 = time.perf_counter()
     scene = scene_class(series.scene).create(**series.fixed, **target)
     levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
@@ -268,6 +269,11 @@ def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
     started_coarse = bool(coarse) and not coarse[-1].get("dropped")
     result, check = _relax(atoms, series.fmax, series.analysis,
                            prelude=None if started_coarse else "lbfgs")
+    if started_coarse and not check.ok:
+        # a coarse start must not choose the branch: the scene's own start decides
+        coarse[-1]["fine_check"] = check.message
+        atoms = scene.build()
+        result, check = _relax(atoms, series.fmax, series.analysis)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0,
                coarse_levels=coarse)
     if not (result.converged and (check.ok or check.branch)):
