@@ -1,7 +1,7 @@
 """Compare two result stores state by state: are two runs of a study the same states?
 
 For every point (series, index) in either store: the largest relative difference of its
-scene parameters (h, S, A), the relative difference of the stored energies, the largest
+scene parameters (any scene's: the crescent's h, S, A), the relative difference of the stored energies, the largest
 node displacement between the stored positions (a), and the differences of the
 measured beta and width; points only one store holds are listed.  States are compared
 separately where the scenes are equal and where they moved (a fixed-beta point's A is
@@ -31,7 +31,7 @@ class Comparison:
     max_width: float  # relative
     worst: dict  # (series#index) of each maximum
     rows: list  # one dict per common point
-    max_scene: float = 0.0  # largest relative change of h, S or A
+    max_scene: float = 0.0  # largest relative change of a scene parameter
     moved: dict | None = None  # the same maxima over the points whose scene moved
 
     def identical(self) -> bool:
@@ -46,6 +46,23 @@ class Comparison:
         worst_x = max(self.max_position, (self.moved or {}).get("position", 0.0))
         return (not self.only_a and not self.only_b and worst_e <= energy
                 and worst_x <= position)
+
+
+def _scene_change(pa: dict, pb: dict) -> float:
+    """Largest relative change of the numeric scene parameters two rows share (any
+    scene: the crescent's h, S, A; the d-cone's depth, thickness, ...); inf when the
+    rows hold different scenes or parameters."""
+    if set(pa) != set(pb):
+        return float("inf")
+    change = 0.0
+    for k, va in pa.items():
+        vb = pb[k]
+        if isinstance(va, bool) or not isinstance(va, (int, float)):
+            if va != vb:
+                return float("inf")
+            continue
+        change = max(change, abs(vb / va - 1) if va else abs(vb))
+    return change
 
 
 def compare_stores(url_a: str, url_b: str) -> Comparison:
@@ -63,8 +80,7 @@ def compare_stores(url_a: str, url_b: str) -> Comparison:
         beta = (abs(rb.beta - ra.beta) if "beta" in ra and "beta" in rb else float("nan"))
         width = (abs(rb.width / ra.width - 1) if "width" in ra and "width" in rb
                  else float("nan"))
-        scene = max(abs(rb[k] / ra[k] - 1) if ra[k] else abs(rb[k])
-                    for k in ("thickness", "separation", "amplitude"))
+        scene = _scene_change(StudyStore.parameters(ra), StudyStore.parameters(rb))
         out.append({"point": f"{key[0]}#{key[1]}", "scene": scene, "energy": de,
                     "position": dx, "beta": beta, "width": width})
 
@@ -101,7 +117,7 @@ def format_comparison(c: Comparison, url_a: str, url_b: str) -> str:
         f"a: {url_a}",
         f"b: {url_b}",
         f"{c.n_common} points in both; only in a: {len(c.only_a)}, only in b: {len(c.only_b)}",
-        f"{c.n_common - m['n']} points with the same scene (h, S, A equal):",
+        f"{c.n_common - m['n']} points with the same scene (every parameter equal):",
         f"  largest relative energy difference: {c.max_energy:.3e} ({c.worst['energy']})",
         f"  largest node displacement:          {c.max_position:.3e} a ({c.worst['position']})",
         f"  largest beta difference:            {c.max_beta:.3e} rad ({c.worst['beta']})",
@@ -110,7 +126,7 @@ def format_comparison(c: Comparison, url_a: str, url_b: str) -> str:
     if m["n"]:
         w = m["worst"]
         lines += [
-            f"{m['n']} points whose scene moved (largest relative change of h, S or A: "
+            f"{m['n']} points whose scene moved (largest relative change of a parameter: "
             f"{m['scene']:.3e}, {w['scene']}):",
             f"  largest relative energy difference: {m['energy']:.3e} ({w['energy']})",
             f"  largest node displacement:          {m['position']:.3e} a ({w['position']})",
