@@ -1,11 +1,12 @@
 """Compare two result stores state by state: are two runs of a study the same states?
 
 For every point (series, index) in either store: the largest relative difference of its
-scene parameters (any scene's: the crescent's h, S, A), the relative difference of the stored energies, the largest
-node displacement between the stored positions (a), and the differences of the
-measured beta and width; points only one store holds are listed.  States are compared
-separately where the scenes are equal and where they moved (a fixed-beta point's A is
-solved, so a round-off change of the state moves A a little and with it the state).
+scene parameters (any scene's: the crescent's h, S, A), the relative difference of the
+stored energies, the largest node displacement between the stored positions (a), and
+the differences of the measured beta and width (where the scene measures them);
+points only one store holds are listed.  States are compared separately where the
+scenes are equal and where they moved (a fixed-beta point's A is solved, so a round-off
+change of the state moves A a little and with it the state).
 This is the evidence behind a claim such as "identical states" (docs/paper_study.md).
 """
 
