@@ -466,3 +466,16 @@ def test_the_report_reads_the_store_in_one_query(tmp_path, seed_row, monkeypatch
     for name in ("h_S10/rule", "h_S10/beta", "seed"):
         assert series_table(store, name) is not None
     assert len(calls) == 3
+
+
+def test_compare_reads_any_scenes_parameters():
+    """``ase-sheet compare`` compares the scene parameters a row holds, whatever the
+    scene (a d-cone store has no separation: it raised AttributeError before)."""
+    from ase_sheet.studies.compare import _scene_change
+
+    dcone = {"radius": 24.0, "support": 16.0, "depth": 1.6, "spacing": 0.5, "J": 0.00125}
+    assert _scene_change(dcone, dict(dcone)) == 0.0
+    assert _scene_change(dcone, {**dcone, "depth": 1.6 * (1 + 3e-6)}) == pytest.approx(3e-6)
+    assert _scene_change(dcone, {**dcone, "support": 12.0}) == pytest.approx(0.25)
+    assert _scene_change(dcone, {"side": 60, "thickness": 0.102}) == float("inf")
+    assert _scene_change({"start": "cone"}, {"start": "dents"}) == float("inf")
