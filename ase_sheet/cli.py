@@ -57,28 +57,41 @@ def _scene(args) -> int:
     started_coarse = bool(coarse) and not coarse[-1].get("dropped")
     if log:
         log.write(f"{scene.name}: {len(atoms)} nodes\n")
-    history, search_error = None, None
     held = {q: getattr(args, f"hold_{q}") for q in scene.targets}
     held = {q: v for q, v in held.items() if v is not None}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
-        for q, value in held.items():
-            spec = scene.targets[q]
-            if log:
-                log.write(f"holding {q} = {value} by adjusting {spec.parameter}\n")
-            try:
-                _, history = hold(atoms, q, value, spec.tol, fmax=max(args.fmax, 1e-7),
-                                  log=log, method=args.method)
-            except RuntimeError as exc:  # reported; the state reached is still written
-                search_error = str(exc)
-        # a prolonged coarse state needs no L-BFGS prelude (measured on the standard
-        # crescent: 42 s in all without it, 49 s with it, the same state)
-        result = relax(
-            atoms, method=args.method, fmax=args.fmax, trajectory=str(out), quiet=args.quiet,
-            prelude=None if started_coarse else "lbfgs",
-        )
+
+    def run(atoms, prelude):
+        """Hold the asked quantities, relax to --fmax, check: (result, history,
+        search error, check)."""
+        history, search_error = None, None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
+            for q, value in held.items():
+                spec = scene.targets[q]
+                if log:
+                    log.write(f"holding {q} = {value} by adjusting {spec.parameter}\n")
+                try:
+                    _, history = hold(atoms, q, value, spec.tol, fmax=max(args.fmax, 1e-7),
+                                      log=log, method=args.method)
+                except RuntimeError as exc:  # reported; the state reached is still written
+                    search_error = str(exc)
+            result = relax(atoms, method=args.method, fmax=args.fmax, trajectory=str(out),
+                           quiet=args.quiet, prelude=prelude)
+        return result, history, search_error, scene_of(atoms).check(atoms)
+
+    # a prolonged coarse state needs no L-BFGS prelude (measured on the standard
+    # crescent: 42 s in all without it, 49 s with it, the same state)
+    result, history, search_error, check = run(atoms, None if started_coarse else "lbfgs")
+    if started_coarse and not check.ok:
+        # a coarse level must not choose the branch: the scene's own start decides
+        # (seen on the d-cone at R = 12: no lifted sector from the coarse level)
+        coarse[-1]["fine_check"] = check.message
+        if log:
+            log.write(f"the state relaxed from the coarser level fails the check "
+                      f"({check.message}): again from the start state\n")
+        atoms = scene.build(args.start)
+        result, history, search_error, check = run(atoms, "lbfgs")
     scene = scene_of(atoms)  # a held quantity moved a parameter
-    check = scene.check(atoms)
     measurements, error = None, None
     if check.ok or check.branch:
         try:
@@ -104,6 +117,8 @@ def _scene(args) -> int:
     json_path.write_text(json.dumps(summary, indent=2))
     status = "converged" if result.converged else f"NOT converged ({result.message})"
     before = "".join(f" after {c['wall_time']:.1f} s on {c['nodes']} nodes" for c in coarse)
+    if coarse and ("dropped" in coarse[-1] or "fine_check" in coarse[-1]):
+        before += " (not used)"
     print(
         f"status: {status}: fmax {result.fmax:.2e} (target {result.target_fmax:.0e}), "
         f"net force {max(abs(v) for v in result.net_force):.2e}, "
@@ -112,9 +127,9 @@ def _scene(args) -> int:
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
-    if started_coarse and not check.ok:
-        print(f"the state was relaxed from {len(coarse)} coarser level(s); try the start "
-              "state itself: --coarse-levels 0")
+    if coarse and "fine_check" in coarse[-1]:
+        print(f"(relaxed from the start state: from the coarser level the state failed the "
+              f"check: {coarse[-1]['fine_check']})")
     if measurements is not None:
         for line in scene.describe(measurements):
             print(line)

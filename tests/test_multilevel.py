@@ -138,7 +138,7 @@ def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkey
     def fake(scene, levels, start=None, **_):
         atoms = scene.build()
         atoms.positions[:, 2] = 10.0
-        return atoms, [{"level": 1, "ok": True, "nodes": 0}]
+        return atoms, [{"level": 1, "ok": True, "nodes": 0, "wall_time": 0.0}]
 
     monkeypatch.setattr(series_module, "multilevel_start", fake)
     monkeypatch.setattr(crescent_scene.CrescentScene, "coarse_levels", 1)
@@ -152,3 +152,27 @@ def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkey
 
 
 SMALL_KW = {"side": 20, "separation": 10.0, "amplitude": 0.003}
+
+
+def test_the_cli_relaxes_from_the_start_state_when_the_coarse_path_fails_the_check(
+        monkeypatch, tmp_path, capsys):
+    """``ase-sheet <scene>``: a state reached from a coarser level that fails the check
+    is relaxed again from the start state, and the output says so."""
+    import json
+
+    from ase_sheet import cli
+
+    def fake(scene, levels, start=None, **_):
+        atoms = scene.build()
+        atoms.positions[:, 2] = 10.0  # stays clear of the centres: escaped
+        return atoms, [{"level": 1, "ok": True, "nodes": 0, "wall_time": 0.0}]
+
+    monkeypatch.setattr(cli, "multilevel_start", fake)
+    out = tmp_path / "c.traj"
+    args = ["crescent", "--side", "20", "--separation", "10", "--amplitude", "0.003",
+            "--coarse-levels", "0", "-o", str(out), "--quiet"]
+    assert cli.main(args) == 0
+    text = capsys.readouterr().out
+    assert "crescent found" in text and "relaxed from the start state" in text
+    summary = json.loads(out.with_suffix(".json").read_text())
+    assert "escaped" in summary["coarse_levels"][0]["fine_check"]
