@@ -142,3 +142,21 @@ def local_spacing(sheet: Atoms) -> np.ndarray:
     np.minimum.at(out, topo.bonds[:, 0], topo.rest_lengths)
     np.minimum.at(out, topo.bonds[:, 1], topo.rest_lengths)
     return out
+
+
+def area_weights(sheet: Atoms, spacing: float = 1.0) -> np.ndarray:
+    """(N,) each node's share of the sheet's area (a third of each flat triangle it is
+    a corner of) in units of an interior node's share on the uniform lattice of
+    ``spacing``, sqrt(3)/2 spacing^2: 1 inside a uniform sheet, 1/4 inside a region
+    refined once, less on the boundary.  The node weights that make a one-body term act
+    per area (``RepulsivePotential(..., weights=)``), so that refining changes no
+    physics.  From the sheet's current positions: pass the flat reference sheet."""
+    topo = Topology.from_atoms(sheet)
+    p = sheet.get_positions()
+    t = topo.triangles
+    area = 0.5 * np.linalg.norm(np.cross(p[t[:, 1]] - p[t[:, 0]], p[t[:, 2]] - p[t[:, 0]]),
+                                axis=1)
+    out = np.zeros(len(sheet))
+    for k in range(3):
+        np.add.at(out, t[:, k], area / 3.0)
+    return out / (np.sqrt(3.0) / 2.0 * spacing**2)

@@ -107,3 +107,93 @@ def test_a_state_carried_onto_the_refined_sheet_keeps_a_linear_shape():
                         fine.positions)
     f = fine.positions
     assert np.abs(moved[:, 2] - (0.2 * f[:, 0] - 0.1 * f[:, 1])).max() < 1e-12
+
+
+def test_area_weights_are_one_inside_a_uniform_sheet_and_sum_to_its_area():
+    from ase_sheet.refinement import area_weights
+
+    sheet = hexagonal_sheet(12)
+    w = area_weights(sheet)
+    r = np.hypot(sheet.positions[:, 0], sheet.positions[:, 1])
+    assert np.allclose(w[r < 10], 1.0, rtol=0, atol=1e-12)
+    assert w.sum() * np.sqrt(3) / 2 == pytest.approx(3 * np.sqrt(3) / 2 * 12**2, rel=1e-12)
+    fine = refine(sheet, _disc(5.0))
+    wf = area_weights(fine)
+    rf = np.hypot(fine.positions[:, 0], fine.positions[:, 1])
+    assert np.allclose(wf[rf < 3.5], 0.25, rtol=0, atol=1e-12)
+    assert wf.sum() == pytest.approx(w.sum(), rel=1e-12)  # refining keeps the area
+
+
+def _pushed(sheet, weights):
+    from ase_sheet import RepulsivePotential
+
+    a = sheet.copy()
+    a.calc = SheetCalculator(k=1.0, J=0.01, potentials=[
+        RepulsivePotential((0.3, 0.1, -2.0), 1.0, xi=1.0, weights=weights)])
+    return a.get_forces().sum(axis=0), a.get_potential_energy()
+
+
+def test_a_potential_per_area_pushes_a_graded_sheet_as_the_uniform_one():
+    """Issue 14, item 3: with area weights, refining the sheet under a potential
+    changes neither its total force nor its energy (6e-6 and 2e-4 measured, at 2 a
+    from the centre); without them the twice-refined sheet is pushed 16x harder
+    (negative control)."""
+    from ase_sheet.refinement import area_weights
+
+    uniform = hexagonal_sheet(12)
+    graded = refine(refine(hexagonal_sheet(12), _disc(7.0)), _disc(4.0))
+    fu, eu = _pushed(uniform, area_weights(uniform))
+    fg, eg = _pushed(graded, area_weights(graded))
+    assert fg[2] == pytest.approx(fu[2], rel=1e-4)
+    assert eg == pytest.approx(eu, rel=1e-3)
+    f_raw, _ = _pushed(graded, None)
+    assert f_raw[2] > 10 * fu[2]
+
+
+def test_weighted_potential_derivatives_and_the_unweighted_path(rng):
+    """Forces and Hessian of a weighted potential by central differences; weights of
+    one give the unweighted kernel's numbers to the bit; wrong weights are refused."""
+    from test_derivatives import fd_forces, fd_hessian
+
+    from ase_sheet import RepulsivePotential
+
+    atoms = hexagonal_sheet(2)
+    atoms.positions += rng.normal(scale=0.2, size=atoms.positions.shape)
+    w = rng.uniform(0.2, 1.5, len(atoms))
+    atoms.calc = SheetCalculator(k=0.0, J=0.0, potentials=[
+        RepulsivePotential((0.4, -0.2, 0.9), 0.7, xi=1.0, weights=w)])
+    f = atoms.get_forces(apply_constraint=False)
+    assert np.abs(f - fd_forces(atoms)).max() < 1e-7 * max(1.0, np.abs(f).max())
+    H = atoms.calc.get_hessian(atoms).toarray()
+    assert np.abs(H - fd_hessian(atoms)).max() < 1e-6
+    results = []
+    for weights in (None, np.ones(len(atoms))):
+        b = atoms.copy()
+        b.calc = SheetCalculator(k=1.0, J=0.1, potentials=[
+            RepulsivePotential((0.4, -0.2, 0.9), 0.7, xi=1.0, weights=weights)])
+        results.append((b.get_potential_energy(), b.get_forces(),
+                        b.calc.get_hessian(b).toarray()))
+    assert results[0][0] == results[1][0]
+    assert np.array_equal(results[0][1], results[1][1])
+    assert np.array_equal(results[0][2], results[1][2])
+    with pytest.raises(ValueError, match="one finite number >= 0 per node"):
+        RepulsivePotential((0, 0, 1), 1.0, weights=[1.0, -1.0])
+    b.calc = SheetCalculator(k=1.0, J=0.1, potentials=[
+        RepulsivePotential((0, 0, 1), 1.0, weights=np.ones(3))])
+    with pytest.raises(ValueError, match="3 weights; the sheet has"):
+        b.get_potential_energy()
+
+
+def test_weights_travel_with_the_state(tmp_path):
+    from ase_sheet import RepulsivePotential
+    from ase_sheet.analysis.state import load_state
+    from ase_sheet.refinement import area_weights
+
+    g = refine(hexagonal_sheet(6), _disc(3.0))
+    g.calc = SheetCalculator(k=1.0, J=0.01, potentials=[
+        RepulsivePotential((0, 0, -2), 1.0, weights=area_weights(g))])
+    g.positions[:, 2] += 0.01 * g.positions[:, 0] ** 2
+    write(tmp_path / "w.traj", g)
+    back = load_state(tmp_path / "w.traj")
+    assert np.array_equal(back.calc.terms[0].weights, g.calc.terms[0].weights)
+    assert back.get_potential_energy() == g.get_potential_energy()
