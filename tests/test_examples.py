@@ -180,3 +180,16 @@ def test_dcone_study_small(tmp_path):
     ids = sorted(r.id for r in StudyStore(str(out / "study.db")).rows())
     code, _ = run(main, ["--small", "--workers", "1", "--out", str(out)])
     assert code == 0 and sorted(r.id for r in StudyStore(str(out / "study.db")).rows()) == ids
+
+
+def test_graded_continuum_example_at_a_tiny_size():
+    from examples.graded_continuum import main
+
+    rows, text = run(main, ["--side", "8", "--radius", "4"])
+    per_area = rows["potential force, per area"]
+    # 2.7e-4 measured (the transition lies within the potential's reach here); per node
+    # the graded sheet is pushed ~4x harder, which this tolerance tells apart
+    assert per_area["graded"] == pytest.approx(per_area["uniform a/2"], rel=1e-3)
+    per_node = rows["potential force, per node"]
+    assert per_node["uniform a/2"] > 3 * per_node["uniform a"]  # 4 nodes per area
+    assert "| bending, spherical cap R = 20 |" in text
