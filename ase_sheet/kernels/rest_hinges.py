@@ -69,6 +69,18 @@ def _project(w, lw, x, out):
         out[m] = (x[m] - d * w[m]) / lw
 
 
+@njit(**JIT, inline="always")
+def _sine_gradients(u, v, w, l1, l2, le, t, G1, G2, G3):
+    """G1, G2, G3 = dg/dn1, dg/dn2, dg/de of g = (u x v).w with u, v, w the unit vectors
+    of n1, n2, e (lengths l1, l2, le); ``t`` is scratch."""
+    _cross(v, w, t)
+    _project(u, l1, t, G1)
+    _cross(w, u, t)
+    _project(v, l2, t, G2)
+    _cross(u, v, t)
+    _project(w, le, t, G3)
+
+
 @njit(**JIT)
 def dihedral_angles(pos, hinges):
     """Signed dihedral angle theta (radians) of every hinge, (H,): 0 for a flat pair."""
@@ -126,12 +138,7 @@ def rest_hinge_energy_forces(pos, hinges, Js, Jconst, forces, node_b, want_node)
             node_b[i1] += q
             node_b[i2] += q
             node_b[i3] += q
-        _cross(v, w, t)
-        _project(u, l1, t, G1)
-        _cross(w, u, t)
-        _project(v, l2, t, G2)
-        _cross(u, v, t)
-        _project(w, le, t, G3)
+        _sine_gradients(u, v, w, l1, l2, le, t, G1, G2, G3)
         s = Js[h]  # force = -dE/dr = +Js dg/dr
         # n1 = A x B: dg = dA.(B x G1) + dB.(G1 x A); A = r1 - r0, B = r2 - r0
         _cross(B, G1, f1)
@@ -216,12 +223,7 @@ def rest_hinge_hessian(pos, hinges, Js, slots, data):
     for h in range(hinges.shape[0]):
         l1, l2, le, _, g = _frame(pos, hinges[h, 0], hinges[h, 1], hinges[h, 2],
                                   hinges[h, 3], A, B, C, D, n1, n2, u, v, w)
-        _cross(v, w, t)
-        _project(u, l1, t, G1)
-        _cross(w, u, t)
-        _project(v, l2, t, G2)
-        _cross(u, v, t)
-        _project(w, le, t, G3)
+        _sine_gradients(u, v, w, l1, l2, le, t, G1, G2, G3)
         _unit_hessian(Hy, 0, u, l1, G1, g)
         _unit_hessian(Hy, 3, v, l2, G2, g)
         _unit_hessian(Hy, 6, w, le, G3, g)
