@@ -30,10 +30,10 @@ from pathlib import Path
 # are not worth hiding in functions.  The studies stay lazy.
 from . import __version__
 from .analysis.state import StateError, load_state, state_summary, to_json
-from .relaxation import ConvergenceWarning, relax
+from .relaxation import ConvergenceWarning
 from .scenes import ParameterError, hold, load_plugins, registered_scenes, scene_of
 from .scenes.crescent import MIN_SIDE
-from .scenes.multilevel import levels_of, multilevel_start
+from .scenes.multilevel import cold_relax, levels_of
 
 
 def _scene(args) -> int:
@@ -50,47 +50,34 @@ def _scene(args) -> int:
                           for k, v in scene.todict().items() if v is not None)
         log.write(f"{scene.name}: {shown}, method {args.method}, coarse levels {levels}\n")
     try:
-        atoms, coarse = multilevel_start(scene, levels, args.start, log=log)
+        levels_of(scene, levels)
     except ValueError as exc:  # more levels than the scene offers
         print(f"ase-sheet {scene.name}: error: --coarse-levels: {exc}", file=sys.stderr)
         return 2
-    started_coarse = bool(coarse) and not coarse[-1].get("dropped")
-    if log:
-        log.write(f"{scene.name}: {len(atoms)} nodes\n")
     held = {q: getattr(args, f"hold_{q}") for q in scene.targets}
     held = {q: v for q, v in held.items() if v is not None}
 
-    def run(atoms, prelude):
-        """Hold the asked quantities, relax to --fmax, check: (result, history,
-        search error, check)."""
-        history, search_error = None, None
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
-            for q, value in held.items():
-                spec = scene.targets[q]
-                if log:
-                    log.write(f"holding {q} = {value} by adjusting {spec.parameter}\n")
-                try:
-                    _, history = hold(atoms, q, value, spec.tol, fmax=max(args.fmax, 1e-7),
-                                      log=log, method=args.method)
-                except RuntimeError as exc:  # reported; the state reached is still written
-                    search_error = str(exc)
-            result = relax(atoms, method=args.method, fmax=args.fmax, trajectory=str(out),
-                           quiet=args.quiet, prelude=prelude)
-        return result, history, search_error, scene_of(atoms).check(atoms)
-
-    # a prolonged coarse state needs no L-BFGS prelude (measured on the standard
-    # crescent: 42 s in all without it, 49 s with it, the same state)
-    result, history, search_error, check = run(atoms, None if started_coarse else "lbfgs")
-    if started_coarse and not check.ok:
-        # a coarse level must not choose the branch: the scene's own start decides
-        # (seen on the d-cone at R = 12: no lifted sector from the coarse level)
-        coarse[-1]["fine_check"] = check.message
+    def prepare(atoms):
+        """Hold the asked quantities before the final relaxation: (history, error)."""
         if log:
-            log.write(f"the state relaxed from the coarser level fails the check "
-                      f"({check.message}): again from the start state\n")
-        atoms = scene.build(args.start)
-        result, history, search_error, check = run(atoms, "lbfgs")
+            log.write(f"{scene.name}: {len(atoms)} nodes\n")
+        history, search_error = None, None
+        for q, value in held.items():
+            spec = scene.targets[q]
+            if log:
+                log.write(f"holding {q} = {value} by adjusting {spec.parameter}\n")
+            try:
+                _, history = hold(atoms, q, value, spec.tol, fmax=max(args.fmax, 1e-7),
+                                  log=log, method=args.method)
+            except RuntimeError as exc:  # reported; the state reached is still written
+                search_error = str(exc)
+        return history, search_error
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
+        atoms, result, check, coarse, (history, search_error) = cold_relax(
+            scene, levels, args.start, prepare=prepare, log=log, method=args.method,
+            fmax=args.fmax, trajectory=str(out), quiet=args.quiet)
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:

@@ -15,8 +15,7 @@ from pathlib import Path
 
 from ase.io import write
 
-from ase_sheet import relax
-from ase_sheet.scenes import DConeScene
+from ase_sheet.scenes import DConeScene, cold_relax
 
 
 def main(argv=None) -> dict:
@@ -29,19 +28,19 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     scene = DConeScene(radius=1.5 * args.support, support=args.support, depth=args.depth,
                        thickness=args.thickness, spacing=args.spacing)
-    atoms = scene.build()
-    res = relax(atoms, fmax=1e-9, quiet=True)
+    # from the scene's coarser meshes where it has them (docs/cold_start.md)
+    atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, quiet=True)
     m = scene.measure(atoms)
     print(f"d-cone R = {args.support:g} a, d = {args.depth:g} a, h = {args.thickness:g} a, "
           f"spacing {args.spacing:g}: {len(atoms)} nodes, {res.status} in {res.steps} steps, "
           f"{res.wall_time:.1f} s, fmax {res.fmax:.1e} k a")
-    print(scene.check(atoms).message)
+    print(check.message)
     for line in scene.describe(m):
         print(line)
     write(args.output, atoms)
     figs = scene.figures(m, Path(args.output).with_suffix(""))
     print(f"wrote {args.output} and {', '.join(figs)}")
-    return {"converged": res.converged, "fmax": res.fmax, "ok": scene.check(atoms).ok,
+    return {"converged": res.converged, "fmax": res.fmax, "ok": check.ok,
             **m["dcone"], "figures": figs}
 
 

@@ -16,8 +16,7 @@ from pathlib import Path
 
 from ase.io import write
 
-from ase_sheet import relax
-from ase_sheet.scenes import RidgeScene
+from ase_sheet.scenes import RidgeScene, cold_relax
 
 
 def main(argv=None) -> dict:
@@ -30,13 +29,13 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     scene = RidgeScene(length=args.length, width=args.length, angle=args.angle,
                        thickness=args.thickness, spacing=args.spacing)
-    atoms = scene.build()
-    res = relax(atoms, fmax=1e-9, quiet=True)
+    # from the scene's coarser meshes where it has them (docs/cold_start.md)
+    atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, quiet=True)
     m = scene.measure(atoms)
     print(f"ridge X = {args.length:g} a, h = {args.thickness:g} a, alpha = {args.angle:g}: "
           f"{len(atoms)} nodes, {res.status} in {res.steps} steps, {res.wall_time:.1f} s, "
           f"fmax {res.fmax:.1e} k a")
-    print(scene.check(atoms).message)
+    print(check.message)
     for line in scene.describe(m):
         print(line)
     write(args.output, atoms)

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from ase_sheet.scenes import multilevel
 from ase_sheet.scenes.crescent import CrescentScene, restrict
 from ase_sheet.scenes.crescent import scene as crescent_scene
 from ase_sheet.scenes.multilevel import levels_of, multilevel_start
@@ -140,7 +141,7 @@ def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkey
         atoms.positions[:, 2] = 10.0
         return atoms, [{"level": 1, "ok": True, "nodes": 0, "wall_time": 0.0}]
 
-    monkeypatch.setattr(series_module, "multilevel_start", fake)
+    monkeypatch.setattr(multilevel, "multilevel_start", fake)
     monkeypatch.setattr(crescent_scene.CrescentScene, "coarse_levels", 1)
     monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
     s = Series("cold", [{"thickness": 0.102}], scene="crescent",
@@ -167,7 +168,7 @@ def test_the_cli_relaxes_from_the_start_state_when_the_coarse_path_fails_the_che
         atoms.positions[:, 2] = 10.0  # stays clear of the centres: escaped
         return atoms, [{"level": 1, "ok": True, "nodes": 0, "wall_time": 0.0}]
 
-    monkeypatch.setattr(cli, "multilevel_start", fake)
+    monkeypatch.setattr(multilevel, "multilevel_start", fake)
     out = tmp_path / "c.traj"
     args = ["crescent", "--side", "20", "--separation", "10", "--amplitude", "0.003",
             "--coarse-levels", "0", "-o", str(out), "--quiet"]

@@ -15,11 +15,12 @@ from .base import (
 )
 from .crescent import CrescentScene, crescent
 from .dcone import DConeScene
+from .multilevel import cold_relax
 from .ridge import RidgeScene
 from .target import hold
 
 __all__ = [
     "CrescentScene", "DConeScene", "ParameterError", "RidgeScene", "Scene", "SceneCheck", "Target",
-    "crescent", "hold", "load_plugins", "parameter", "register_scene", "registered_scenes",
-    "scene_class", "scene_of",
+    "cold_relax", "crescent", "hold", "load_plugins", "parameter", "register_scene",
+    "registered_scenes", "scene_class", "scene_of",
 ]

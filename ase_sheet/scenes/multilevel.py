@@ -7,6 +7,10 @@ next (a quarter of the nodes), and the finer level starts from the coarser one's
 shape instead of a guess.  The coarse states are starts, never results: the caller
 relaxes the sheet this returns, and a coarse state that fails its scene's check (the
 sheet on another branch) is dropped for the scene's own cold start.
+:func:`cold_relax` does the whole cold start (the CLI's, every study's): the coarse
+levels, the relaxation, the check, and the scene's own start again when the state
+reached from a coarse level fails the check (seen on the d-cone at R = 12: no lifted
+sector).
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ import time
 
 from ase import Atoms
 
-from ..relaxation import relax
-from .base import Scene
+from ..relaxation import RelaxResult, relax
+from .base import Scene, SceneCheck, scene_of
 
 #: Force tolerance (k a) of the coarser levels: a start needs no more (measured on the
-#: standard crescent: the same final state as with 1e-9, a few Newton steps fewer).
+#: standard crescent: the same final state as with 1e-9, 310 coarse Newton steps
+#: instead of 312).
 COARSE_FMAX = 1e-6
 
 
@@ -79,3 +84,40 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
                 log.write("the coarse state fails the scene's check: cold start instead\n")
             return scene.build(start), report
     return scene.prolong(atoms), report
+
+
+def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None, *,
+               prepare=None, check_options: dict | None = None, log=None,
+               **relax_options) -> tuple[Atoms, RelaxResult, SceneCheck, list[dict], object]:
+    """Relax ``scene`` from scratch: from ``levels`` coarser levels (None: the scene's
+    default :attr:`~.base.Scene.coarse_levels`, at most what it offers; 0: from
+    ``start``), without the L-BFGS prelude after a prolongation (measured on the
+    standard crescent: 42 s in all without it, 49 s with it, the same state).
+    ``prepare(atoms)``, if given, runs before the relaxation (e.g. holding a quantity)
+    and its return value is passed back; ``relax_options`` go to :func:`relax`,
+    ``check_options`` to the scene's check, ``log`` gets the coarse levels' progress.
+
+    Returns ``(atoms, result, check, coarse, prepared)``; ``coarse`` is
+    :func:`multilevel_start`'s report, its last entry with ``"fine_check"`` when the
+    state reached from it failed the check and the relaxation was done again from
+    ``start``.  ValueError for more levels than the scene offers.
+    """
+    if levels is None:
+        levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
+    atoms, coarse = multilevel_start(scene, levels, start, log=log)
+    from_coarse = bool(coarse) and not coarse[-1].get("dropped")
+
+    def once(atoms, prelude):
+        prepared = prepare(atoms) if prepare is not None else None
+        result = relax(atoms, prelude=prelude, **relax_options)
+        return result, scene_of(atoms).check(atoms, **(check_options or {})), prepared
+
+    result, check, prepared = once(atoms, None if from_coarse else "lbfgs")
+    if from_coarse and not check.ok:
+        coarse[-1]["fine_check"] = check.message
+        if log is not None:
+            log.write(f"the state relaxed from the coarser level fails the check "
+                      f"({check.message}): again from the start state\n")
+        atoms = scene.build(start)
+        result, check, prepared = once(atoms, "lbfgs")
+    return atoms, result, check, coarse, prepared

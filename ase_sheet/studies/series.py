@@ -40,7 +40,7 @@ from ase import Atoms
 
 from ..relaxation import ConvergenceWarning, relax
 from ..scenes import scene_class, scene_of
-from ..scenes.multilevel import levels_of, multilevel_start
+from ..scenes.multilevel import cold_relax
 from ..scenes.target import hold, secant_slope
 
 
@@ -200,10 +200,10 @@ def _params(atoms: Atoms) -> dict:
     return scene_of(atoms).todict()
 
 
-def _relax(atoms: Atoms, fmax: float, options: dict, prelude: str | None = "lbfgs"):
+def _relax(atoms: Atoms, fmax: float, options: dict):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        result = relax(atoms, fmax=fmax, quiet=True, prelude=prelude)
+        result = relax(atoms, fmax=fmax, quiet=True)
     return result, scene_of(atoms).check(atoms, **options)
 
 
@@ -258,22 +258,15 @@ def advance(
 
 
 def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
-    """A cold start: from the scene's coarser levels where it offers them (its default
-    :attr:`~ase_sheet.scenes.Scene.coarse_levels`, :mod:`ase_sheet.scenes.multilevel`),
-    else, or when the state reached that way fails the scene's check, from its default
-    start."""
+    """A cold start (:func:`~ase_sheet.scenes.multilevel.cold_relax`: from the scene's
+    coarser levels where it offers them, else, or when the state reached that way fails
+    the scene's check, from its default start)."""
     t0 = time.perf_counter()
     scene = scene_class(series.scene).create(**series.fixed, **target)
-    levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
-    atoms, coarse = multilevel_start(scene, levels)
-    started_coarse = bool(coarse) and not coarse[-1].get("dropped")
-    result, check = _relax(atoms, series.fmax, series.analysis,
-                           prelude=None if started_coarse else "lbfgs")
-    if started_coarse and not check.ok:
-        # a coarse start must not choose the branch: the scene's own start decides
-        coarse[-1]["fine_check"] = check.message
-        atoms = scene.build()
-        result, check = _relax(atoms, series.fmax, series.analysis)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
+        atoms, result, check, coarse, _ = cold_relax(
+            scene, fmax=series.fmax, quiet=True, check_options=series.analysis)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0,
                coarse_levels=coarse)
     if not (result.converged and (check.ok or check.branch)):
