@@ -18,7 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from .kernels.potentials import repulsive_energy_forces, repulsive_hessian_blocks
+from .kernels.potentials import (
+    repulsive_energy_forces,
+    repulsive_hessian_blocks,
+    weighted_repulsive_energy_forces,
+    weighted_repulsive_hessian_blocks,
+)
 
 _REGISTRY: dict[tuple[str, str], type] = {}
 
@@ -147,15 +152,21 @@ class RepulsivePotential(ExternalTerm):
     def energy_forces(self, pos_t, forces_t, node_energies):
         want = node_energies is not None
         ne = node_energies if want else _EMPTY
+        if self._weights is None:
+            return repulsive_energy_forces(pos_t, self._center, self._amplitude, self._xi,
+                                           forces_t, ne, want, self.net_force)
         self._check_weights(pos_t.shape[1])
-        w = _EMPTY if self._weights is None else self._weights
-        return repulsive_energy_forces(pos_t, self._center, self._amplitude, self._xi, w,
-                                       forces_t, ne, want, self.net_force)
+        return weighted_repulsive_energy_forces(pos_t, self._center, self._amplitude,
+                                                self._xi, self._weights, forces_t, ne, want,
+                                                self.net_force)
 
     def hessian_blocks(self, positions, blocks):
+        if self._weights is None:
+            repulsive_hessian_blocks(positions, self.center, self.amplitude, self.xi, blocks)
+            return
         self._check_weights(len(positions))
-        w = _EMPTY if self._weights is None else self._weights
-        repulsive_hessian_blocks(positions, self.center, self.amplitude, self.xi, w, blocks)
+        weighted_repulsive_hessian_blocks(positions, self.center, self.amplitude, self.xi,
+                                          self._weights, blocks)
 
     def todict(self):
         if self._weights is None:  # stored states of the uniform lattice stay as they were
