@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import math
 import numbers
+import weakref
 from typing import Any
 
 import numpy as np
 from ase import Atoms
 from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
-from .hessian import pattern_of
+from .graded_moduli import graded_moduli, is_graded
+from .hessian import block_slots, pattern_of
 from .kernels.elastic import elastic_energy_forces
 from .kernels.hinges import hinge_hessian
+from .kernels.membrane import membrane_energy_forces, membrane_hessian
 from .kernels.potentials import add_rows, to_rows
 from .kernels.rest_hinges import dihedral_angles as _dihedral_angles
 from .kernels.rest_hinges import rest_hinge_energy_forces, rest_hinge_hessian
@@ -141,10 +144,33 @@ class SheetCalculator(Calculator):
         else:
             J = p["J"]
         self._J = np.atleast_1d(np.asarray(J, dtype=float))
-        self._bend = _bending_split(self._J, p["rest_angles"])
         if self._topo is not None:
             self._check_sizes(self._topo)
+        self._derive()
         return changed
+
+    def _derive(self) -> None:
+        """The per-bond k, hinge constants and closure membrane in use: the parameters
+        as given, except on a graded sheet (:mod:`ase_sheet.graded_moduli`), where k and
+        a single J are the lattice's constants and each bond keeps its share of k, each
+        hinge J times its discrete-shells weight, and the closure triangles get the
+        lattice's membrane."""
+        topo = self._topo
+        kb, J, self._graded = self._k, self._J, None
+        if topo is not None and is_graded(topo):
+            if self._k.size != 1:
+                raise ValueError("on a graded sheet k is one number (the lattice's spring "
+                                 "constant): the closure triangles' membrane is built from it")
+            if self.parameters["rest_lengths"] is not None:
+                raise ValueError("a graded sheet's membrane is built from its flat rest "
+                                 "lengths: rest_lengths cannot be replaced on it")
+            gm = _graded_of(topo)
+            kb = self._k[0] * gm.bond_share
+            if self._J.size == 1:
+                J = self._J[0] * gm.hinge_weight
+            self._graded = gm
+        self._kb = kb
+        self._bend = _bending_split(J, self.parameters["rest_angles"])
 
     @staticmethod
     def _validate(p: dict) -> None:
@@ -173,7 +199,8 @@ class SheetCalculator(Calculator):
 
     @property
     def J(self) -> np.ndarray:
-        """Hinge constant(s) in use, (1,) or (H,), energy units."""
+        """Hinge constant(s) as set (from J or thickness), (1,) or (H,), energy units
+        (on a graded sheet each hinge uses this times its discrete-shells weight)."""
         return self._J
 
     # ----------------------------------------------------------------- topology
@@ -191,6 +218,7 @@ class SheetCalculator(Calculator):
             self._check_sizes(topo)
             self._topo = topo
             self._scratch = None
+            self._derive()
         return topo
 
     def _check_sizes(self, topo: Topology) -> None:
@@ -204,7 +232,7 @@ class SheetCalculator(Calculator):
         ra = self.parameters["rest_angles"]
         if ra is not None and np.shape(ra) != (nh,):
             raise ValueError(f"rest_angles must have shape ({nh},), got {np.shape(ra)}")
-        if self.parameters["thickness"] is not None:
+        if self.parameters["thickness"] is not None and not is_graded(topo):
             rest = self._rest(topo)
             if np.ptp(rest) > 1e-9 * np.mean(rest):
                 # J = k h^2 / 8 is the continuum limit of equilateral triangles only
@@ -341,7 +369,7 @@ class SheetCalculator(Calculator):
             pos,
             topo.triangles,
             topo.triangle_bonds,
-            self._k,
+            self._kb,
             self._rest(topo),
             topo.hinges,
             topo.hinge_triangles,
@@ -353,6 +381,10 @@ class SheetCalculator(Calculator):
             e_b,
             want,
         )
+        gm = self._graded
+        if gm is not None and len(gm.triangles):
+            es += membrane_energy_forces(pos, gm.triangles, gm.coefficients, gm.areas,
+                                         float(self._k[0]), forces, e_s, want)
         if self._bend[1] is not None:
             eb += rest_hinge_energy_forces(pos, topo.hinges, self._bend[1], self._bend[2],
                                            forces, e_b, want)
@@ -414,7 +446,11 @@ class SheetCalculator(Calculator):
         pos = self._positions
         pat = pattern_of(topo)
         data = np.zeros(pat.nnz)
-        spring_hessian(pos, topo.bonds, self._k, self._rest(topo), pat.bond_slots, data)
+        spring_hessian(pos, topo.bonds, self._kb, self._rest(topo), pat.bond_slots, data)
+        gm = self._graded
+        if gm is not None and len(gm.triangles):
+            membrane_hessian(pos, gm.triangles, gm.coefficients, gm.areas, float(self._k[0]),
+                             _membrane_slots(topo, pat, gm), data)
         hinge_hessian(pos, topo.hinges, self._bend[0], pat.hinge_slots, data)
         if self._bend[1] is not None:
             rest_hinge_hessian(pos, topo.hinges, self._bend[1], pat.hinge_slots, data)
@@ -436,6 +472,31 @@ class SheetCalculator(Calculator):
         """H v for v of shape (3N,) or (N, 3); same shape out.  Uses the cached Hessian."""
         v = np.asarray(v, dtype=float)
         return (self.get_hessian(atoms) @ v.ravel()).reshape(v.shape)
+
+
+_GRADED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _graded_of(topo: Topology):
+    """graded_moduli(topo), once per topology (a study builds a calculator per point)."""
+    gm = _GRADED.get(topo)
+    if gm is None:
+        gm = _GRADED[topo] = graded_moduli(topo)
+    return gm
+
+
+def _membrane_slots(topo: Topology, pat, gm) -> np.ndarray:
+    """(9 G, 9) Hessian slots of the closure triangles' node-pair blocks, once per
+    topology."""
+    slots = _SLOTS.get(topo)
+    if slots is None:
+        tri = gm.triangles
+        slots = _SLOTS[topo] = block_slots(pat, np.repeat(tri, 3, axis=1).ravel(),
+                                           np.tile(tri, (1, 3)).ravel())
+    return slots
+
+
+_SLOTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _bending_split(J: np.ndarray, rest_angles) -> tuple:

@@ -84,3 +84,16 @@ def pattern_of(topo: Topology) -> HessianPattern:
     if pat is None:
         pat = _PATTERNS[topo] = build_pattern(topo)
     return pat
+
+
+def block_slots(pat: HessianPattern, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(M, 9) positions in ``data`` of the 3x3 blocks (p[m], q[m]), which must be in
+    the pattern (node pairs joined by a bond or a hinge, or p == q)."""
+    n3 = pat.shape[0]
+    rows = np.repeat(np.arange(n3, dtype=np.int64), np.diff(pat.indptr))
+    keys = rows * n3 + pat.indices
+    want = _block_keys(np.asarray(p, dtype=np.int64), np.asarray(q, dtype=np.int64), n3)
+    at = np.searchsorted(keys, want)
+    if (at >= len(keys)).any() or (keys[np.minimum(at, len(keys) - 1)] != want).any():
+        raise ValueError("block_slots: a block lies outside the Hessian pattern")
+    return at

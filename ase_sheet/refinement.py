@@ -26,7 +26,8 @@ from collections.abc import Callable
 import numpy as np
 from ase import Atoms
 
-from .lattice import Topology, sheet_from_triangles
+from .graded_moduli import CLOSURE_KEY, RED_GREEN
+from .lattice import INFO_KEY, Topology, sheet_from_triangles
 
 #: Triangles whose angles differ from 60 degrees by more than this (rad) are closure
 #: (green) triangles: refine() refuses to split them again.
@@ -132,7 +133,12 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     new = np.concatenate(out).astype(np.int64)
     if len(new) != nt + 3 * int(red.sum()) + int(green.sum()):
         raise AssertionError("refine: triangle count does not add up")
-    return sheet_from_triangles(pos, new)
+    out = sheet_from_triangles(pos, new)
+    # the calculator gives closure triangles the lattice's membrane (graded_moduli);
+    # measurements find the flat lattice (rows, the line of symmetry) in "flat"
+    out.info[INFO_KEY][CLOSURE_KEY] = RED_GREEN
+    out.info[INFO_KEY]["flat"] = pos[:, :2].copy()
+    return out
 
 
 def local_spacing(sheet: Atoms) -> np.ndarray:

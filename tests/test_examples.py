@@ -192,4 +192,10 @@ def test_graded_continuum_example_at_a_tiny_size():
     assert per_area["graded"] == pytest.approx(per_area["uniform a/2"], rel=1e-3)
     per_node = rows["potential force, per node"]
     assert per_node["uniform a/2"] > 3 * per_node["uniform a"]  # 4 nodes per area
+    # the patch test at 10 %: round-off with the closure membrane, not without it
+    force = rows["max interior force, uniform strain 10 %"]
+    assert force["graded"] < 1e-12 and force["graded twice"] < 1e-12
+    assert force["springs only"] > 1e-3
+    assert abs(rows["Y2D / (2k/sqrt3) - 1, interior"]["graded twice"]) < 1e-6
+    assert abs(rows["Y2D / (2k/sqrt3) - 1, interior"]["springs only"]) > 1e-3
     assert "| bending, spherical cap R = 20 |" in text

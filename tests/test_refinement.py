@@ -61,12 +61,7 @@ def test_a_local_refinement_is_conforming_symmetric_and_at_rest():
     spacing = np.round(local_spacing(fine), 9)
     assert set(np.unique(spacing)) == {0.5, round(np.sqrt(3) / 2, 9), 1.0}
     MirrorSymmetry.from_atoms(fine, pin="center")  # raises if a node has no image
-    # the same h on every level needs issue 14's transition treatment: until then the
-    # calculator refuses thickness on a graded sheet instead of a wrong J
-    with pytest.raises(ValueError, match="equilateral mesh"):
-        fine.calc = SheetCalculator(k=1.0, thickness=0.1)
-        fine.get_potential_energy()
-    fine.calc = SheetCalculator(k=1.0, J=0.01)
+    fine.calc = SheetCalculator(k=1.0, thickness=0.1)
     assert fine.get_potential_energy() == pytest.approx(0.0, abs=1e-20)
     assert np.abs(fine.get_forces()).max() < 1e-12
 

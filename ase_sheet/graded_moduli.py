@@ -1,0 +1,149 @@
+"""The Seung–Nelson continuum on a red-green graded sheet (issue 14, item 2).
+
+On the equilateral lattice the spring and hinge constants do not depend on the spacing
+(Y2D = 2k/sqrt3, nu = 1/3, kappa = sqrt3 J / 2; Seung & Nelson 1988), so the red
+triangles of every level keep k and J.  The green (closure) triangles of
+:func:`~ase_sheet.refinement.refine` are 30-60-90 halves of a lattice triangle, and
+springs on them are not that continuum (a uniform strain leaves forces at the
+transition).  Here:
+
+* **Membrane.** A spring network's energy splits into triangles: each triangle owns
+  half of each of its sides' springs, A_T psi(F) with, for the equilateral lattice,
+
+      psi(F) = (k / sqrt3) sum_{d = 0, 60, 120 deg} (|F u_d| - 1)^2        (1)
+
+  (F the triangle's deformation gradient, u_d the lattice directions; a red triangle's
+  three half-springs are exactly A_T psi(F)).  A green triangle gets (1) itself, with
+  the directions of the lattice triangle it halves; its sides lose the half-springs it
+  would have owned.  Every triangle then has the same energy density (1), so a uniform
+  strain F of any size leaves the interior at rest to round-off and stores the energy
+  of the uniform lattice (the patch test; ``examples/graded_continuum.py``).
+* **Bending.** Hinge weights of discrete shells (Grinspun et al. 2003),
+  J_e = J (sqrt3 / 2) |e|^2 / (A_1 + A_2) for rest edge length |e| and the rest areas
+  of the hinge's two triangles: 1 on an equilateral pair of any size.
+
+Everything is computed from the topology's rest lengths (lattice units).  A sheet is
+graded when its descriptor says ``"closure": "red-green"`` (set by ``refine``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lattice import Topology
+
+CLOSURE_KEY = "closure"
+RED_GREEN = "red-green"
+_SQRT3 = np.sqrt(3.0)
+_SHAPE_TOL = 1e-9  # relative: rest sides are midpoints of exact lattice bonds
+
+
+def is_graded(topo: Topology) -> bool:
+    """True for a sheet made by :func:`~ase_sheet.refinement.refine`."""
+    return topo.descriptor.get(CLOSURE_KEY) == RED_GREEN
+
+
+@dataclass(frozen=True, eq=False)
+class GradedModuli:
+    """What a calculator needs on a graded sheet, from the rest lengths.
+
+    bond_share : (B,) the fraction of k each bond keeps (1, 1/2 beside one green
+        triangle, 0 between two).
+    triangles : (G, 3) the green triangles' nodes.
+    coefficients : (G, 3, 3) c[g, d, i] = grad N_i . u_d: F u_d = sum_i c[g, d, i] r_i.
+    areas : (G,) their rest areas (a^2).
+    hinge_weight : (H,) J_e / J, the discrete-shells weight.
+    """
+
+    bond_share: np.ndarray
+    triangles: np.ndarray
+    coefficients: np.ndarray
+    areas: np.ndarray
+    hinge_weight: np.ndarray
+
+
+def _side_lengths(topo: Topology) -> np.ndarray:
+    """(T, 3) rest lengths of sides (ab, bc, ca) of each triangle (a, b, c)."""
+    b = topo.bonds
+    n = topo.n_nodes
+    key = b[:, 0] * n + b[:, 1]
+    order = np.argsort(key)
+    tri = topo.triangles
+    out = np.empty(tri.shape)
+    idx = np.empty(tri.shape, dtype=np.int64)
+    for s in range(3):
+        i, j = tri[:, s], tri[:, (s + 1) % 3]
+        lo, hi = np.minimum(i, j), np.maximum(i, j)
+        idx[:, s] = order[np.searchsorted(key[order], lo * n + hi)]
+        out[:, s] = topo.rest_lengths[idx[:, s]]
+    return out, idx
+
+
+def _heron(s: np.ndarray) -> np.ndarray:
+    a, b, c = np.sort(s, axis=1)[:, ::-1].T  # a >= b >= c: Kahan's stable form
+    return 0.25 * np.sqrt((a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c)))
+
+
+def graded_moduli(topo: Topology) -> GradedModuli:
+    """The membrane and hinge treatment of a graded sheet (module docstring).
+
+    Raises ValueError for a triangle that is neither equilateral nor a 30-60-90 half of
+    one (not a red-green mesh)."""
+    sides, side_bond = _side_lengths(topo)
+    longest = sides.max(axis=1)
+    equilateral = np.ptp(sides, axis=1) <= _SHAPE_TOL * longest
+    green = np.flatnonzero(~equilateral)
+    s = sides[green]
+    # a green triangle (u, m, w) halves lattice triangle (u, v, w) at m, the midpoint
+    # of uv: |um| = L/2 (lattice direction), |mw| = L sqrt3/2, |wu| = L (lattice direction)
+    srt = np.sort(s, axis=1)
+    L = srt[:, 2]
+    ok = (np.abs(srt[:, 0] - 0.5 * L) <= _SHAPE_TOL * L) & (
+        np.abs(srt[:, 1] - 0.5 * _SQRT3 * L) <= _SHAPE_TOL * L)
+    if not ok.all():
+        t = int(green[np.flatnonzero(~ok)[0]])
+        raise ValueError(
+            f"triangle {t} has rest sides {sides[t].round(6).tolist()}: a graded sheet's "
+            "triangles are equilateral or 30-60-90 halves of one (red-green refinement)")
+    tri = topo.triangles[green]
+    # node opposite each side (ab, bc, ca) is c, a, b
+    opposite = np.stack([tri[:, 2], tri[:, 0], tri[:, 1]], axis=1)
+    order = np.argsort(s, axis=1)
+    rows = np.arange(len(green))
+    u = opposite[rows, order[:, 1]]  # opposite the median: the 60-degree corner
+    m = opposite[rows, order[:, 2]]  # opposite the longest side: the right angle
+    w = opposite[rows, order[:, 0]]  # opposite the half side: the 30-degree corner
+    # rest coordinates: u (0, 0), m (L/2, 0), w (L/2, L sqrt3/2); lattice directions
+    # 0, 60, 120 degrees in that frame (a reflected frame gives the same three lines)
+    X = np.zeros((len(green), 3, 2))
+    X[:, 1, 0] = 0.5 * L
+    X[:, 2, 0] = 0.5 * L
+    X[:, 2, 1] = 0.5 * _SQRT3 * L
+    D = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)  # (G, 2, 2) columns
+    Dinv = np.linalg.inv(D)
+    grad = np.empty((len(green), 3, 2))  # grad N_i in the rest frame
+    grad[:, 1] = Dinv[:, 0, :]
+    grad[:, 2] = Dinv[:, 1, :]
+    grad[:, 0] = -grad[:, 1] - grad[:, 2]
+    dirs = np.array([[1.0, 0.0], [0.5, 0.5 * _SQRT3], [-0.5, 0.5 * _SQRT3]])
+    coef = np.einsum("dk,gik->gdi", dirs, grad)
+    share = np.ones(topo.n_bonds)
+    np.subtract.at(share, side_bond[green].ravel(), 0.5)
+    areas = _heron(sides)
+    ht = topo.hinge_triangles
+    e = topo.hinges[:, :2]
+    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
+    n = topo.n_nodes
+    key = topo.bonds[:, 0] * n + topo.bonds[:, 1]
+    korder = np.argsort(key)
+    hb = korder[np.searchsorted(key[korder], lo * n + hi)]
+    hinge_weight = 0.5 * _SQRT3 * topo.rest_lengths[hb] ** 2 / (areas[ht[:, 0]] + areas[ht[:, 1]])
+    return GradedModuli(
+        bond_share=share,
+        triangles=np.ascontiguousarray(np.stack([u, m, w], axis=1), dtype=np.int64),
+        coefficients=np.ascontiguousarray(coef),
+        areas=areas[green],
+        hinge_weight=hinge_weight,
+    )
