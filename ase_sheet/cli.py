@@ -44,7 +44,7 @@ def _scene(args) -> int:
     log = None if args.quiet else sys.stdout
     levels = args.coarse_levels
     if levels is None:  # the scene's default, where this scene has that many
-        levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
+        levels = len(levels_of(scene, scene.coarse_levels, at_most=True)) - 1
     if log:
         shown = ", ".join(f"{k} = {v:.5g}" if isinstance(v, float) else f"{k} = {v}"
                           for k, v in scene.todict().items() if v is not None)

@@ -109,9 +109,15 @@ def topology_from_descriptor(desc: dict) -> Topology:
 
 
 def rest_positions(desc: dict) -> np.ndarray:
-    """Flat rest-state positions (N, 3) of a hexagonal sheet descriptor (cached)."""
+    """Flat rest-state positions (N, 3) of a hexagonal sheet descriptor (cached), or of
+    a general sheet whose descriptor keeps them (``"flat"`` (N, 2): refined sheets)."""
+    if desc.get("lattice") == "triangles" and "flat" in desc:
+        flat = np.asarray(desc["flat"], dtype=float)
+        out = np.zeros((len(flat), 3))
+        out[:, :2] = flat
+        return out
     if desc.get("lattice") != "hexagonal":
-        raise ValueError("rest positions are kept for hexagonal sheets only")
+        raise ValueError("rest positions are kept for hexagonal and refined sheets only")
     key = ("flat", int(desc["side"]), float(desc["spacing"]))
     if key not in _FLAT:
         pos, _ = _hexagonal_nodes(key[1], key[2])

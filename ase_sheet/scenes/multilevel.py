@@ -103,7 +103,7 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
     ``start``.  ValueError for more levels than the scene offers.
     """
     if levels is None:
-        levels = len(levels_of(scene, type(scene).coarse_levels, at_most=True)) - 1
+        levels = len(levels_of(scene, scene.coarse_levels, at_most=True)) - 1
     atoms, coarse = multilevel_start(scene, levels, start, log=log)
     from_coarse = bool(coarse) and not coarse[-1].get("dropped")
 

@@ -15,6 +15,7 @@ from ase import Atoms
 
 from ...analysis.curvature import triangle_curvatures
 from ...lattice import Topology, rest_positions
+from ...refinement import area_weights
 
 #: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6 (Sec. III).
 PUSH = (-1, +1, -1, +1, -1, +1)
@@ -57,12 +58,14 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
     with the sheet's normal oriented so that the concave side (force 5) has positive
     parallel curvature, the convex side's curvature is negative.
     """
-    desc = atoms.info.get("ase_sheet", {})
-    flat = rest_positions(desc)
+    flat, _ = flat_lattice(atoms)
     curv = triangle_curvatures(atoms)
     topo = Topology.from_atoms(atoms)
     fc = flat[topo.triangles].mean(axis=1)
-    row = np.flatnonzero(np.abs(fc[:, 1] - math.sqrt(3) / 6 * float(desc["spacing"])) < 1e-6)
+    # triangles with a side on y = 0 and their third node above it (on a hexagonal
+    # sheet: centroid y = sqrt3/6 a; on a graded one, every level's)
+    ty = flat[topo.triangles, 1]
+    row = np.flatnonzero(((ty == 0.0).sum(axis=1) == 2) & (ty.max(axis=1) > 0.0))
     row = row[curv.valid[row]]
     row = row[np.argsort(fc[row, 0])]
     cpar, cperp, ccross = curv.c_uu[row], curv.c_vv[row], curv.c_uv[row]
@@ -92,6 +95,16 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
     )
 
 
+def flat_lattice(atoms: Atoms) -> tuple[np.ndarray, float]:
+    """(flat rest positions (N, 3), the lattice spacing the crescent is measured in):
+    a hexagonal sheet's spacing, or a graded sheet's finest (lattice units)."""
+    desc = atoms.info.get("ase_sheet", {})
+    flat = rest_positions(desc)
+    if desc.get("lattice") == "hexagonal":
+        return flat, float(desc["spacing"])
+    return flat, float(Topology.from_atoms(atoms).rest_lengths.min())
+
+
 def tip_prominence(prof: CurvatureProfile) -> float:
     """|C_tip| over the median |C_par| along the line of symmetry: large for a crescent
     (a sharp curvature peak at the tip), of order 1 for a smoothly bent sheet."""
@@ -108,12 +121,35 @@ def has_sharp_tip(atoms: Atoms, exclude: float = 4.0) -> bool:
         return False
 
 
-def top_share(energies: np.ndarray, fraction: float = 0.03) -> float:
-    """Share of the total held by the top ``fraction`` of nodes (paper: ~75 % for 3 %)."""
-    e = np.sort(np.asarray(energies, dtype=float))[::-1]
-    n = max(1, int(round(fraction * len(e))))
-    total = e.sum()
-    return float(e[:n].sum() / total) if total > 0 else float("nan")
+def top_share(energies: np.ndarray, fraction: float = 0.03,
+              areas: np.ndarray | None = None) -> float:
+    """Share of the total held by the top ``fraction`` of nodes (paper: ~75 % for 3 %);
+    with node ``areas`` (a graded sheet), by the top ``fraction`` of the area, the
+    densest first."""
+    energies = np.asarray(energies, dtype=float)
+    total = energies.sum()
+    if not total > 0:
+        return float("nan")
+    if areas is None:
+        e = np.sort(energies)[::-1]
+        n = max(1, int(round(fraction * len(e))))
+        return float(e[:n].sum() / total)
+    order = np.argsort(energies / areas)[::-1]
+    cum = np.cumsum(areas[order])
+    n = int(np.searchsorted(cum, fraction * cum[-1] * (1 - 1e-12))) + 1  # reach it
+    return float(energies[order[:n]].sum() / total)
+
+
+def node_areas(atoms: Atoms) -> np.ndarray | None:
+    """(N,) each node's share of the flat area in units of a lattice node's,
+    sqrt3/2 a^2 (:func:`~ase_sheet.refinement.area_weights`) on a graded sheet; None on
+    a hexagonal one (every interior node the same: measured per node, as the paper)."""
+    desc = atoms.info.get("ase_sheet", {})
+    if desc.get("lattice") == "hexagonal":
+        return None
+    flat = atoms.copy()
+    flat.positions = rest_positions(desc)
+    return area_weights(flat)
 
 
 def fit_circle_tangent(x: np.ndarray, y: np.ndarray) -> float:
@@ -148,15 +184,18 @@ class CrescentRadius:
 
 
 def crescent_line(
-    atoms: Atoms, stretching: np.ndarray, tip_x: float, window: float = 8.0, rows: int = 8
+    atoms: Atoms, stretching: np.ndarray, tip_x: float, window: float = 8.0, rows: int = 8,
+    row_spacing: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ridge of the stretching map near the tip: for each lattice row j = 0..rows on
-    the y >= 0 side, the xy position of the energy maximum within ``window`` of the
-    tip (parabolic refinement between nodes).  Returns (x (rows+1,), y (rows+1,))."""
-    desc = atoms.info.get("ase_sheet", {})
-    flat = rest_positions(desc)
-    a = float(desc["spacing"])
+    the y >= 0 side (rows of ``row_spacing``, default :func:`flat_lattice`'s), the xy
+    position of the energy maximum within ``window`` of the tip (parabolic refinement
+    between nodes).  Returns (x (rows+1,), y (rows+1,))."""
+    flat, a = flat_lattice(atoms)
+    a = a if row_spacing is None else float(row_spacing)
     rowy = np.round(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(int)
+    if row_spacing is not None:  # nodes between the chosen rows belong to none
+        rowy[np.abs(flat[:, 1] - rowy * a * math.sqrt(3) / 2) > 1e-6 * a] = -1
     pos = atoms.positions
     xs, ys = [], []
     for j in range(rows + 1):
@@ -179,7 +218,8 @@ def crescent_line(
 
 
 def crescent_radius(
-    atoms: Atoms, stretching: np.ndarray, tip_x: float, choices: dict | None = None
+    atoms: Atoms, stretching: np.ndarray, tip_x: float, choices: dict | None = None,
+    row_spacing: float | None = None,
 ) -> list[CrescentRadius]:
     """R_c for several choices of the six points (three rows on each side, mirrored).
 
@@ -190,7 +230,7 @@ def crescent_radius(
     """
     choices = ROW_CHOICES if choices is None else choices
     need = max(max(c) for c in choices.values())
-    lx, ly = crescent_line(atoms, stretching, tip_x, rows=need)
+    lx, ly = crescent_line(atoms, stretching, tip_x, rows=need, row_spacing=row_spacing)
     out = []
     for name, rows in choices.items():
         rows = list(rows)
@@ -223,18 +263,24 @@ class CrescentCheck:
 
 
 def x_mirror_nodes(atoms: Atoms) -> np.ndarray:
-    """(N,) the node at (-x, y) of each node's flat position on a hexagonal sheet: the
-    x -> -x image the crescent's forcing symmetry (x, y, z) -> (-x, y, -z) pairs."""
+    """(N,) the node at (-x, y) of each node's flat position: the x -> -x image the
+    crescent's forcing symmetry (x, y, z) -> (-x, y, -z) pairs; -1 where a graded
+    sheet has no node there (a region refined on one side only)."""
     desc = atoms.info.get("ase_sheet", {})
     flat = rest_positions(desc)
-    # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its x -> -x image at (-i - j, j)
-    a = float(desc["spacing"])
-    j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
-    i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
-    side = int(desc["side"])
-    code = (i + side) * (2 * side + 1) + (j + side)
-    order = np.argsort(code)
-    return order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
+    if desc.get("lattice") == "hexagonal":
+        # node (i, j) at x = a (i + j/2), y = a j sqrt(3)/2 has its image at (-i - j, j)
+        a = float(desc["spacing"])
+        j = np.rint(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(np.int64)
+        i = np.rint(flat[:, 0] / a - j / 2).astype(np.int64)
+        side = int(desc["side"])
+        code = (i + side) * (2 * side + 1) + (j + side)
+        order = np.argsort(code)
+        return order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
+    # any flat sheet: match positions on a grid far finer than the spacing
+    key = np.rint(flat[:, :2] * 1e6).astype(np.int64)
+    index = {(int(x), int(y)): n for n, (x, y) in enumerate(key)}
+    return np.array([index.get((-int(x), int(y)), -1) for x, y in key], dtype=np.int64)
 
 
 def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
@@ -250,7 +296,8 @@ def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
     image = x_mirror_nodes(atoms)
     z = atoms.positions[:, 2]
     scale = float(np.abs(z).max()) or 1.0
-    asym = float(np.abs(z + z[image]).max() / scale)
+    paired = image >= 0
+    asym = float(np.abs(z[paired] + z[image[paired]]).max() / scale)
     fz = atoms.calc.get_term_forces(atoms)[:, 2]
     forces_ok = bool(np.all(np.sign(fz) == np.array(PUSH)) and np.abs(fz).min() > 1e-14)
     found = asym >= tol and forces_ok

@@ -17,10 +17,8 @@ from ...lattice import Topology, rest_positions
 
 def symmetry_line(atoms: Atoms) -> tuple[np.ndarray, np.ndarray]:
     """Indices of the nodes on the mirror line (flat y = 0), sorted by flat x, and
-    their positions (M, 3).  Needs a hexagonal sheet."""
+    their positions (M, 3).  Needs a hexagonal or refined sheet (flat positions)."""
     desc = atoms.info.get("ase_sheet", {})
-    if desc.get("lattice") != "hexagonal":
-        raise ValueError("the symmetry line is defined for hexagonal sheets")
     Topology.from_atoms(atoms)  # checks the node count
     flat = rest_positions(desc)
     on = np.flatnonzero(flat[:, 1] == 0.0)
@@ -45,12 +43,19 @@ class DeformationAngle:
         return asdict(self)
 
 
-def _fit_line(x: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, float, float]:
-    """Total-least-squares line through (x, z): unit direction, offset point, rms."""
+def _fit_line(x: np.ndarray, z: np.ndarray, w: np.ndarray | None = None
+              ) -> tuple[np.ndarray, float, float]:
+    """Total-least-squares line through (x, z), optionally weighted by ``w``: unit
+    direction, offset point, rms."""
     pts = np.stack([x, z], axis=1)
-    c = pts.mean(axis=0)
-    _, s, vt = np.linalg.svd(pts - c, full_matrices=False)
-    rms = float(s[-1] / np.sqrt(len(x))) if len(x) > 2 else 0.0
+    if w is None:
+        c = pts.mean(axis=0)
+        _, s, vt = np.linalg.svd(pts - c, full_matrices=False)
+        rms = float(s[-1] / np.sqrt(len(x))) if len(x) > 2 else 0.0
+        return vt[0], c, rms
+    c = (w[:, None] * pts).sum(axis=0) / w.sum()
+    _, s, vt = np.linalg.svd(np.sqrt(w)[:, None] * (pts - c), full_matrices=False)
+    rms = float(s[-1] / np.sqrt(w.sum())) if len(x) > 2 else 0.0
     return vt[0], c, rms
 
 
@@ -74,8 +79,13 @@ def deformation_angle(
         separation = atoms.info.get("crescent", {}).get("separation")
         if separation is None:
             raise ValueError("give the separation S (no crescent scene info on these atoms)")
-    _, p = symmetry_line(atoms)
+    on, p = symmetry_line(atoms)
     x, z = p[:, 0], p[:, 2]
+    weight = None
+    if atoms.info.get("ase_sheet", {}).get("lattice") != "hexagonal":
+        # a graded line has more nodes where it is finer: weight each by its share of
+        # the flat line, so that the fit is the uniform lattice's
+        weight = np.gradient(rest_positions(atoms.info["ase_sheet"])[on, 0])
     if tip_x is None:
         inner = np.abs(x) < separation - dent_margin
         turn = np.zeros_like(x)
@@ -94,8 +104,8 @@ def deformation_angle(
                 f"too few points for the segment fits around tip x = {tip_x:.2f} "
                 f"({left.sum()} concave, {right.sum()} convex): reduce the margins"
             )
-        d1, c1, r1 = _fit_line(x[left], z[left])
-        d2, c2, r2 = _fit_line(x[right], z[right])
+        d1, c1, r1 = _fit_line(x[left], z[left], None if weight is None else weight[left])
+        d2, c2, r2 = _fit_line(x[right], z[right], None if weight is None else weight[right])
         # intersection c1 + s d1 = c2 + t d2
         m = np.array([d1, -d2]).T
         if abs(np.linalg.det(m)) < 1e-12:

@@ -18,6 +18,8 @@ from .measure import (
     check_crescent,
     crescent_radius,
     curvature_profile,
+    flat_lattice,
+    node_areas,
     tip_prominence,
     top_share,
 )
@@ -27,10 +29,13 @@ from .profile import deformation_angle
 LATTICE_WIDTH = 3.0
 
 
-def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float = 4.0) -> dict:
+def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float = 4.0,
+            row_spacing: float | None = None) -> dict:
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
     curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
-    of the thickness h, as the paper plots them."""
+    of the thickness h, as the paper plots them.  ``row_spacing``: the lattice whose
+    rows R_c's point choices count (default: the sheet's spacing, a graded sheet's
+    finest; give it to compare sheets graded to different depths at the same points)."""
     atoms = load_state(source, frame)
     scene = atoms.info.get("crescent", {})
     h = scene.get("thickness")
@@ -62,7 +67,10 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         prof = curvature_profile(atoms, exclude=dent_margin)
         beta = deformation_angle(atoms, tip_margin=tip_margin, dent_margin=dent_margin)
         stretching = atoms.calc.get_stretching_energies(atoms)
-        radii = crescent_radius(atoms, stretching, tip_x=float(prof.x[prof.tip]))
+        areas = node_areas(atoms)  # None on the uniform lattice: per node, as the paper
+        density = stretching if areas is None else stretching / areas
+        radii = crescent_radius(atoms, density, tip_x=float(prof.x[prof.tip]),
+                                row_spacing=row_spacing)
     except (ValueError, np.linalg.LinAlgError) as exc:
         # an unrelaxed or unusual state: say what failed instead of a wrong number
         out["flags"]["measurement_error"] = str(exc)
@@ -77,7 +85,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     }
     out["beta"] = beta.todict()
     out["stretching"] = {
-        "top3_share": top_share(stretching, 0.03),
+        "top3_share": top_share(stretching, 0.03, areas),
         "total": float(stretching.sum()),
     }
     out["crescent_radius"] = {r.choice: r.radius for r in radii}
@@ -89,7 +97,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     out["flags"]["fit_quality_ok"] = bool(prof.quality <= 1e-2)
     # the lattice is a continuum only for curvatures << 1/a (paper Sec. III); below a
     # width of LATTICE_WIDTH spacings the tip is resolved by a handful of triangles
-    out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH)
+    out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH * flat_lattice(atoms)[1])
     out["flags"]["sharp_tip"] = bool(prominence >= TIP_PROMINENCE)
     out["flags"]["crescent_line_one_sided"] = {r.choice: r.one_sided for r in radii}
     if h:
@@ -97,7 +105,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         out["width"]["tip_curvature_h"] = prof.c_tip * h
     out["_profile"] = prof  # for figures; dropped from JSON
     out["_atoms"] = atoms
-    out["_stretching"] = stretching
+    out["_stretching"] = density
     return out
 
 
@@ -140,7 +148,9 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     tpc = ax.tripcolor(
         p[:, 0], p[:, 1], topo.triangles, np.log10(e), shading="gouraud", cmap="gray"
     )
-    fig.colorbar(tpc, ax=ax, label="log10 stretching energy per node")
+    per = "node" if atoms.info["ase_sheet"].get("lattice") == "hexagonal" else \
+        "area of a lattice node (sqrt3/2 a^2)"
+    fig.colorbar(tpc, ax=ax, label=f"log10 stretching energy per {per}")
     choice, rec = next(iter(result["crescent_radius_points"].items()))
     r = result["crescent_radius"][choice]
     pts = np.array(rec["points"])

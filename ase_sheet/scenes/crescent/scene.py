@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 from ase import Atoms
 
 from ...constraints import MirrorSymmetry
-from ...lattice import hexagonal_sheet
+from ...lattice import Topology, hexagonal_sheet
 from ...material import J_from_thickness
+from ...meshes import interpolate
+from ...refinement import area_weights, refine
 from ...terms import RepulsivePotential
 from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene, scene_of
 from ..target import hold
@@ -44,6 +47,10 @@ MIN_COARSE_XI = 0.5
 #: 10, S = 5 a, xi = 0.5 a) escaped its potentials (the check failed and the start fell
 #: back to the cone); the standard scene's (side 30) held.  Sides between: not measured.
 MIN_COARSE_SIDE = 30
+
+#: Default x of the tip disc's centre, in units of S: the standard scene's tip lies at
+#: x = 21.0-22.8 a (curvature peak, segment fits) for S = 30 a.
+TIP_AT = 0.73
 
 #: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
 #: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
@@ -104,6 +111,21 @@ class CrescentScene(Scene):
     # side * sqrt(3) / 4 (Sec. III), which moves them when the sheet grows
     span: float | None = parameter(None, "outer centres' distance from the symmetry "
                                    "line (a; default side*sqrt(3)/4)", minimum=0.0)
+    # a graded sheet (issue 14): the disc around the tip at a/2 (a/4, ... for more
+    # levels, each inside half the previous radius); 0 keeps the paper's uniform lattice
+    tip_radius: float = parameter(0.0, "radius (a) of the disc around the tip refined to "
+                                  "a/2 (0: the uniform lattice)", minimum=0.0,
+                                  exclusive=False)
+    tip_levels: int = parameter(1, "refinement levels in the tip disc (a/2, a/4, ...), "
+                                "each inside half the previous radius", minimum=1,
+                                exclusive=False)
+    tip_at: float | None = parameter(None, "x (a) of the tip disc's centre", minimum=0.0,
+                                     exclusive=False, default_text=f"{TIP_AT:g} S")
+
+    def __post_init__(self):
+        super().__post_init__()
+        # the graded scene's levels: the uniform sheet of the same spacing, then its own
+        object.__setattr__(self, "coarse_levels", 2 if self.tip_radius else 1)
 
     def validate(self) -> None:
         if isinstance(self.side, bool) or not isinstance(self.side, (int, np.integer)):
@@ -115,6 +137,32 @@ class CrescentScene(Scene):
         if self.span is not None and not self.span < self.side * math.sqrt(3.0) / 2:
             raise ParameterError("span", "crescent: span must lie inside the sheet (span < "
                                  f"{self.side}*sqrt(3)/2), got {self.span:g}")
+        if isinstance(self.tip_levels, bool) or not isinstance(self.tip_levels, (int, np.integer)):
+            raise ParameterError("tip_levels", "crescent: tip_levels must be an integer, got "
+                                 f"{self.tip_levels!r}")
+        if self.tip_radius:
+            x0 = self.tip_x0
+            if not x0 + self.tip_radius < self.side * math.sqrt(3.0) / 2 - 1:
+                raise ParameterError("tip_radius", "crescent: the tip disc must lie inside "
+                                     f"the sheet (x {x0:g} + r {self.tip_radius:g} < "
+                                     f"{self.side * math.sqrt(3.0) / 2 - 1:.3g})")
+            if self.tip_radius / 2 ** (self.tip_levels - 1) < 2.0:
+                raise ParameterError("tip_levels", f"crescent: {self.tip_levels} levels "
+                                     f"in a disc of radius {self.tip_radius:g} leave the "
+                                     "innermost under 2 a across")
+
+    @property
+    def tip_x0(self) -> float:
+        """x (a) of the tip disc's centre: ``tip_at``, or :data:`TIP_AT` S."""
+        return TIP_AT * self.separation if self.tip_at is None else float(self.tip_at)
+
+    def sheet(self) -> Atoms:
+        """The flat sheet: the hexagon, refined in the tip disc when ``tip_radius`` > 0
+        (the disc symmetric about y = 0, so :class:`MirrorSymmetry` applies)."""
+        if not self.tip_radius:
+            return hexagonal_sheet(self.side)
+        return _graded_sheet(self.side, float(self.tip_radius), int(self.tip_levels),
+                             self.tip_x0).copy()
 
     @classmethod
     def create(cls, **given) -> CrescentScene:
@@ -144,9 +192,12 @@ class CrescentScene(Scene):
         return np.array([a, 2 * a, a, a, 2 * a, a])
 
     def terms(self) -> list:
-        """The six RepulsivePotential terms, in the paper's order."""
+        """The six RepulsivePotential terms, in the paper's order; per area on a graded
+        sheet (node weights :func:`~ase_sheet.refinement.area_weights`), so that refining
+        changes no physics."""
+        w = area_weights(self.sheet()) if self.tip_radius else None
         return [
-            RepulsivePotential(c, a, xi=self.xi)
+            RepulsivePotential(c, a, xi=self.xi, weights=w)
             for c, a in zip(self.centers(), self.amplitudes(), strict=True)
         ]
 
@@ -157,7 +208,7 @@ class CrescentScene(Scene):
         paper's start; it relaxes to the symmetric, crescent-free state).  ``pin``
         fixes x of the centre node (the soft rigid x-translation)."""
         start = "cone" if start is None else start
-        atoms = hexagonal_sheet(self.side)
+        atoms = self.sheet()
         pos = atoms.positions
         if start == "cone":
             # the cone's lengths in units of xi, so that a similar (coarser) scene
@@ -182,7 +233,9 @@ class CrescentScene(Scene):
         """The similar scene on a lattice of twice the spacing: side, h, S, xi and span
         halved in lattice units, A times :data:`COARSER_AMPLITUDE`; None when the side
         is odd or the result would have side < :data:`MIN_COARSE_SIDE` or xi <
-        :data:`MIN_COARSE_XI`."""
+        :data:`MIN_COARSE_XI`.  A graded scene's coarser level is the uniform sheet."""
+        if self.tip_radius:
+            return self.replace(tip_radius=0.0, tip_levels=1, tip_at=None)
         if self.side % 2 or self.side // 2 < MIN_COARSE_SIDE or self.xi / 2 < MIN_COARSE_XI:
             return None
         return self.replace(
@@ -198,6 +251,12 @@ class CrescentScene(Scene):
         pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                      for c in coarse.constraints)
         atoms = self.build(pin=pinned)
+        if self.tip_radius:  # from the uniform sheet of the same spacing
+            flat = hexagonal_sheet(side)
+            atoms.positions = interpolate(flat.positions[:, :2],
+                                          Topology.from_atoms(flat).triangles,
+                                          coarse.positions, self.sheet().positions[:, :2])
+            return atoms
         atoms.positions = prolong(coarse.positions, side)
         return atoms
 
@@ -205,6 +264,11 @@ class CrescentScene(Scene):
         d = {**asdict(self), "J": self.J}
         if d["span"] is None:  # the paper's placement: stored states stay as they were
             del d["span"]
+        if not d["tip_radius"]:  # the uniform lattice: stored states as they were
+            for key in ("tip_radius", "tip_levels", "tip_at"):
+                del d[key]
+        elif d["tip_at"] is None:
+            del d["tip_at"]
         return d
 
     def check(self, atoms: Atoms, dent_margin: float = 4.0, **_) -> SceneCheck:
@@ -221,9 +285,10 @@ class CrescentScene(Scene):
         return SceneCheck(True, c.message, details=c.todict())
 
     def measure(self, atoms: Atoms, tip_margin: float = 4.0, dent_margin: float = 4.0,
-                **_) -> dict:
+                row_spacing: float | None = None, **_) -> dict:
         """Every Sec. IV.A measurement (:func:`~.report.analyze`)."""
-        return analyze(atoms, tip_margin=tip_margin, dent_margin=dent_margin)
+        return analyze(atoms, tip_margin=tip_margin, dent_margin=dent_margin,
+                       row_spacing=row_spacing)
 
     def quantity(self, atoms: Atoms, name: str, **options) -> float:
         if name != "beta":
@@ -285,6 +350,15 @@ class CrescentScene(Scene):
         f = m["flags"]
         return bool(f["crescent_found"] and "measurement_error" not in f
                     and f.get("sharp_tip", True))
+
+
+@lru_cache(maxsize=8)
+def _graded_sheet(side: int, radius: float, levels: int, x0: float) -> Atoms:
+    sheet = hexagonal_sheet(side)
+    for level in range(levels):
+        r = radius / 2**level
+        sheet = refine(sheet, lambda c, r=r: np.hypot(c[:, 0] - x0, c[:, 1]) < r)
+    return sheet
 
 
 def crescent(

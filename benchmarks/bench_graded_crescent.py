@@ -1,0 +1,156 @@
+"""The standard crescent on graded sheets (issue 14) against the uniform a/2 sheet, side
+by side in one run.
+
+    python benchmarks/bench_graded_crescent.py [--radii 7 10 14] [--levels 1 2 3]
+        [--level-radius 14] [--no-side-120] [--out docs/graded_crescent_run.md]
+
+One cold start of the standard scene (side 60, h 0.102, S 30, A 1; its multilevel
+path), then from that state, each relaxed by Newton to fmax 1e-9:
+
+* the same physical scene on the uniform a/2 lattice: side 120 with h, S, xi doubled in
+  its lattice units and A x 256 (the exact similarity; its coarser level is the
+  standard scene), prolonged from the side-60 state;
+* graded sheets: the disc of radius r (a) about x = 0.73 S refined once (a/2), for each
+  ``--radii``; and at ``--level-radius`` refined 1, 2, 3 times (a/2, a/4, a/8 at the
+  tip, each level inside half the previous radius), for the width's convergence in the
+  spacing with a Richardson extrapolation.
+
+Every state is measured as the paper study does (margins 4 a); R_c counts rows of a/2
+on every sheet (``row_spacing`` 0.5: the side-120 rows), so that the points are the
+same.  Printed: nodes, the fine level's wall time and Newton steps, E (k a^2, physical
+units: side 120's divided by 4), beta, width/h, R_c/S for the three point choices,
+fmax; then each row against side 120.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from ase_sheet.relaxation import relax
+from ase_sheet.scenes import cold_relax
+from ase_sheet.scenes.crescent import CrescentScene
+
+#: The published side-120 row of docs/speed_accuracy.md (its lattice axis keeps xi = 1
+#: in each lattice's units, i.e. 0.5 a here, and matches beta by A): quoted, not rerun.
+PUBLISHED_120 = {"beta": 2.7423, "width_h": 53.531, "rc_s": (0.1744, 0.1770, 0.1830)}
+
+
+def _row(label: str, scene, atoms, res, wall: float, scale: float,
+         rows_of_a: bool = False) -> dict:
+    """Measurements in physical units (``scale``: the lattice unit in a); R_c's rows
+    of a/2, or of a on the uniform a sheet (``rows_of_a``: it has no others)."""
+    m = scene.measure(atoms, tip_margin=4.0 / scale, dent_margin=4.0 / scale,
+                      row_spacing=None if rows_of_a else 0.5 / scale)
+    S = scene.separation
+    return {
+        "label": label, "nodes": len(atoms), "wall": wall, "steps": res.steps,
+        "energy": res.energy * scale**2, "fmax": res.fmax,
+        "beta": m["beta"]["beta"], "width_h": m["width"]["width_h"],
+        "rc_s": tuple(v / S for v in m["crescent_radius"].values()),
+        "tip_x": m["width"]["tip_x"] * scale, "ok": scene.ok(m),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--radii", type=float, nargs="+", default=[7.0, 10.0, 14.0])
+    ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--level-radius", type=float, default=14.0)
+    ap.add_argument("--no-side-120", action="store_true")
+    ap.add_argument("--out", help="also write the table to this file")
+    args = ap.parse_args(argv)
+    lines: list[str] = []
+
+    def say(text: str = "") -> None:
+        print(text, flush=True)
+        lines.append(text)
+
+    standard = CrescentScene.create()
+    t = time.perf_counter()
+    base, res, check, _, _ = cold_relax(standard, fmax=1e-9, log=None, quiet=True)
+    cold = time.perf_counter() - t
+    if not check.ok:
+        raise SystemExit(f"the standard scene's cold start failed its check: {check.message}")
+    print(f"standard scene cold: {cold:.1f} s", file=sys.stderr)
+    rows = [_row("uniform a (side 60; R_c rows of a)", standard, base, res, cold, 1.0,
+                 rows_of_a=True)]
+
+    def fine(label: str, scene, scale: float = 1.0) -> None:
+        t = time.perf_counter()
+        atoms = scene.prolong(base)
+        r = relax(atoms, fmax=1e-9, prelude=None, quiet=True)
+        wall = time.perf_counter() - t
+        rows.append(_row(label, scene, atoms, r, wall, scale))
+        print(f"{label}: {wall:.1f} s, {r.steps} steps, {r.status}", file=sys.stderr)
+
+    if not args.no_side_120:
+        s120 = standard.replace(side=120, thickness=0.204, separation=60.0, amplitude=256.0,
+                                xi=2.0)
+        if s120.coarser() != standard:
+            raise SystemExit("side 120's coarser level is not the standard scene")
+        fine("uniform a/2 (side 120)", s120, scale=0.5)
+    for r in args.radii:
+        fine(f"graded, r = {r:g}, a/2", standard.replace(tip_radius=r))
+    for n in args.levels:
+        if n == 1 and args.level_radius in args.radii:
+            continue
+        fine(f"graded, r = {args.level_radius:g}, a/{2**n}",
+             standard.replace(tip_radius=args.level_radius, tip_levels=n))
+
+    say("| sheet | nodes | wall s | Newton steps | E (k a^2) | beta | width/h | "
+        "R_c/S (rows 1-3; rows 2-4; rows 1,3,5) | fmax | crescent |")
+    say("|---|---|---|---|---|---|---|---|---|---|")
+    for q in rows:
+        rc = "; ".join(f"{v:.4f}" for v in q["rc_s"])
+        say(f"| {q['label']} | {q['nodes']} | {q['wall']:.1f} | {q['steps']} | "
+            f"{q['energy']:.10e} | {q['beta']:.4f} | {q['width_h']:.3f} | {rc} | "
+            f"{q['fmax']:.1e} | {'yes' if q['ok'] else 'NO'} |")
+    say()
+    say("(the first row's wall time is its cold start; every other row's is its own "
+        "Newton from the side-60 state, prolonged)")
+    refs = [(q["label"], q) for q in rows if q["label"].startswith("uniform a/2")]
+    refs.append(("docs/speed_accuracy.md side 120 (xi 0.5 a, beta matched; quoted)",
+                 PUBLISHED_120))
+    for name, ref in refs:
+        say()
+        say(f"Against {name}:")
+        say()
+        say("| sheet | nodes / side 120's | width/h | R_c/S rows 1-3 | rows 2-4 | rows 1,3,5 |")
+        say("|---|---|---|---|---|---|")
+        n120 = next((q["nodes"] for q in rows if q["label"].startswith("uniform a/2")),
+                    3 * 120 * 121 + 1)
+        for q in rows:
+            if q is ref:
+                continue
+            d = [100 * (a / b - 1) for a, b in zip(q["rc_s"], ref["rc_s"], strict=True)]
+            say(f"| {q['label']} | {q['nodes'] / n120:.2f} | "
+                f"{100 * (q['width_h'] / ref['width_h'] - 1):+.2f} % | "
+                + " | ".join(f"{x:+.2f} %" for x in d) + " |")
+    levels = [q for q in rows if q["label"].startswith(f"graded, r = {args.level_radius:g}, a/")]
+    levels.sort(key=lambda q: int(q["label"].rsplit("/", 1)[1]))
+    if len(levels) >= 3:
+        w = [q["width_h"] for q in levels[-3:]]
+        say()
+        d1, d2 = w[0] - w[1], w[1] - w[2]
+        if d1 * d2 > 0 and abs(d2) < abs(d1):
+            p = math.log2(d1 / d2)
+            ext = w[2] - d2 / (2**p - 1)
+            tips = ", ".join(q["label"].rsplit(", ", 1)[1] for q in levels[-3:])
+            say(f"width/h at the tip spacings {tips}: " + ", ".join(f"{x:.3f}" for x in w)
+                + f"; observed order {p:.2f}, Richardson extrapolation {ext:.3f} "
+                f"(error estimate |extrapolated - finest| = {abs(ext - w[2]):.3f})")
+        else:
+            say("width/h at the three finest tip spacings: "
+                + ", ".join(f"{x:.3f}" for x in w) + ": not monotonically converging, "
+                "no extrapolation")
+    if args.out:
+        with open(args.out, "w") as fd:
+            fd.write("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""The crescent on a graded sheet (issue 14): the scene's tip disc, its levels, its
+potentials per area, its measurements, its stored form."""
+
+import numpy as np
+import pytest
+from ase.io import read, write
+
+from ase_sheet.analysis.state import load_state
+from ase_sheet.relaxation import relax
+from ase_sheet.scenes import ParameterError
+from ase_sheet.scenes.base import scene_of
+from ase_sheet.scenes.crescent import CrescentScene
+from ase_sheet.scenes.crescent.measure import top_share, x_mirror_nodes
+
+
+@pytest.fixture(scope="module")
+def graded_small(_small_relaxed_state, tmp_path_factory):
+    """The small scene with its tip disc (r 4 a about x = 0.73 S) at a/2, relaxed from
+    the session's uniform state, written to and read back from a .traj."""
+    atoms = load_state(_small_relaxed_state[0])
+    scene = scene_of(atoms).replace(tip_radius=4.0)
+    graded = scene.prolong(atoms)
+    res = relax(graded, fmax=1e-9, prelude=None, quiet=True)
+    path = tmp_path_factory.mktemp("graded") / "g.traj"
+    write(path, graded)
+    return scene, graded, res, path
+
+
+def test_the_graded_small_scene_relaxes_from_the_uniform_one_to_a_crescent(graded_small):
+    scene, atoms, res, _ = graded_small
+    assert res.converged and res.steps < 60  # 15 measured
+    assert len(atoms) > 1261  # side 20's nodes, plus the disc's
+    assert scene.check(atoms).ok
+    m = scene.measure(atoms)
+    assert "measurement_error" not in m["flags"] and scene.ok(m)
+    # the tip lies in the disc, resolved by its a/2 triangles
+    assert abs(m["width"]["tip_x"] - scene.tip_x0) < scene.tip_radius
+    assert m["flags"]["lattice_resolved"]
+
+
+def test_a_graded_state_comes_back_from_its_trajectory(graded_small):
+    scene, atoms, _, path = graded_small
+    back = load_state(read(path))
+    assert scene_of(back) == scene and scene_of(back).coarse_levels == 2
+    assert back.get_potential_energy() == atoms.get_potential_energy()
+    assert np.array_equal(back.get_forces(), atoms.get_forces())
+
+
+def test_uniform_scenes_keep_their_stored_form_and_levels():
+    """Stored crescent states predate the tip disc: a uniform scene writes exactly the
+    keys it wrote before, and keeps one coarser level."""
+    uniform = CrescentScene.create()
+    assert set(uniform.todict()) == {"side", "thickness", "separation", "amplitude", "xi",
+                                     "k", "J"}
+    assert uniform.coarse_levels == 1
+    graded = uniform.replace(tip_radius=10.0)
+    assert graded.coarser() == uniform and graded.coarse_levels == 2
+    assert {"tip_radius", "tip_levels"} <= set(graded.todict())
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"tip_radius": 40.0}, "tip_radius"),  # beyond the sheet
+    ({"tip_radius": 6.0, "tip_levels": 3}, "tip_levels"),  # innermost 1.5 a
+    ({"tip_radius": 6.0, "tip_levels": 1.5}, "tip_levels"),
+])
+def test_a_tip_disc_that_cannot_be_built_is_refused_naming_its_parameter(kwargs, name):
+    with pytest.raises(ParameterError) as err:
+        CrescentScene.create(**kwargs)
+    assert err.value.parameter == name
+
+
+def test_the_mirror_map_of_a_graded_sheet():
+    """x -> -x images by flat position: an involution where it exists; the tip disc on
+    one side leaves its new nodes without one (-1); a uniform sheet pairs every node."""
+    atoms = CrescentScene.create(side=20, separation=10.0, tip_radius=4.0).build()
+    image = x_mirror_nodes(atoms)
+    has = image >= 0
+    assert np.array_equal(image[image[has]], np.flatnonzero(has))
+    assert (~has).sum() == len(atoms) - 1261  # every node the disc added
+    uniform = CrescentScene.create(side=20, separation=10.0).build()
+    assert (x_mirror_nodes(uniform) >= 0).all()
+
+
+def test_top_share_by_area():
+    """Equal areas give the node count's answer; a node split in four (a quarter of
+    the area, a quarter of the energy each) does not change the share."""
+    e = np.array([8.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    assert top_share(e, 0.1) == top_share(e, 0.1, np.ones(10)) == pytest.approx(8 / 17)
+    split = np.concatenate([[2.0] * 4, e[1:]])
+    assert top_share(split, 0.1, np.concatenate([[0.25] * 4, np.ones(9)])) == \
+        pytest.approx(8 / 17)
+    assert top_share(split, 0.1) != pytest.approx(8 / 17)  # per node it does
