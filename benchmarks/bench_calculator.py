@@ -2,6 +2,12 @@
 
 Usage: ``python benchmarks/bench_calculator.py [--sides 60 120] [--repeat 9]``
        ``python benchmarks/bench_calculator.py --against /path/to/other/checkout``
+       ``python benchmarks/bench_calculator.py --graded 14 [--levels 1 2]``
+
+``--graded R``: kernel and Hessian time per node on the side-60 sheet with the crescent
+scene's tip disc of radius R refined ``--levels`` times (closure membrane, discrete-
+shells weights, potentials per area) against the uniform side-60 and side-120 sheets,
+timed in alternation; prints the ratios per node (issue 14's target: <= 1.2).
 
 ``--against``: the same measurement of another checkout of the package (e.g. a git
 worktree of the previous commit), run in alternating subprocesses, rounds
@@ -47,7 +53,11 @@ def main() -> None:
     ap.add_argument("--against", default=None, help="another checkout to compare with")
     ap.add_argument("--rounds", type=int, default=5, help="alternations with --against")
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--graded", type=float, default=None, help="tip disc radius (a)")
+    ap.add_argument("--levels", type=int, nargs="+", default=[1, 2])
     args = ap.parse_args()
+    if args.graded is not None:
+        return graded(args)
     if args.json:  # one measurement for --against: this process's package
         import json
 
@@ -92,6 +102,46 @@ def compare(args) -> None:
         (tk, ta), (ok, oa) = best["this"][n], best["other"][n]
         print(f"{n:7d} {1e3 * tk:8.3f} / {1e3 * ok:7.3f} {1e3 * ta:8.3f} / {1e3 * oa:7.3f} "
               f"{tk / ok:13.3f} {ta / oa:10.3f}")
+
+
+def graded(args) -> None:
+    """Time per node of energy+forces and of the Hessian, graded against uniform."""
+    from ase_sheet.scenes.crescent import CrescentScene
+
+    def setup(scene):
+        atoms = scene.build()  # the cone start: curved, every term active
+        calc = atoms.calc
+        atoms.get_forces()
+        pos = np.ascontiguousarray(atoms.positions)
+        forces = np.zeros_like(pos)
+        none = np.zeros(0)
+
+        def kernel():
+            forces.fill(0.0)
+            calc.evaluate(pos, forces, none, none, none, False)
+
+        def hessian():
+            calc.results.pop("hessian", None)
+            calc.get_hessian(atoms)
+
+        return len(atoms), kernel, hessian
+
+    base = CrescentScene.create()
+    scenes = {"uniform side 60": base,
+              "uniform side 120": base.replace(side=120, thickness=0.204, separation=60.0,
+                                               amplitude=256.0, xi=2.0)}
+    for n in args.levels:
+        scenes[f"graded r {args.graded:g}, {n} level(s)"] = base.replace(
+            tip_radius=args.graded, tip_levels=n)
+    built = {k: setup(v) for k, v in scenes.items()}
+    kt = best_times([b[1] for b in built.values()], args.repeat, 20)
+    ht = best_times([b[2] for b in built.values()], max(3, args.repeat // 5), 1)
+    n0, k0, h0 = built["uniform side 60"][0], kt[0], ht[0]
+    print(f"{'sheet':>28} {'nodes':>7} {'kernel ms':>10} {'per node / side 60':>19} "
+          f"{'Hessian ms':>11} {'per node / side 60':>19}")
+    for (name, (n, _, _)), tk, th in zip(built.items(), kt, ht, strict=True):
+        print(f"{name:>28} {n:7d} {1e3 * tk:10.3f} {(tk / n) / (k0 / n0):19.3f} "
+              f"{1e3 * th:11.2f} {(th / n) / (h0 / n0):19.3f}")
 
 
 def measure(side: int, repeat: int) -> tuple[int, float, float]:

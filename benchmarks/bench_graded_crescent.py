@@ -135,13 +135,16 @@ def main(argv=None) -> int:
         w = [q["width_h"] for q in levels[-3:]]
         say()
         d1, d2 = w[0] - w[1], w[1] - w[2]
+        tips = ", ".join(q["label"].rsplit(", ", 1)[1] for q in levels[-3:])
         if d1 * d2 > 0 and abs(d2) < abs(d1):
             p = math.log2(d1 / d2)
             ext = w[2] - d2 / (2**p - 1)
-            tips = ", ".join(q["label"].rsplit(", ", 1)[1] for q in levels[-3:])
             say(f"width/h at the tip spacings {tips}: " + ", ".join(f"{x:.3f}" for x in w)
                 + f"; observed order {p:.2f}, Richardson extrapolation {ext:.3f} "
-                f"(error estimate |extrapolated - finest| = {abs(ext - w[2]):.3f})")
+                f"(|extrapolated - finest| = {abs(ext - w[2]):.3f}; the last step "
+                f"changed it by {abs(d2):.3f})"
+                + ("; an order this far above the discretisation's 2 says the finest two "
+                   "agree, not that the error falls that fast" if p > 4 else ""))
         else:
             say("width/h at the three finest tip spacings: "
                 + ", ".join(f"{x:.3f}" for x in w) + ": not monotonically converging, "

@@ -38,12 +38,14 @@ def crescent_series(
     fmax: float = 1e-9,
     analysis: dict | None = None,
     span: float | None = None,
+    sheet: dict | None = None,
 ) -> Series:
     """A crescent sweep of (thickness, separation) ``points`` on one side, with A from
     the paper's rules about ``reference`` (``mode`` "rule") or solved at every point so
     that beta = ``beta`` within ``beta_tol`` ("beta"); ``amplitude`` is A at the
     reference (None: solved there for beta; "seed": the seed's).  ``span``: a cold
-    start's outer-centre distance (``crescent``)."""
+    start's outer-centre distance (``crescent``); ``sheet``: more scene parameters
+    fixed along the sweep (e.g. a graded sheet's tip disc)."""
     if mode not in ("rule", "beta"):
         raise ValueError(f"series {name!r}: mode must be 'rule' or 'beta', got {mode!r}")
     if mode == "beta" and beta is None:
@@ -51,6 +53,7 @@ def crescent_series(
     if beta is not None and not (0 < beta < math.pi):
         raise ValueError(f"series {name!r}: beta must lie in (0, pi)")
     fixed = {"side": side} if span is None else {"side": side, "span": span}
+    fixed.update(sheet or {})
     held = None
     if mode == "beta" or amplitude is None:
         if beta is None:
@@ -99,13 +102,16 @@ class Study:
     # beta) ~ -2); 0.001 costs 13 more trials over 42 points (~10 % of a study) and
     # moved no width slope by more than 0.013 (docs/paper_study.md)
     beta_tol: float = 0.001
+    # scene parameters every series keeps (e.g. {"tip_radius": 14, "tip_levels": 2}:
+    # a graded sheet); empty: the paper's uniform lattice
+    sheet: dict = field(default_factory=dict)
 
     def _series(self, name: str, points: list, mode: str, value, beta=None, seed=None,
                 reference: dict | None = None) -> Series:
         return crescent_series(name, self.side, points, mode, value,
                                reference or self._ref_point(), beta=beta,
                                beta_tol=self.beta_tol, seed=seed, fmax=self.fmax,
-                               analysis=self.analysis)
+                               analysis=self.analysis, sheet=self.sheet)
 
     @property
     def seed(self) -> Series:
@@ -213,7 +219,17 @@ def mini_study(side: int = 20) -> Study:
                  beta_tol=0.0005)
 
 
-STUDIES = {"paper": paper_study, "mini": mini_study}
+def graded_large_study(side: int = 60) -> Study:
+    """The large-deformation thickness sweep (beta 2.635, S = 30; paper Sec. IV.B) on a
+    graded sheet: the tip disc r = 14 a at a/2 and r = 7 a at a/4, so that every tip
+    (2.8-7 a wide on the uniform lattice) is at least ten spacings across (issue 14)."""
+    paper = paper_study(side)
+    sweep = paper.sweep("h_S30_large")
+    return Study("graded_large", side, dict(paper.reference), [sweep], [],
+                 sheet={"tip_radius": 14.0, "tip_levels": 2})
+
+
+STUDIES = {"paper": paper_study, "mini": mini_study, "graded_large": graded_large_study}
 
 
 def run(study: Study, url: str, executor: Executor | None = None, log=sys.stdout) -> dict:

@@ -41,6 +41,10 @@ def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
                  for c in choices}
     # a row without a flag (stored before it existed) counts as unchecked
     out["sharp_tip"] = np.array([bool(x.get("flags", {}).get("sharp_tip")) for x in m])
+    # widths of at least LATTICE_WIDTH spacings at the tip (a graded sheet's spacing
+    # there is finer than a; a row stored before tip_spacing existed had a = 1)
+    out["resolved"] = out["width"] >= LATTICE_WIDTH * np.array(
+        [x.get("width", {}).get("tip_spacing", 1.0) for x in m])
     out["Rc_one_sided"] = {
         c: np.array([bool(x.get("crescent_radius_points", {}).get(c, {}).get("one_sided"))
                      for x in m])
@@ -82,7 +86,7 @@ def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     for sw, mode, name, t in _tables(study, store):
         x = t[sw.vary]
         tip = t["sharp_tip"] if checked else np.ones(len(x), bool)
-        keep = tip & (t["width"] >= LATTICE_WIDTH) if checked else tip
+        keep = tip & t["resolved"] if checked else tip
         f = {"width": _fit(x[keep], t["width"][keep])}
         gone = {"width": int((~keep).sum())}
         for c, rc in t["Rc"].items():
@@ -210,7 +214,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                     failed = ~(t["Rc_one_sided"][choice] & t["sharp_tip"])
                 else:
                     y, key = t["width"], "width"
-                    failed = ~((t["width"] >= LATTICE_WIDTH) & t["sharp_tip"])
+                    failed = ~(t["resolved"] & t["sharp_tip"])
                 x = t[vary]
                 f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
                 lab = f"{sw.label}, {mode}"
@@ -226,7 +230,8 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
                     ax.plot(x[failed], y[failed], "kx", ms=9, ls="none",
                             label=None if marked else "check failed (" + (
                                 "no tip or not one-sided" if q == "Rc"
-                                else f"no tip or width < {LATTICE_WIDTH:g} a") + ")")
+                                else f"no tip or width < {LATTICE_WIDTH:g} spacings")
+                                + ")")
                     marked = True
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -332,7 +337,7 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         L += ["### Slopes on checked points only",
               "", "States with a sharp tip (|C_tip| at least "
               f"{TIP_PROMINENCE:g}x the median |C_par| on the line), widths of at least "
-              f"{LATTICE_WIDTH:g} a (below it the tip is a handful of "
+              f"{LATTICE_WIDTH:g} lattice spacings at the tip (below it the tip is a handful of "
               "triangles) and R_c from crescent lines whose chosen points lie on one side of "
               "the tip (a row's stretching maximum can jump across the plateau there, which "
               "the circle fit cannot see); the checks are fixed in `analyze`, not chosen "

@@ -48,6 +48,7 @@ class CurvatureProfile:
     c_tip: float
     width: float
     quality: float
+    tip_spacing: float = 1.0  # the tip triangle's shortest flat side (a)
 
 
 def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
@@ -92,6 +93,9 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
         c_tip=float(cpar[tip]),
         width=float(1.0 / abs(cpar[tip])),
         quality=curv.quality(),
+        tip_spacing=float(np.min(np.linalg.norm(
+            flat[topo.triangles[row[tip]]] - flat[np.roll(topo.triangles[row[tip]], 1)],
+            axis=1))),
     )
 
 

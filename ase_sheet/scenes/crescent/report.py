@@ -18,14 +18,14 @@ from .measure import (
     check_crescent,
     crescent_radius,
     curvature_profile,
-    flat_lattice,
     node_areas,
     tip_prominence,
     top_share,
 )
 from .profile import deformation_angle
 
-#: Width (in lattice spacings) below which a crescent is flagged as lattice-limited.
+#: Width (in lattice spacings at the tip) below which a crescent is flagged as
+#: lattice-limited.
 LATTICE_WIDTH = 3.0
 
 
@@ -82,6 +82,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         "tip_x": float(prof.x[prof.tip]),
         "fit_quality_max_b2_b3": prof.quality,
         "tip_prominence": prominence,
+        "tip_spacing": prof.tip_spacing,
     }
     out["beta"] = beta.todict()
     out["stretching"] = {
@@ -97,7 +98,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     out["flags"]["fit_quality_ok"] = bool(prof.quality <= 1e-2)
     # the lattice is a continuum only for curvatures << 1/a (paper Sec. III); below a
     # width of LATTICE_WIDTH spacings the tip is resolved by a handful of triangles
-    out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH * flat_lattice(atoms)[1])
+    out["flags"]["lattice_resolved"] = bool(prof.width >= LATTICE_WIDTH * prof.tip_spacing)
     out["flags"]["sharp_tip"] = bool(prominence >= TIP_PROMINENCE)
     out["flags"]["crescent_line_one_sided"] = {r.choice: r.one_sided for r in radii}
     if h:

@@ -323,9 +323,9 @@ class CrescentScene(Scene):
                 "'width' and R_c measure nothing")
         if not flags.get("lattice_resolved", True):
             lines.append(
-                f"warning: the crescent is {w['width']:.2f} lattice spacings wide (< "
-                f"{LATTICE_WIDTH:g}): the tip curvature approaches 1/a and the lattice no "
-                "longer acts as a continuum")
+                f"warning: the crescent is {w['width'] / w.get('tip_spacing', 1.0):.2f} "
+                f"lattice spacings wide (< {LATTICE_WIDTH:g}): the tip curvature approaches "
+                "1/a and the lattice no longer acts as a continuum")
         mixed = [k for k, ok in flags.get("crescent_line_one_sided", {}).items() if not ok]
         if mixed:
             lines.append(
