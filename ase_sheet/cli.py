@@ -379,7 +379,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     st = sub.add_parser("study", help="run a stored, resumable study and write its report")
     st.add_argument("name", choices=["paper", "mini", "graded_large"],
                     help="paper: Secs. IV.B-C; mini: CI size; graded_large: the beta 2.635 "
-                    "thickness sweep on a sheet graded to a/4 at the tip")
+                    "thickness sweep on a sheet graded to a/8 at the tip")
     st.add_argument("--db", default=None, help="ase.db file or URL (default OUT/study.db)")
     st.add_argument("--out", default=None, help="report folder (default NAME_study)")
     st.add_argument("--side", type=_checked(int, lambda v: v >= MIN_SIDE,

@@ -64,8 +64,9 @@ class GradedModuli:
     hinge_weight: np.ndarray
 
 
-def _side_lengths(topo: Topology) -> np.ndarray:
-    """(T, 3) rest lengths of sides (ab, bc, ca) of each triangle (a, b, c)."""
+def triangle_sides(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
+    """((T, 3) rest lengths, (T, 3) bond indices) of sides (ab, bc, ca) of each
+    triangle (a, b, c)."""
     b = topo.bonds
     n = topo.n_nodes
     key = b[:, 0] * n + b[:, 1]
@@ -91,7 +92,7 @@ def graded_moduli(topo: Topology) -> GradedModuli:
 
     Raises ValueError for a triangle that is neither equilateral nor a 30-60-90 half of
     one (not a red-green mesh)."""
-    sides, side_bond = _side_lengths(topo)
+    sides, side_bond = triangle_sides(topo)
     longest = sides.max(axis=1)
     equilateral = np.ptp(sides, axis=1) <= _SHAPE_TOL * longest
     green = np.flatnonzero(~equilateral)
@@ -147,3 +148,4 @@ def graded_moduli(topo: Topology) -> GradedModuli:
         areas=areas[green],
         hinge_weight=hinge_weight,
     )
+

@@ -45,7 +45,10 @@ def _row(label: str, scene, atoms, res, wall: float, scale: float,
     m = scene.measure(atoms, tip_margin=4.0 / scale, dent_margin=4.0 / scale,
                       row_spacing=None if rows_of_a else 0.5 / scale)
     S = scene.separation
+    m_a = scene.measure(atoms, tip_margin=4.0 / scale, dent_margin=4.0 / scale,
+                        row_spacing=1.0 / scale)
     return {
+        "rc_s_a": tuple(v / S for v in m_a["crescent_radius"].values()),
         "label": label, "nodes": len(atoms), "wall": wall, "steps": res.steps,
         "energy": res.energy * scale**2, "fmax": res.fmax,
         "beta": m["beta"]["beta"], "width_h": m["width"]["width_h"],
@@ -54,12 +57,53 @@ def _row(label: str, scene, atoms, res, wall: float, scale: float,
     }
 
 
+def chart(rows: list[dict], path: str) -> None:
+    """Width/h and energy, relative to the most resolved sheet (the last uniform one if
+    side 240 ran, else the deepest graded one), against nodes and against wall time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = next((q for q in rows if q["label"].startswith("uniform a/4")), rows[-1])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, xkey, xlabel in ((axes[0], "nodes", "nodes"),
+                             (axes[1], "wall", "wall s (the fine level's Newton)")):
+        for key, mark in (("width_h", "o"), ("energy", "s")):
+            for q in rows:
+                if q is ref:
+                    continue
+                err = abs(q[key] / ref[key] - 1)
+                c = "C0" if q["label"].startswith("uniform") else "C1"
+                ax.plot(q[xkey], max(err, 1e-6), mark, color=c, mfc="none" if key ==
+                        "energy" else c)
+                ax.annotate(q["label"].split(" (")[0].replace("graded, ", ""),
+                            (q[xkey], max(err, 1e-6)), fontsize=6, xytext=(3, 2),
+                            textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(f"|relative error| against {ref['label']}")
+    axes[0].plot([], [], "o", color="C0", label="uniform, width/h")
+    axes[0].plot([], [], "o", color="C1", label="graded, width/h")
+    axes[0].plot([], [], "s", color="k", mfc="none", label="energy")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("the standard crescent: resolution against cost (every state at fmax "
+                 "<= 1e-9)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--radii", type=float, nargs="+", default=[7.0, 10.0, 14.0])
     ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--level-radius", type=float, default=14.0)
     ap.add_argument("--no-side-120", action="store_true")
+    ap.add_argument("--side-240", action="store_true",
+                    help="also the uniform a/4 sheet (side 240, from side 120's state)")
+    ap.add_argument("--chart", help="PNG: width and energy error against nodes and time")
     ap.add_argument("--out", help="also write the table to this file")
     args = ap.parse_args(argv)
     lines: list[str] = []
@@ -78,20 +122,27 @@ def main(argv=None) -> int:
     rows = [_row("uniform a (side 60; R_c rows of a)", standard, base, res, cold, 1.0,
                  rows_of_a=True)]
 
-    def fine(label: str, scene, scale: float = 1.0) -> None:
+    def fine(label: str, scene, scale: float = 1.0, source=None):
         t = time.perf_counter()
-        atoms = scene.prolong(base)
+        atoms = scene.prolong(base if source is None else source)
         r = relax(atoms, fmax=1e-9, prelude=None, quiet=True)
         wall = time.perf_counter() - t
         rows.append(_row(label, scene, atoms, r, wall, scale))
         print(f"{label}: {wall:.1f} s, {r.steps} steps, {r.status}", file=sys.stderr)
+        return atoms
 
-    if not args.no_side_120:
+    if not args.no_side_120 or args.side_240:
         s120 = standard.replace(side=120, thickness=0.204, separation=60.0, amplitude=256.0,
                                 xi=2.0)
         if s120.coarser() != standard:
             raise SystemExit("side 120's coarser level is not the standard scene")
-        fine("uniform a/2 (side 120)", s120, scale=0.5)
+        a120 = fine("uniform a/2 (side 120)", s120, scale=0.5)
+        if args.side_240:
+            s240 = s120.replace(side=240, thickness=0.408, separation=120.0,
+                                amplitude=256.0**2, xi=4.0)
+            if s240.coarser() != s120:
+                raise SystemExit("side 240's coarser level is not side 120")
+            fine("uniform a/4 (side 240)", s240, scale=0.25, source=a120)
     for r in args.radii:
         fine(f"graded, r = {r:g}, a/2", standard.replace(tip_radius=r))
     for n in args.levels:
@@ -110,7 +161,14 @@ def main(argv=None) -> int:
             f"{q['fmax']:.1e} | {'yes' if q['ok'] else 'NO'} |")
     say()
     say("(the first row's wall time is its cold start; every other row's is its own "
-        "Newton from the side-60 state, prolonged)")
+        "Newton from the side-60 state, prolonged; side 240's from side 120's)")
+    say()
+    say("R_c/S on rows of a (the paper's points on every sheet):")
+    say()
+    say("| sheet | rows 1-3 | rows 2-4 | rows 1,3,5 |")
+    say("|---|---|---|---|")
+    for q in rows:
+        say(f"| {q['label']} | " + " | ".join(f"{v:.4f}" for v in q["rc_s_a"]) + " |")
     refs = [(q["label"], q) for q in rows if q["label"].startswith("uniform a/2")]
     refs.append(("docs/speed_accuracy.md side 120 (xi 0.5 a, beta matched; quoted)",
                  PUBLISHED_120))
@@ -149,6 +207,10 @@ def main(argv=None) -> int:
             say("width/h at the three finest tip spacings: "
                 + ", ".join(f"{x:.3f}" for x in w) + ": not monotonically converging, "
                 "no extrapolation")
+    if args.chart:
+        chart(rows, args.chart)
+        say()
+        say(f"chart: {args.chart}")
     if args.out:
         with open(args.out, "w") as fd:
             fd.write("\n".join(lines) + "\n")

@@ -66,6 +66,38 @@ def test_the_standard_scene_reproduces_its_published_numbers(standard):
         assert got[key] == pytest.approx(GOLDEN[key], rel=1e-6), key
 
 
+#: The standard scene on a graded sheet (issue 14; docs/graded_crescent.md): the tip disc
+#: r = 14 a about x = 0.73 S at a/2, relaxed from the standard state (prolonged) to fmax
+#: 1e-9 and on to 1e-11, R_c on rows of a/2; produced by commit GRADED_COMMIT.
+GRADED_COMMIT = "4c9fd51"  # 2026-12-17, session 8
+GRADED = {
+    "energy": 7.465232833181618e-03,
+    "beta": 2.741883755321798,
+    "width": 5.563776443536415,
+    "Rc_rows_2_4": 5.330427152416941,
+    "top3_share": 0.6124999810352246,  # by area
+    "nodes": 13171,
+}
+
+
+def test_the_graded_standard_scene_reproduces_its_published_numbers(standard):
+    atoms, _, _ = standard
+    scene = CrescentScene.create(tip_radius=14.0)
+    graded = scene.prolong(atoms)
+    assert len(graded) == GRADED["nodes"]
+    result = relax(graded, fmax=1e-9, quiet=True, prelude=None)
+    assert result.converged
+    relax(graded, fmax=1e-11, quiet=True, prelude=None)
+    m = scene.measure(graded, row_spacing=0.5)
+    assert m["flags"]["sharp_tip"] and m["flags"]["lattice_resolved"]
+    assert graded.get_potential_energy() == pytest.approx(GRADED["energy"], rel=1e-9)
+    got = {"beta": m["beta"]["beta"], "width": m["width"]["width"],
+           "Rc_rows_2_4": m["crescent_radius"]["rows 2-4"],
+           "top3_share": m["stretching"]["top3_share"]}
+    for key, value in got.items():
+        assert value == pytest.approx(GRADED[key], rel=1e-6), key
+
+
 def test_the_energy_agrees_with_lammps():
     """The same energy written for LAMMPS (bond/dihedral harmonic + fix efield/lepton,
     benchmarks/bench_lammps.py) on the small scene's start and a perturbed state:

@@ -90,3 +90,28 @@ def test_top_share_by_area():
     assert top_share(split, 0.1, np.concatenate([[0.25] * 4, np.ones(9)])) == \
         pytest.approx(8 / 17)
     assert top_share(split, 0.1) != pytest.approx(8 / 17)  # per node it does
+
+
+def test_adapt_refines_about_the_measured_tip_until_the_quantities_settle(small_relaxed):
+    """relax -> refine -> relax on the small scene: each level one tip level deeper,
+    centred on the tip it measured; the energy's change falls level by level (5.1e-3,
+    1.6e-3 measured); a loose tolerance stops at the first level within it, a tight one
+    at the refinement budget."""
+    from ase_sheet.scenes import adapt
+
+    atoms, _ = small_relaxed
+    scene = scene_of(atoms)
+    opts = {"row_spacing": 1.0}  # rows that exist on every level
+    fine, last, levels = adapt(scene, atoms, quantities=("energy", "width"), tol=1e-6,
+                               max_levels=2, measure_options=opts)
+    assert [lv["scene"].get("tip_levels", 0) if lv["scene"].get("tip_radius") else 0
+            for lv in levels] == [0, 1, 2]
+    assert levels[-1]["stopped"].startswith("2 refinements made")
+    assert levels[1]["nodes"] < levels[2]["nodes"] == len(fine)
+    m = last.measure(fine, **opts)
+    assert abs(m["width"]["tip_flat_x"] - last.tip_x0) < last.tip_radius / 4
+    e = [lv["changes"]["energy"] for lv in levels[1:]]
+    assert e[1] < e[0]
+    _, _, loose = adapt(scene, load_state(atoms), quantities=("energy",), tol=0.02,
+                        max_levels=3, measure_options=opts)
+    assert len(loose) == 2 and loose[-1]["stopped"].startswith("every quantity")

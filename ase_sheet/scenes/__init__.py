@@ -1,6 +1,7 @@
 """Scenes: ready-to-relax sheets with their calculator, constraints and start state,
 on one protocol (:mod:`.base`).  A scene builds only the nodes and terms it uses."""
 
+from .adaptive import adapt
 from .base import (
     ParameterError,
     Scene,
@@ -21,6 +22,6 @@ from .target import hold
 
 __all__ = [
     "CrescentScene", "DConeScene", "ParameterError", "RidgeScene", "Scene", "SceneCheck", "Target",
-    "cold_relax", "crescent", "hold", "load_plugins", "parameter", "register_scene",
+    "adapt", "cold_relax", "crescent", "hold", "load_plugins", "parameter", "register_scene",
     "registered_scenes", "scene_class", "scene_of",
 ]

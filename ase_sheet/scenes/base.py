@@ -294,6 +294,12 @@ class Scene(ABC):
         them) with positions carried over from a state of :meth:`coarser`."""
         raise NotImplementedError(f"{self.name}: no prolongation from a coarser scene")
 
+    def refined(self, measurements: dict) -> Scene | None:
+        """The same physical scene on a sheet finer where the measured state needs it
+        (its :meth:`prolong` carries this scene's states onto it), or None (default:
+        no adaptive refinement).  :func:`~.adaptive.adapt` calls it."""
+        return None
+
     def figures(self, measurements: dict, stem) -> list[str]:
         """PNG files drawn from :meth:`measure`'s output next to ``stem``; default none."""
         return []

@@ -14,6 +14,7 @@ import numpy as np
 from ase import Atoms
 
 from ...analysis.curvature import triangle_curvatures
+from ...graded_moduli import triangle_sides
 from ...lattice import Topology, rest_positions
 from ...refinement import area_weights
 
@@ -49,6 +50,7 @@ class CurvatureProfile:
     width: float
     quality: float
     tip_spacing: float = 1.0  # the tip triangle's shortest flat side (a)
+    tip_flat_x: float = float("nan")  # the tip triangle's flat centroid x (a)
 
 
 def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
@@ -96,17 +98,20 @@ def curvature_profile(atoms: Atoms, exclude: float = 4.0) -> CurvatureProfile:
         tip_spacing=float(np.min(np.linalg.norm(
             flat[topo.triangles[row[tip]]] - flat[np.roll(topo.triangles[row[tip]], 1)],
             axis=1))),
+        tip_flat_x=float(xf[tip]),
     )
 
 
 def flat_lattice(atoms: Atoms) -> tuple[np.ndarray, float]:
-    """(flat rest positions (N, 3), the lattice spacing the crescent is measured in):
-    a hexagonal sheet's spacing, or a graded sheet's finest (lattice units)."""
+    """(flat rest positions (N, 3), the lattice spacing R_c's rows count in): a
+    hexagonal sheet's spacing, or the spacing a graded sheet was refined from (its
+    longest bond), so that R_c's points are the same physical points at any depth of
+    refinement (lattice units)."""
     desc = atoms.info.get("ase_sheet", {})
     flat = rest_positions(desc)
     if desc.get("lattice") == "hexagonal":
         return flat, float(desc["spacing"])
-    return flat, float(Topology.from_atoms(atoms).rest_lengths.min())
+    return flat, float(Topology.from_atoms(atoms).rest_lengths.max())
 
 
 def tip_prominence(prof: CurvatureProfile) -> float:
@@ -142,6 +147,17 @@ def top_share(energies: np.ndarray, fraction: float = 0.03,
     cum = np.cumsum(areas[order])
     n = int(np.searchsorted(cum, fraction * cum[-1] * (1 - 1e-12))) + 1  # reach it
     return float(energies[order[:n]].sum() / total)
+
+
+def closure_nodes(atoms: Atoms) -> np.ndarray:
+    """Indices of the nodes of a graded sheet's closure (non-equilateral) triangles;
+    none on a hexagonal sheet."""
+    if atoms.info.get("ase_sheet", {}).get("lattice") == "hexagonal":
+        return np.zeros(0, dtype=np.int64)
+    topo = Topology.from_atoms(atoms)
+    sides, _ = triangle_sides(topo)
+    odd = np.ptp(sides, axis=1) > 1e-9 * sides.max(axis=1)
+    return np.unique(topo.triangles[odd])
 
 
 def node_areas(atoms: Atoms) -> np.ndarray | None:
@@ -200,6 +216,10 @@ def crescent_line(
     rowy = np.round(flat[:, 1] / (a * math.sqrt(3) / 2)).astype(int)
     if row_spacing is not None:  # nodes between the chosen rows belong to none
         rowy[np.abs(flat[:, 1] - rowy * a * math.sqrt(3) / 2) > 1e-6 * a] = -1
+    # a graded sheet: a node of a closure triangle shares its springs unlike its area
+    # (a uniform strain gives it another energy per area), so the ridge is not sought
+    # there
+    rowy[closure_nodes(atoms)] = -1
     pos = atoms.positions
     xs, ys = [], []
     for j in range(rows + 1):

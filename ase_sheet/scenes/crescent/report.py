@@ -34,8 +34,9 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
     curvatures in 1/a, energies in k a^2, angles in rad.  Also ``*_h`` values in units
     of the thickness h, as the paper plots them.  ``row_spacing``: the lattice whose
-    rows R_c's point choices count (default: the sheet's spacing, a graded sheet's
-    finest; give it to compare sheets graded to different depths at the same points)."""
+    rows R_c's point choices count (default: the sheet's spacing, or the one a graded
+    sheet was refined from: the same points at any depth; give a finer one to compare
+    with a finer uniform sheet's rows)."""
     atoms = load_state(source, frame)
     scene = atoms.info.get("crescent", {})
     h = scene.get("thickness")
@@ -83,6 +84,7 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
         "fit_quality_max_b2_b3": prof.quality,
         "tip_prominence": prominence,
         "tip_spacing": prof.tip_spacing,
+        "tip_flat_x": prof.tip_flat_x,
     }
     out["beta"] = beta.todict()
     out["stretching"] = {
@@ -149,8 +151,8 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     tpc = ax.tripcolor(
         p[:, 0], p[:, 1], topo.triangles, np.log10(e), shading="gouraud", cmap="gray"
     )
-    per = "node" if atoms.info["ase_sheet"].get("lattice") == "hexagonal" else \
-        "area of a lattice node (sqrt3/2 a^2)"
+    per = "node (k a^2)" if atoms.info["ase_sheet"].get("lattice") == "hexagonal" else \
+        "lattice node's area (sqrt3/2 a^2)"
     fig.colorbar(tpc, ax=ax, label=f"log10 stretching energy per {per}")
     choice, rec = next(iter(result["crescent_radius_points"].items()))
     r = result["crescent_radius"][choice]

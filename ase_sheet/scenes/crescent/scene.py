@@ -52,6 +52,11 @@ MIN_COARSE_SIDE = 30
 #: x = 21.0-22.8 a (curvature peak, segment fits) for S = 30 a.
 TIP_AT = 0.73
 
+#: First tip disc of an adaptive refinement (:meth:`CrescentScene.refined`), in units of
+#: S: 14 a at S = 30 a (discs of 7, 10 and 14 a at a/2 gave the side-120 width within
+#: 1.9 %, docs/graded_crescent.md).
+ADAPT_RADIUS = 14.0 / 30.0
+
 #: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
 #: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
 #: so A / 256 makes the potential energy, like the stretching (k fixed) and bending
@@ -247,18 +252,42 @@ class CrescentScene(Scene):
         """This scene's sheet with the positions of ``coarse`` (a state of
         :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
         (:func:`~.transfer.prolong`), lengths doubled; the mirror pin as ``coarse``'s."""
-        side = scene_of(coarse).side
+        source = scene_of(coarse)
         pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                      for c in coarse.constraints)
         atoms = self.build(pin=pinned)
-        if self.tip_radius:  # from the uniform sheet of the same spacing
-            flat = hexagonal_sheet(side)
+        if self.tip_radius or source.tip_radius:
+            # between sheets of one spacing, graded differently: linear in the source's
+            # triangles (exact on the nodes they share)
+            if source.side != self.side:
+                raise ValueError(f"prolong: a graded sheet of side {self.side} cannot take "
+                                 f"a state of side {source.side}")
+            flat = source.sheet()
             atoms.positions = interpolate(flat.positions[:, :2],
                                           Topology.from_atoms(flat).triangles,
                                           coarse.positions, self.sheet().positions[:, :2])
             return atoms
-        atoms.positions = prolong(coarse.positions, side)
+        atoms.positions = prolong(coarse.positions, source.side)
         return atoms
+
+    def refined(self, m: dict) -> CrescentScene | None:
+        """One tip level more, all discs centred on the measured tip (its triangle's
+        flat x): the uniform scene gets a disc at a/2; a
+        graded one a level of half the spacing inside half the radius (the radius grown
+        if the innermost would be under 2 a across).  The uniform scene's first disc is
+        :data:`ADAPT_RADIUS` S.  None when the discs would leave the sheet or nothing was
+        measured."""
+        x = m.get("width", {}).get("tip_flat_x")
+        if x is None or not math.isfinite(x):
+            return None
+        levels = self.tip_levels + 1 if self.tip_radius else 1
+        radius = max(self.tip_radius or round(ADAPT_RADIUS * self.separation, 2),
+                     2.0 * 2 ** (levels - 1))
+        try:
+            return self.replace(tip_radius=radius, tip_levels=levels,
+                                tip_at=round(abs(float(x)), 2))
+        except ParameterError:
+            return None
 
     def todict(self) -> dict:
         d = {**asdict(self), "J": self.J}
