@@ -1,8 +1,8 @@
 """The standard crescent on graded sheets (issue 14) against the uniform a/2 sheet, side
 by side in one run.
 
-    python benchmarks/bench_graded_crescent.py [--radii 7 10 14] [--levels 1 2 3]
-        [--level-radius 14] [--no-side-120] [--out docs/graded_crescent_run.md]
+    python benchmarks/bench_graded_crescent.py [--radii 7 10 14 20] [--levels 1 2 3]
+        [--level-radius 20] [--no-side-120] [--side-240] [--chart PNG] [--out MD]
 
 One cold start of the standard scene (side 60, h 0.102, S 30, A 1; its multilevel
 path), then from that state, each relaxed by Newton to fmax 1e-9:
@@ -97,9 +97,9 @@ def chart(rows: list[dict], path: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--radii", type=float, nargs="+", default=[7.0, 10.0, 14.0])
+    ap.add_argument("--radii", type=float, nargs="+", default=[7.0, 10.0, 14.0, 20.0])
     ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--level-radius", type=float, default=14.0)
+    ap.add_argument("--level-radius", type=float, default=20.0)
     ap.add_argument("--no-side-120", action="store_true")
     ap.add_argument("--side-240", action="store_true",
                     help="also the uniform a/4 sheet (side 240, from side 120's state)")

@@ -199,3 +199,12 @@ def test_graded_continuum_example_at_a_tiny_size():
     assert abs(rows["Y2D / (2k/sqrt3) - 1, interior"]["graded twice"]) < 1e-6
     assert abs(rows["Y2D / (2k/sqrt3) - 1, interior"]["springs only"]) > 1e-3
     assert "| bending, spherical cap R = 20 |" in text
+
+
+def test_adaptive_crescent_example_on_the_small_scene():
+    from examples.adaptive_crescent import main
+
+    levels, text = run(main, ["--side", "20", "--separation", "10", "--amplitude", "0.003",
+                              "--thickness", "0.102", "--max-levels", "1"])
+    assert len(levels) == 2 and levels[1]["nodes"] > levels[0]["nodes"]
+    assert "| 1 | r 6.67 at x" in text and "stopped: 1 refinements made" in text

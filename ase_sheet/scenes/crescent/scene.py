@@ -53,9 +53,10 @@ MIN_COARSE_SIDE = 30
 TIP_AT = 0.73
 
 #: First tip disc of an adaptive refinement (:meth:`CrescentScene.refined`), in units of
-#: S: 14 a at S = 30 a (discs of 7, 10 and 14 a at a/2 gave the side-120 width within
-#: 1.9 %, docs/graded_crescent.md).
-ADAPT_RADIUS = 14.0 / 30.0
+#: S: 20 a at S = 30 a.  The closure rings bias the width when near the tip: a/2 discs
+#: of 7, 10, 14 a gave the side-120 width to -1.9..+1.5 %, 20 a to 0.01 %
+#: (docs/graded_crescent.md).
+ADAPT_RADIUS = 20.0 / 30.0
 
 #: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
 #: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
