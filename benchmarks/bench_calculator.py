@@ -111,14 +111,7 @@ def graded(args) -> None:
     def setup(scene):
         atoms = scene.build()  # the cone start: curved, every term active
         calc = atoms.calc
-        atoms.get_forces()
-        pos = np.ascontiguousarray(atoms.positions)
-        forces = np.zeros_like(pos)
-        none = np.zeros(0)
-
-        def kernel():
-            forces.fill(0.0)
-            calc.evaluate(pos, forces, none, none, none, False)
+        kernel = _kernel(atoms)
 
         def hessian():
             calc.results.pop("hessian", None)
@@ -144,6 +137,22 @@ def graded(args) -> None:
               f"{1e3 * th:11.2f} {(th / n) / (h0 / n0):19.3f}")
 
 
+def _kernel(atoms):
+    """A call of the calculator's kernels on raw arrays (energy and forces, no ASE), at
+    the atoms' positions."""
+    calc = atoms.calc
+    atoms.get_forces()
+    pos = np.ascontiguousarray(atoms.positions)
+    forces = np.zeros_like(pos)
+    none = np.zeros(0)
+
+    def kernel():
+        forces.fill(0.0)
+        calc.evaluate(pos, forces, none, none, none, False)
+
+    return kernel
+
+
 def measure(side: int, repeat: int) -> tuple[int, float, float]:
     """(nodes, kernel seconds, ASE get_forces seconds) on a curved, loaded sheet."""
     from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet
@@ -160,15 +169,7 @@ def measure(side: int, repeat: int) -> tuple[int, float, float]:
     atoms.set_constraint(MirrorSymmetry.from_atoms(atoms))
     calc = SheetCalculator(thickness=0.102, potentials=pots)
     atoms.calc = calc
-    atoms.get_forces()
-    pos = np.ascontiguousarray(atoms.positions)
-    forces = np.zeros_like(pos)
-    none = np.zeros(0)
-
-    def kernel():
-        forces.fill(0.0)
-        calc.evaluate(pos, forces, none, none, none, False)
-
+    kernel = _kernel(atoms)
     step = [0]
 
     def through_ase():

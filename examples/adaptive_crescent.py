@@ -1,5 +1,6 @@
 """An adaptively resolved crescent (issue 14): relax, refine the tip, relax, until the
-width, beta, R_c and the energy change by less than a tolerance.
+width, beta and the energy change by less than a tolerance (R_c does not
+converge in the spacing: docs/graded_crescent.md).
 
     python examples/adaptive_crescent.py [--thickness 0.02] [--tol 0.01] [--max-levels 5]
         [--side 60 --separation S --amplitude A] [--out adaptive.traj]
@@ -10,7 +11,7 @@ The scene is the standard crescent at ``--thickness`` with the paper's amplitude
 measured (``CrescentScene.refined``: a disc of 0.67 S at a/2, then one level of half
 the spacing inside half the radius
 each time).  Printed per level: nodes, wall time, the spacing at the tip, the width
-in a and in tip spacings, beta, R_c (rows 2-4 of a), the energy, and each quantity's
+in a and in tip spacings, beta, the energy, and each quantity's
 change from the level before.
 """
 
@@ -22,6 +23,7 @@ import sys
 from ase.io import write
 
 from ase_sheet.scenes import CrescentScene, adapt
+from ase_sheet.scenes.crescent.report import levels_table
 
 
 def main(argv=None) -> list[dict]:
@@ -37,31 +39,13 @@ def main(argv=None) -> list[dict]:
     args = ap.parse_args(argv)
     scene = CrescentScene.create(side=args.side, thickness=args.thickness,
                                  separation=args.separation, amplitude=args.amplitude)
-    quantities = ("energy", "width", "beta", "Rc2")
+    quantities = ("energy", "width", "beta")  # R_c does not converge in the spacing
     atoms, finest, levels = adapt(scene, quantities=quantities, tol=args.tol,
                                   max_levels=args.max_levels,
                                   measure_options={"row_spacing": 1.0}, log=sys.stderr)
     print(f"crescent side {scene.side}, h = {args.thickness:g}, S = {scene.separation:g}, "
           f"A = {scene.amplitude:.4g}; tolerance {args.tol:g}\n")
-    print("| level | tip disc | nodes | wall s | Newton steps | fmax | tip spacing (a) | "
-          "width (a) | width / spacing | beta | R_c rows 2-4 (a) | E (k a^2) | "
-          "largest change |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for k, lv in enumerate(levels):
-        sc = lv["scene"]
-        disc = (f"r {sc['tip_radius']:g} at x {sc['tip_at']:g}, {sc['tip_levels']} level(s)"
-                if sc.get("tip_radius") else "uniform")
-        v = lv["values"]
-        m = lv["measurements"].get("width", {})
-        ch = lv.get("changes")
-        big = max(ch.items(), key=lambda kv: kv[1]) if ch else None
-        print(f"| {k} | {disc} | {lv['nodes']} | {lv['wall_time']:.1f} | {lv['steps']} | "
-              f"{lv['fmax']:.1e} | {m.get('tip_spacing', float('nan')):.4g} | "
-              f"{v.get('width', float('nan')):.4f} | "
-              f"{v.get('width', float('nan')) / m.get('tip_spacing', float('nan')):.1f} | "
-              f"{v.get('beta', float('nan')):.4f} | {v.get('Rc2', float('nan')):.4f} | "
-              f"{v['energy']:.8e} | "
-              + (f"{big[0]} {big[1]:.1e}" if big else "-") + " |")
+    print("\n".join(levels_table(levels)))
     print(f"\nstopped: {levels[-1]['stopped']}")
     if args.out:
         write(args.out, atoms)

@@ -94,8 +94,8 @@ def test_top_share_by_area():
 
 def test_adapt_refines_about_the_measured_tip_until_the_quantities_settle(small_relaxed):
     """relax -> refine -> relax on the small scene: each level one tip level deeper,
-    centred on the tip it measured; the energy's change falls level by level (5.1e-3,
-    1.6e-3 measured); a loose tolerance stops at the first level within it, a tight one
+    centred on the tip it measured; the energy's change falls level by level (4.5e-3,
+    2.5e-3 measured); a loose tolerance stops at the first level within it, a tight one
     at the refinement budget."""
     from ase_sheet.scenes import adapt
 

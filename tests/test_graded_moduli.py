@@ -72,8 +72,8 @@ def test_graded_forces_and_hessian_by_central_differences(rng, monkeypatch):
 def test_one_thickness_bends_every_level_as_the_continuum():
     """kappa = sqrt3 J / 2 on every level: a graded sheet of thickness h bent into a
     cylinder of radius 8 stores kappa/2R^2 per area inside (within 1.5 %: the closure
-    rings add 1.0 % here, examples/graded_continuum.py), while J scaled with the
-    spacing (J/4 on the fine level, as if J were per area) stores ~40 % less
+    ring adds 1.1 % here, measured; examples/graded_continuum.py), while J scaled with the
+    spacing (J/4 on the fine level, as if J were per area) stores 35 % less
     (negative control)."""
     R, h = 8.0, 0.3
     sheet = refine(hexagonal_sheet(16), _disc(8.0))

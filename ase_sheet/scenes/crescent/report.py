@@ -190,3 +190,31 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     plt.close(fig)
     files.append(str(path))
     return files
+
+
+def levels_table(levels: list[dict]) -> list[str]:
+    """Markdown rows of :func:`~ase_sheet.scenes.adaptive.adapt`'s levels of a crescent:
+    its tip disc, nodes, wall time, Newton steps, fmax, the spacing at the tip, the width
+    in a and in tip spacings, beta, R_c rows 2-4 (when adapted on "Rc2"), the energy,
+    and the largest relative change from the level before."""
+    rc = any("Rc2" in lv["values"] for lv in levels)
+    head = ("| level | tip disc | nodes | wall s | Newton steps | fmax | tip spacing (a) | "
+            "width (a) | width / spacing | beta | " + ("R_c rows 2-4 (a) | " if rc else "")
+            + "E (k a^2) | largest change |")
+    out = [head, "|---" * (head.count("|") - 1) + "|"]
+    nan = float("nan")
+    for k, lv in enumerate(levels):
+        sc = lv["scene"]
+        disc = (f"r {sc['tip_radius']:g} at x {sc['tip_at']:g}, {sc['tip_levels']} level(s)"
+                if sc.get("tip_radius") else "uniform")
+        v = lv["values"]
+        sp = lv["measurements"].get("width", {}).get("tip_spacing", nan)
+        ch = lv.get("changes")
+        big = max(ch.items(), key=lambda kv: kv[1]) if ch else None
+        out.append(
+            f"| {k} | {disc} | {lv['nodes']} | {lv['wall_time']:.1f} | {lv['steps']} | "
+            f"{lv['fmax']:.1e} | {sp:.4g} | {v.get('width', nan):.4f} | "
+            f"{v.get('width', nan) / sp:.1f} | {v.get('beta', nan):.4f} | "
+            + (f"{v.get('Rc2', nan):.4f} | " if rc else "")
+            + f"{v['energy']:.8e} | " + (f"{big[0]} {big[1]:.1e}" if big else "-") + " |")
+    return out
