@@ -167,7 +167,7 @@ def cold(args) -> list[str]:
         params.setdefault("side", args.side)
         params.setdefault("amplitude", args.amplitude)
     scene = cls.create(**params)
-    chain = levels_of(scene, cls.coarse_levels, at_most=True)
+    chain = levels_of(scene, scene.coarse_levels, at_most=True)
     rows, totals = [], {}
     with threadpool_limits(limits=1, user_api="blas"):  # as relax() runs
         for path in args.paths:
