@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lattice import Topology
+from .lattice import Topology, bond_indices
 
 CLOSURE_KEY = "closure"
 RED_GREEN = "red-green"
@@ -67,19 +67,16 @@ class GradedModuli:
 def triangle_sides(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
     """((T, 3) rest lengths, (T, 3) bond indices) of sides (ab, bc, ca) of each
     triangle (a, b, c)."""
-    b = topo.bonds
-    n = topo.n_nodes
-    key = b[:, 0] * n + b[:, 1]
-    order = np.argsort(key)
     tri = topo.triangles
-    out = np.empty(tri.shape)
-    idx = np.empty(tri.shape, dtype=np.int64)
-    for s in range(3):
-        i, j = tri[:, s], tri[:, (s + 1) % 3]
-        lo, hi = np.minimum(i, j), np.maximum(i, j)
-        idx[:, s] = order[np.searchsorted(key[order], lo * n + hi)]
-        out[:, s] = topo.rest_lengths[idx[:, s]]
-    return out, idx
+    idx = bond_indices(topo.bonds, topo.n_nodes, tri, np.roll(tri, -1, axis=1))
+    return topo.rest_lengths[idx], idx
+
+
+def closure_triangles(topo: Topology) -> np.ndarray:
+    """Indices of the triangles that are not equilateral at rest (a graded sheet's
+    closure triangles)."""
+    sides, _ = triangle_sides(topo)
+    return np.flatnonzero(np.ptp(sides, axis=1) > _SHAPE_TOL * sides.max(axis=1))
 
 
 def _heron(s: np.ndarray) -> np.ndarray:
@@ -93,9 +90,7 @@ def graded_moduli(topo: Topology) -> GradedModuli:
     Raises ValueError for a triangle that is neither equilateral nor a 30-60-90 half of
     one (not a red-green mesh)."""
     sides, side_bond = triangle_sides(topo)
-    longest = sides.max(axis=1)
-    equilateral = np.ptp(sides, axis=1) <= _SHAPE_TOL * longest
-    green = np.flatnonzero(~equilateral)
+    green = closure_triangles(topo)
     s = sides[green]
     # a green triangle (u, m, w) halves lattice triangle (u, v, w) at m, the midpoint
     # of uv: |um| = L/2 (lattice direction), |mw| = L sqrt3/2, |wu| = L (lattice direction)
@@ -134,12 +129,7 @@ def graded_moduli(topo: Topology) -> GradedModuli:
     np.subtract.at(share, side_bond[green].ravel(), 0.5)
     areas = _heron(sides)
     ht = topo.hinge_triangles
-    e = topo.hinges[:, :2]
-    lo, hi = np.minimum(e[:, 0], e[:, 1]), np.maximum(e[:, 0], e[:, 1])
-    n = topo.n_nodes
-    key = topo.bonds[:, 0] * n + topo.bonds[:, 1]
-    korder = np.argsort(key)
-    hb = korder[np.searchsorted(key[korder], lo * n + hi)]
+    hb = bond_indices(topo.bonds, topo.n_nodes, topo.hinges[:, 0], topo.hinges[:, 1])
     hinge_weight = 0.5 * _SQRT3 * topo.rest_lengths[hb] ** 2 / (areas[ht[:, 0]] + areas[ht[:, 1]])
     return GradedModuli(
         bond_share=share,

@@ -129,6 +129,19 @@ def rest_positions(desc: dict) -> np.ndarray:
 _FLAT: dict[tuple, np.ndarray] = {}
 
 
+def bond_indices(bonds: np.ndarray, n_nodes: int, i, j) -> np.ndarray:
+    """Index into ``bonds`` (B, 2), rows ``i < j``, of the bond joining each node pair
+    (i, j) (any order; arrays of one shape).  Every pair must be a bond."""
+    key = bonds[:, 0] * n_nodes + bonds[:, 1]
+    order = np.argsort(key)
+    i, j = np.asarray(i, dtype=np.int64), np.asarray(j, dtype=np.int64)
+    want = np.minimum(i, j) * n_nodes + np.maximum(i, j)
+    at = order[np.minimum(np.searchsorted(key[order], want), len(key) - 1)]
+    if (key[at] != want).any():
+        raise ValueError("bond_indices: a node pair is not a bond")
+    return at
+
+
 def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """Positions (N, 3) and triangles (T, 3) of a hexagon on a triangular lattice.
 

@@ -27,7 +27,7 @@ import numpy as np
 from ase import Atoms
 
 from .graded_moduli import CLOSURE_KEY, RED_GREEN
-from .lattice import INFO_KEY, Topology, sheet_from_triangles
+from .lattice import INFO_KEY, Topology, bond_indices, sheet_from_triangles
 
 #: Triangles whose angles differ from 60 degrees by more than this (rad) are closure
 #: (green) triangles: refine() refuses to split them again.
@@ -86,14 +86,7 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     n, nt = len(p), len(tri)
     red = _selection(where, p[tri].mean(axis=1)[:, :2])
     # each triangle's sides (ab, bc, ca) as bond indices
-    key = bonds[:, 0] * n + bonds[:, 1]
-    order = np.argsort(key)
-
-    def bond_of(i, j):
-        lo, hi = np.minimum(i, j), np.maximum(i, j)
-        return order[np.searchsorted(key[order], lo * n + hi)]
-
-    sides = np.stack([bond_of(tri[:, k], tri[:, (k + 1) % 3]) for k in range(3)], axis=1)
+    sides = bond_indices(bonds, n, tri, np.roll(tri, -1, axis=1))
     equilateral = np.abs(_angles(p, tri) - np.pi / 3).max(axis=1) <= EQUILATERAL_TOL
     split = np.zeros(len(bonds), dtype=bool)
     while True:

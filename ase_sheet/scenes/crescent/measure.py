@@ -14,7 +14,7 @@ import numpy as np
 from ase import Atoms
 
 from ...analysis.curvature import triangle_curvatures
-from ...graded_moduli import triangle_sides
+from ...graded_moduli import closure_triangles
 from ...lattice import Topology, rest_positions
 from ...refinement import area_weights
 
@@ -155,9 +155,7 @@ def closure_nodes(atoms: Atoms) -> np.ndarray:
     if atoms.info.get("ase_sheet", {}).get("lattice") == "hexagonal":
         return np.zeros(0, dtype=np.int64)
     topo = Topology.from_atoms(atoms)
-    sides, _ = triangle_sides(topo)
-    odd = np.ptp(sides, axis=1) > 1e-9 * sides.max(axis=1)
-    return np.unique(topo.triangles[odd])
+    return np.unique(topo.triangles[closure_triangles(topo)])
 
 
 def node_areas(atoms: Atoms) -> np.ndarray | None:
@@ -302,9 +300,13 @@ def x_mirror_nodes(atoms: Atoms) -> np.ndarray:
         order = np.argsort(code)
         return order[np.searchsorted(code[order], (-i - j + side) * (2 * side + 1) + (j + side))]
     # any flat sheet: match positions on a grid far finer than the spacing
-    key = np.rint(flat[:, :2] * 1e6).astype(np.int64)
-    index = {(int(x), int(y)): n for n, (x, y) in enumerate(key)}
-    return np.array([index.get((-int(x), int(y)), -1) for x, y in key], dtype=np.int64)
+    q = np.rint(flat[:, :2] * 1e6).astype(np.int64)
+    off = np.abs(q).max() + 1
+    code = (q[:, 0] + off) * (2 * off + 1) + (q[:, 1] + off)
+    want = (-q[:, 0] + off) * (2 * off + 1) + (q[:, 1] + off)
+    order = np.argsort(code)
+    at = order[np.minimum(np.searchsorted(code[order], want), len(code) - 1)]
+    return np.where(code[at] == want, at, -1)
 
 
 def check_crescent(atoms: Atoms, tol: float = 1e-3) -> CrescentCheck:
