@@ -12,7 +12,9 @@ with no registration call.
 
 from __future__ import annotations
 
+import base64
 import importlib
+import zlib
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -102,6 +104,31 @@ class ExternalTerm(ABC):
         return {"name": cls.__name__, "module": cls.__module__, "kwargs": kwargs}
 
 
+#: Key of a packed array in a term's stored form (:func:`pack_array`).
+PACKED = "float64_zlib_base64"
+
+
+def pack_array(values: np.ndarray) -> dict[str, Any]:
+    """A float array's JSON-ready stored form, bit-exact: its float64 bytes compressed
+    (zlib) in base64.  A graded sheet's per-area weights take a few hundred distinct
+    values, so they pack ~100x smaller than a list of numbers (each of a scene's six
+    potentials stores its own)."""
+    raw = np.ascontiguousarray(values, dtype="<f8").tobytes()
+    return {PACKED: base64.b64encode(zlib.compress(raw, 6)).decode("ascii"),
+            "size": int(np.size(values))}
+
+
+def unpack_array(stored) -> np.ndarray:
+    """The array :func:`pack_array` stored, or ``stored`` itself as floats (a list: the
+    form written before packing existed)."""
+    if isinstance(stored, dict) and PACKED in stored:
+        out = np.frombuffer(zlib.decompress(base64.b64decode(stored[PACKED])), dtype="<f8")
+        if out.size != stored.get("size", out.size):
+            raise ValueError(f"a packed array of {stored['size']} numbers holds {out.size}")
+        return out.astype(float)
+    return np.array(stored, dtype=float)
+
+
 @register_term
 class RepulsivePotential(ExternalTerm):
     """U = amplitude * sum_i 1 / (|r_i - center|^8 + xi^8) over all nodes (paper Sec. III).
@@ -110,7 +137,8 @@ class RepulsivePotential(ExternalTerm):
     lattice units); ``xi`` > 0 the range (length).  ``weights`` (N,), optional: node i's
     term times weights[i], e.g. :func:`~ase_sheet.refinement.area_weights` so that the
     potential acts per area on a graded sheet (None: every node 1, as on the paper's
-    uniform lattice).  Its kernel sums the net force itself (``provides_net_force``).
+    uniform lattice; stored packed, :func:`pack_array`).  Its kernel sums the net force
+    itself (``provides_net_force``).
     """
 
     provides_net_force = True
@@ -126,7 +154,7 @@ class RepulsivePotential(ExternalTerm):
             raise ValueError(f"xi must be > 0, got {xi!r}")
         c.flags.writeable = False
         if weights is not None:
-            w = np.array(weights, dtype=float)
+            w = unpack_array(weights)
             if w.ndim != 1 or not np.all(np.isfinite(w)) or (w < 0).any():
                 raise ValueError("weights must be one finite number >= 0 per node")
             w.flags.writeable = False
@@ -173,7 +201,7 @@ class RepulsivePotential(ExternalTerm):
             return self.term_dict(center=self.center.tolist(), amplitude=self.amplitude,
                                   xi=self.xi)
         return self.term_dict(center=self.center.tolist(), amplitude=self.amplitude,
-                              xi=self.xi, weights=self._weights.tolist())
+                              xi=self.xi, weights=pack_array(self._weights))
 
     def __repr__(self) -> str:
         c = ", ".join(f"{x:g}" for x in self.center)

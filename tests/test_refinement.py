@@ -192,3 +192,26 @@ def test_weights_travel_with_the_state(tmp_path):
     back = load_state(tmp_path / "w.traj")
     assert np.array_equal(back.calc.terms[0].weights, g.calc.terms[0].weights)
     assert back.get_potential_energy() == g.get_potential_energy()
+
+
+def test_weights_are_stored_packed_bit_exact_and_the_list_form_still_reads():
+    """A graded sheet's weights packed (pack_array) come back bit for bit and take a
+    small fraction of the list form's text; a stored list (the form written before)
+    rebuilds the same term; a packed array of the wrong size is refused."""
+    import json
+
+    from ase_sheet import RepulsivePotential
+    from ase_sheet.refinement import area_weights
+    from ase_sheet.terms import PACKED, term_from_dict, unpack_array
+
+    w = area_weights(refine(refine(hexagonal_sheet(20), _disc(8.0)), _disc(4.0)))
+    term = RepulsivePotential((0, 0, -2), 1.0, weights=w)
+    stored = term.todict()
+    assert PACKED in stored["kwargs"]["weights"]
+    assert np.array_equal(term_from_dict(json.loads(json.dumps(stored))).weights, w)
+    as_list = {**stored, "kwargs": {**stored["kwargs"], "weights": w.tolist()}}
+    assert np.array_equal(term_from_dict(as_list).weights, w)
+    assert len(json.dumps(stored)) < len(json.dumps(as_list)) / 10
+    bad = {**stored["kwargs"]["weights"], "size": len(w) + 1}
+    with pytest.raises(ValueError, match="holds"):
+        unpack_array(bad)
