@@ -142,15 +142,23 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
 
 
 def interpolate(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
-                at: np.ndarray) -> np.ndarray:
+                at: np.ndarray, order: int = 1) -> np.ndarray:
     """Values (N, k) given at the nodes (N, 2) of a triangle mesh (T, 3), interpolated
-    linearly at ``at`` (M, 2): in the triangle containing each point, or, for a point
-    outside the mesh, extrapolated from the triangle nearest to containing it.  Used
-    to carry a state onto another mesh of the same flat domain (a finer one)."""
+    at ``at`` (M, 2).  ``order`` 1: linearly in the triangle containing each point
+    (for a point outside the mesh, extrapolated from the triangle nearest to
+    containing it).  ``order`` 2: a quadratic fitted by least squares to the
+    :data:`QUADRATIC_STENCIL` nearest nodes (exact for quadratic fields; a point on a
+    node takes the node's value): a bent state carried onto a finer mesh starts much
+    closer to its minimum (docs/graded_mesh.md).  Used to carry a state onto another
+    mesh of the same flat domain (a finer one)."""
     from scipy.spatial import cKDTree
 
     points, at = np.asarray(points, float)[:, :2], np.asarray(at, float)[:, :2]
     values = np.asarray(values, float)
+    if order == 2:
+        return _quadratic(points, values, at, cKDTree(points))
+    if order != 1:
+        raise ValueError(f"interpolate: order must be 1 or 2, got {order!r}")
     tri = np.asarray(triangles, dtype=np.int64)
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     k = min(8, len(tri))
@@ -167,3 +175,28 @@ def interpolate(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     rows = np.arange(len(at))
     t, w = tri[cand[rows, best]], lam[rows, best]
     return np.einsum("mj,mjk->mk", w, values[t])
+
+
+#: Nodes a quadratic prolongation fits (six coefficients): an edge midpoint's two
+#: rings on the triangular lattice reach 12 nodes within 1.33 spacings.
+QUADRATIC_STENCIL = 12
+
+
+def _quadratic(points, values, at, tree) -> np.ndarray:
+    """Weighted least-squares quadratic through the nearest nodes, in coordinates
+    scaled by the distance to the nearest one (a well-conditioned 6 x 6 system)."""
+    k = min(QUADRATIC_STENCIL, len(points))
+    if k < 6:
+        raise ValueError("interpolate: order 2 needs at least 6 nodes")
+    d, nb = tree.query(at, k=k)
+    on_node = d[:, 0] <= 1e-9 * max(float(np.ptp(points, axis=0).max()), 1.0)
+    scale = np.where(on_node, d[:, 1], d[:, 0])[:, None]
+    X = (points[nb] - at[:, None, :]) / scale[:, :, None]
+    x, y = X[..., 0], X[..., 1]
+    V = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)  # (M, k, 6)
+    w = 1.0 / (1.0 + (d / scale) ** 2)
+    A = np.einsum("mk,mki,mkj->mij", w, V, V)
+    B = np.einsum("mk,mki,mkc->mic", w, V, values[nb].reshape(len(at), k, -1))
+    out = np.linalg.solve(A, B)[:, 0, :]
+    out[on_node] = values[nb[on_node, 0]].reshape(int(on_node.sum()), -1)
+    return out.reshape((len(at),) + values.shape[1:])

@@ -112,6 +112,43 @@ def test_interpolate_is_exact_for_linear_fields_and_second_order_otherwise():
     assert err.max() < 0.1
 
 
+def test_quadratic_interpolation_is_exact_for_quadratics_and_third_order_otherwise():
+    """order 2 reproduces any quadratic (where order 1 errs by 1e-2, the control) and
+    keeps a node's own value; a cubic's error falls about 8x per halved spacing."""
+    from ase_sheet import meshes
+    from ase_sheet.lattice import Topology
+
+    fine = meshes.disc(10, 0.5)
+    fx, fy = fine.positions[:, 0], fine.positions[:, 1]
+
+    def quad(x, y):
+        return np.c_[0.05 * x**2 - 0.03 * x * y + 0.02 * y**2 + 0.3 * x + 1.0, x, y]
+
+    errs = []
+    for spacing in (1.0, 0.5):
+        coarse = meshes.disc(10, spacing)
+        tri = Topology.from_atoms(coarse).triangles
+        x, y = coarse.positions[:, 0], coarse.positions[:, 1]
+        at = meshes.disc(10, spacing / 2).positions
+        if spacing == 1.0:
+            out = meshes.interpolate(coarse.positions, tri, quad(x, y), fine.positions,
+                                     order=2)
+            assert np.abs(out - quad(fx, fy)).max() < 1e-11
+            lin = meshes.interpolate(coarse.positions, tri, quad(x, y), fine.positions)
+            assert np.abs(lin - quad(fx, fy)).max() > 1e-2
+            noisy = quad(x, y) + np.random.default_rng(0).normal(size=(len(x), 3))
+            back = meshes.interpolate(coarse.positions, tri, noisy, coarse.positions,
+                                      order=2)
+            assert np.array_equal(back, noisy)
+        cubic = (0.01 * x**3)[:, None]
+        out = meshes.interpolate(coarse.positions, tri, cubic, at, order=2)
+        inside = np.hypot(at[:, 0], at[:, 1]) < 8.0
+        errs.append(np.abs(out[inside, 0] - 0.01 * at[inside, 0] ** 3).max())
+    assert 5.0 < errs[0] / errs[1] < 12.0
+    with pytest.raises(ValueError, match="order"):
+        meshes.interpolate(coarse.positions, tri, cubic, at, order=3)
+
+
 def test_the_dcone_coarser_doubles_the_spacing_and_prolongs_a_symmetric_state():
     from ase_sheet.scenes import DConeScene
 
