@@ -9,10 +9,10 @@ The scene is the standard crescent at ``--thickness`` with the paper's amplitude
 (A ~ h^2 at S = 30) unless ``--amplitude`` is given.  Level 0 is the uniform lattice
 (a cold start, multilevel); every next level refines about the tip the last level
 measured (``CrescentScene.refined``: a disc of 0.67 S at a/2, then one level of half
-the spacing inside half the radius
-each time).  Printed per level: nodes, wall time, the spacing at the tip, the width
-in a and in tip spacings, beta, the energy, and each quantity's
-change from the level before.
+the spacing more inside it each time, the coarser rings moved out by 0.13 S, so that
+no ring comes within 0.67 S of the tip).  Printed per level: nodes, wall time, the
+spacing at the tip, the width in a and in tip spacings, beta, the energy, and each
+quantity's change from the level before.
 """
 
 from __future__ import annotations

@@ -10,8 +10,9 @@ sheet (measured: 2397 Newton steps, 1203 s, forces 4 and 6 reversed), so the sta
 reached as a study reaches it: from the standard scene, h lowered by ``--ratio`` per
 step with A by the rule, each step relaxed from the last (Newton, fmax 1e-9).  The
 uniform state at the end then goes through ``ase_sheet.scenes.adapt`` (a disc of
-0.67 S at a/2 about the measured tip, then half the spacing inside half the radius,
-re-centred each level) until width, beta and the energy change by less than ``--tol``.
+0.67 S at a/2 about the measured tip, then half the spacing more inside it, the
+coarser rings moved out so that none comes within 0.67 S of the tip, re-centred each
+level) until width, beta and the energy change by less than ``--tol``.
 Printed: the chain (h, A, beta, width, steps, time) and one row per adaptive level.
 """
 

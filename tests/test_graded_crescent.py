@@ -6,6 +6,7 @@ import pytest
 from ase.io import read, write
 
 from ase_sheet.analysis.state import load_state
+from ase_sheet.refinement import local_spacing
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import ParameterError
 from ase_sheet.scenes.base import scene_of
@@ -38,6 +39,32 @@ def test_the_graded_small_scene_relaxes_from_the_uniform_one_to_a_crescent(grade
     assert m["flags"]["lattice_resolved"]
 
 
+def test_prolongation_onto_the_graded_sheet_is_quadratic_and_symmetric(
+        _small_relaxed_state, graded_small):
+    """The uniform state carried onto the graded sheet: the nodes both sheets share keep
+    their positions, images mirror their masters exactly, and the start's energy lies
+    above the relaxed graded state's by a fraction of a linear start's excess (0.26
+    measured; Newton 8 steps against 15)."""
+    from ase_sheet.constraints import MirrorSymmetry
+    from ase_sheet.lattice import Topology
+    from ase_sheet.meshes import interpolate
+
+    uniform = load_state(_small_relaxed_state[0])
+    scene, relaxed, _, _ = graded_small
+    start = scene.prolong(uniform)
+    n0 = len(uniform)
+    assert np.array_equal(start.positions[:n0], uniform.positions)
+    mirror = next(c for c in start.constraints if isinstance(c, MirrorSymmetry))
+    assert mirror.max_asymmetry(start) == 0.0
+    flat = scene_of(uniform).sheet()
+    linear = start.copy()
+    scene.apply(linear)
+    linear.set_positions(interpolate(flat.positions, Topology.from_atoms(flat).triangles,
+                                     uniform.positions, scene.sheet().positions))
+    e = relaxed.get_potential_energy()
+    assert start.get_potential_energy() - e < 0.5 * (linear.get_potential_energy() - e)
+
+
 def test_a_graded_state_comes_back_from_its_trajectory(graded_small):
     scene, atoms, _, path = graded_small
     back = load_state(read(path))
@@ -62,11 +89,31 @@ def test_uniform_scenes_keep_their_stored_form_and_levels():
     ({"tip_radius": 40.0}, "tip_radius"),  # beyond the sheet
     ({"tip_radius": 6.0, "tip_levels": 3}, "tip_levels"),  # innermost 1.5 a
     ({"tip_radius": 6.0, "tip_levels": 1.5}, "tip_levels"),
+    ({"tip_radius": 6.0, "tip_levels": 2, "tip_inner": 7.0}, "tip_inner"),  # outside
+    ({"tip_radius": 6.0, "tip_levels": 2, "tip_inner": 1.0}, "tip_inner"),  # under 2 a
+    ({"tip_inner": 5.0}, "tip_inner"),  # no disc
 ])
 def test_a_tip_disc_that_cannot_be_built_is_refused_naming_its_parameter(kwargs, name):
     with pytest.raises(ParameterError) as err:
         CrescentScene.create(**kwargs)
     assert err.value.parameter == name
+
+
+def test_the_levels_radii_halve_or_run_evenly_to_tip_inner():
+    """Halving by default (the published graded states' sheets); with ``tip_inner`` the
+    radii run evenly from tip_radius to it, and the sheet is refined accordingly: the
+    finest spacing reaches out to the innermost radius and no further."""
+    scene = CrescentScene.create(side=20, separation=10.0, tip_radius=8.0, tip_levels=3)
+    assert scene.tip_radii == (8.0, 4.0, 2.0)
+    even = scene.replace(tip_inner=6.0)
+    assert even.tip_radii == (8.0, 7.0, 6.0)
+    assert "tip_inner" not in scene.todict() and even.todict()["tip_inner"] == 6.0
+    for sc in (scene, even):
+        flat = sc.sheet()
+        fine = local_spacing(flat) < 0.126
+        r = np.hypot(flat.positions[fine, 0] - sc.tip_x0, flat.positions[fine, 1])
+        assert sc.tip_radii[-1] - 0.5 < r.max() < sc.tip_radii[-1] + 0.5
+    assert CrescentScene.create(side=20, separation=10.0).tip_radii == ()
 
 
 def test_the_mirror_map_of_a_graded_sheet():
@@ -95,7 +142,7 @@ def test_top_share_by_area():
 def test_adapt_refines_about_the_measured_tip_until_the_quantities_settle(small_relaxed):
     """relax -> refine -> relax on the small scene: each level one tip level deeper,
     centred on the tip it measured; the energy's change falls level by level (4.5e-3,
-    2.5e-3 measured); a loose tolerance stops at the first level within it, a tight one
+    6.7e-4 measured); a loose tolerance stops at the first level within it, a tight one
     at the refinement budget."""
     from ase_sheet.scenes import adapt
 

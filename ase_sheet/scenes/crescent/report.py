@@ -205,7 +205,9 @@ def levels_table(levels: list[dict]) -> list[str]:
     nan = float("nan")
     for k, lv in enumerate(levels):
         sc = lv["scene"]
-        disc = (f"r {sc['tip_radius']:g} at x {sc['tip_at']:g}, {sc['tip_levels']} level(s)"
+        radii = (f"{sc['tip_radius']:g}-{sc['tip_inner']:g}" if sc.get("tip_inner")
+                 else f"{sc.get('tip_radius', 0):g}")
+        disc = (f"r {radii} at x {sc['tip_at']:g}, {sc['tip_levels']} level(s)"
                 if sc.get("tip_radius") else "uniform")
         v = lv["values"]
         sp = lv["measurements"].get("width", {}).get("tip_spacing", nan)

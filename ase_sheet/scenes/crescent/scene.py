@@ -52,11 +52,17 @@ MIN_COARSE_SIDE = 30
 #: x = 21.0-22.8 a (curvature peak, segment fits) for S = 30 a.
 TIP_AT = 0.73
 
-#: First tip disc of an adaptive refinement (:meth:`CrescentScene.refined`), in units of
-#: S: 20 a at S = 30 a.  The closure rings bias the width when near the tip: a/2 discs
-#: of 7, 10, 14 a gave the side-120 width to -1.9..+1.5 %, 20 a to 0.01 %
-#: (docs/graded_crescent.md).
+#: Innermost tip disc of an adaptive refinement (:meth:`CrescentScene.refined`), in
+#: units of S: 20 a at S = 30 a.  A closure ring near the tip biases the width: a/2
+#: discs of 7, 10, 14 a gave the side-120 width to -1.9..+1.5 %, an a/4 ring at 14 a
+#: -0.7 %; with every ring at 20 a or beyond, a/2 and a/4 sheets agree with the
+#: uniform ones to 0.15 % (docs/graded_crescent.md).
 ADAPT_RADIUS = 20.0 / 30.0
+
+#: Radial gap between successive levels' rings of an adaptive refinement, in units of
+#: S (4 a at S = 30 a): each new level goes inside the innermost ring, the coarser
+#: rings move out by this much.
+ADAPT_GAP = 4.0 / 30.0
 
 #: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
 #: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
@@ -123,10 +129,16 @@ class CrescentScene(Scene):
                                   "a/2 (0: the uniform lattice)", minimum=0.0,
                                   exclusive=False)
     tip_levels: int = parameter(1, "refinement levels in the tip disc (a/2, a/4, ...), "
-                                "each inside half the previous radius", minimum=1,
+                                "each inside the previous (radii: tip_inner)", minimum=1,
                                 exclusive=False)
     tip_at: float | None = parameter(None, "x (a) of the tip disc's centre", minimum=0.0,
                                      exclusive=False, default_text=f"{TIP_AT:g} S")
+    # where the finer levels' rings go: a ring near the tip biases the width (rings at
+    # 14 a: -0.7..+1.5 %, at 20 a and beyond: 0.03 %; docs/graded_crescent.md)
+    tip_inner: float | None = parameter(None, "radius (a) of the innermost level's disc; "
+                                        "the levels' radii evenly spaced from tip_radius "
+                                        "to it", minimum=0.0, exclusive=False,
+                                        default_text="each level inside half the previous")
 
     def __post_init__(self):
         super().__post_init__()
@@ -152,10 +164,30 @@ class CrescentScene(Scene):
                 raise ParameterError("tip_radius", "crescent: the tip disc must lie inside "
                                      f"the sheet (x {x0:g} + r {self.tip_radius:g} < "
                                      f"{self.side * math.sqrt(3.0) / 2 - 1:.3g})")
-            if self.tip_radius / 2 ** (self.tip_levels - 1) < 2.0:
-                raise ParameterError("tip_levels", f"crescent: {self.tip_levels} levels "
-                                     f"in a disc of radius {self.tip_radius:g} leave the "
-                                     "innermost under 2 a across")
+            if self.tip_inner is not None and not self.tip_inner <= self.tip_radius:
+                raise ParameterError("tip_inner", "crescent: the innermost disc must lie "
+                                     f"inside the outermost (tip_inner {self.tip_inner:g} "
+                                     f"<= tip_radius {self.tip_radius:g})")
+            if self.tip_radii[-1] < 2.0:
+                raise ParameterError("tip_inner" if self.tip_inner is not None
+                                     else "tip_levels", f"crescent: {self.tip_levels} "
+                                     f"levels in a disc of radius {self.tip_radius:g} leave "
+                                     "the innermost under 2 a across")
+        elif self.tip_inner is not None:
+            raise ParameterError("tip_inner", "crescent: tip_inner needs a tip disc "
+                                 "(tip_radius > 0)")
+
+    @property
+    def tip_radii(self) -> tuple[float, ...]:
+        """Each level's disc radius (a), outermost first: from ``tip_radius`` to
+        ``tip_inner`` evenly, or halving (``tip_inner`` None); () on the uniform lattice."""
+        if not self.tip_radius:
+            return ()
+        n, r = int(self.tip_levels), float(self.tip_radius)
+        if self.tip_inner is None or n == 1:
+            return tuple(r / 2**level for level in range(n))
+        step = (r - float(self.tip_inner)) / (n - 1)
+        return tuple(r - step * level for level in range(n))
 
     @property
     def tip_x0(self) -> float:
@@ -167,8 +199,7 @@ class CrescentScene(Scene):
         (the disc symmetric about y = 0, so :class:`MirrorSymmetry` applies)."""
         if not self.tip_radius:
             return hexagonal_sheet(self.side)
-        return _graded_sheet(self.side, float(self.tip_radius), int(self.tip_levels),
-                             self.tip_x0).copy()
+        return _graded_sheet(self.side, self.tip_radii, self.tip_x0).copy()
 
     @classmethod
     def create(cls, **given) -> CrescentScene:
@@ -241,7 +272,7 @@ class CrescentScene(Scene):
         is odd or the result would have side < :data:`MIN_COARSE_SIDE` or xi <
         :data:`MIN_COARSE_XI`.  A graded scene's coarser level is the uniform sheet."""
         if self.tip_radius:
-            return self.replace(tip_radius=0.0, tip_levels=1, tip_at=None)
+            return self.replace(tip_radius=0.0, tip_levels=1, tip_at=None, tip_inner=None)
         if self.side % 2 or self.side // 2 < MIN_COARSE_SIDE or self.xi / 2 < MIN_COARSE_XI:
             return None
         return self.replace(
@@ -252,40 +283,46 @@ class CrescentScene(Scene):
     def prolong(self, coarse: Atoms) -> Atoms:
         """This scene's sheet with the positions of ``coarse`` (a state of
         :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
-        (:func:`~.transfer.prolong`), lengths doubled; the mirror pin as ``coarse``'s."""
+        (:func:`~.transfer.prolong`), lengths doubled; between gradings of one side,
+        quadratically (:func:`~ase_sheet.meshes.interpolate` order 2); the mirror pin as
+        ``coarse``'s."""
         source = scene_of(coarse)
         pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                      for c in coarse.constraints)
         atoms = self.build(pin=pinned)
         if self.tip_radius or source.tip_radius:
-            # between sheets of one spacing, graded differently: linear in the source's
-            # triangles (exact on the nodes they share)
+            # between sheets of one spacing, graded differently: a quadratic through the
+            # source's nearest nodes (exact on the nodes they share); the standard
+            # scene onto its a/2 disc: 5 Newton steps from it, 19 from linear
+            # (docs/graded_mesh.md)
             if source.side != self.side:
                 raise ValueError(f"prolong: a graded sheet of side {self.side} cannot take "
                                  f"a state of side {source.side}")
             flat = source.sheet()
-            atoms.positions = interpolate(flat.positions[:, :2],
-                                          Topology.from_atoms(flat).triangles,
-                                          coarse.positions, self.sheet().positions[:, :2])
+            # through the constraint: images are their masters' reflections (the
+            # nearest nodes of a point on y = 0 tie, so a fit alone is 4e-3 a off)
+            atoms.set_positions(interpolate(flat.positions[:, :2],
+                                            Topology.from_atoms(flat).triangles,
+                                            coarse.positions, self.sheet().positions[:, :2],
+                                            order=2))
             return atoms
         atoms.positions = prolong(coarse.positions, source.side)
         return atoms
 
     def refined(self, m: dict) -> CrescentScene | None:
         """One tip level more, all discs centred on the measured tip (its triangle's
-        flat x): the uniform scene gets a disc at a/2; a
-        graded one a level of half the spacing inside half the radius (the radius grown
-        if the innermost would be under 2 a across).  The uniform scene's first disc is
-        :data:`ADAPT_RADIUS` S.  None when the discs would leave the sheet or nothing was
-        measured."""
+        flat x), every ring kept :data:`ADAPT_RADIUS` S or more from it: the innermost
+        disc stays at that radius, the coarser rings move out by :data:`ADAPT_GAP` S a
+        level.  None when the discs would leave the sheet or nothing was measured."""
         x = m.get("width", {}).get("tip_flat_x")
         if x is None or not math.isfinite(x):
             return None
         levels = self.tip_levels + 1 if self.tip_radius else 1
-        radius = max(self.tip_radius or round(ADAPT_RADIUS * self.separation, 2),
-                     2.0 * 2 ** (levels - 1))
+        inner = round(ADAPT_RADIUS * self.separation, 2)
+        outer = round(inner + ADAPT_GAP * self.separation * (levels - 1), 2)
         try:
-            return self.replace(tip_radius=radius, tip_levels=levels,
+            return self.replace(tip_radius=outer, tip_levels=levels,
+                                tip_inner=inner if levels > 1 else None,
                                 tip_at=round(abs(float(x)), 2))
         except ParameterError:
             return None
@@ -295,10 +332,12 @@ class CrescentScene(Scene):
         if d["span"] is None:  # the paper's placement: stored states stay as they were
             del d["span"]
         if not d["tip_radius"]:  # the uniform lattice: stored states as they were
-            for key in ("tip_radius", "tip_levels", "tip_at"):
+            for key in ("tip_radius", "tip_levels", "tip_at", "tip_inner"):
                 del d[key]
-        elif d["tip_at"] is None:
-            del d["tip_at"]
+        else:  # defaults not written: stored graded states stay as they were
+            for key in ("tip_at", "tip_inner"):
+                if d[key] is None:
+                    del d[key]
         return d
 
     def check(self, atoms: Atoms, dent_margin: float = 4.0, **_) -> SceneCheck:
@@ -383,10 +422,9 @@ class CrescentScene(Scene):
 
 
 @lru_cache(maxsize=8)
-def _graded_sheet(side: int, radius: float, levels: int, x0: float) -> Atoms:
+def _graded_sheet(side: int, radii: tuple[float, ...], x0: float) -> Atoms:
     sheet = hexagonal_sheet(side)
-    for level in range(levels):
-        r = radius / 2**level
+    for r in radii:
         sheet = refine(sheet, lambda c, r=r: np.hypot(c[:, 0] - x0, c[:, 1]) < r)
     return sheet
 
