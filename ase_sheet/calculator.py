@@ -89,6 +89,7 @@ class SheetCalculator(Calculator):
         self._atoms: Atoms | None = None
         self._positions: np.ndarray | None = None
         self._template: Atoms | None = None
+        self._template_source = None  # the descriptor dict the template was copied from
         self._topo: Topology | None = None
         self._scratch = None
         self._extra: dict = {}  # energy split, node parts, term forces: not ASE properties
@@ -266,17 +267,18 @@ class SheetCalculator(Calculator):
         self._positions = None if value is None else value.positions.copy()
         if value is not None:
             self._template = value
+            self._template_source = None
 
     def _remember(self, atoms: Atoms) -> None:
         self._atoms = None
         self._positions = atoms.positions.copy()
         tpl = getattr(self, "_template", None)
-        if (
-            tpl is None
-            or len(tpl) != len(atoms)
-            or tpl.info.get("ase_sheet") is not atoms.info.get("ase_sheet")
-        ):
+        # the template's own info is a deep copy: compare the source's descriptor (the
+        # copy's never matched, so every evaluation copied the Atoms, ~1 ms at 11k nodes)
+        source = atoms.info.get("ase_sheet")
+        if tpl is None or len(tpl) != len(atoms) or self._template_source is not source:
             self._template = atoms.copy()
+            self._template_source = source
 
     def reset(self) -> None:
         super().reset()
