@@ -2,7 +2,8 @@
 by side in one run.
 
     python benchmarks/bench_graded_crescent.py [--radii 7 10 14 20] [--levels 1 2 3]
-        [--level-radius 20] [--no-side-120] [--side-240] [--chart PNG] [--out MD]
+        [--level-radius 20] [--far 28 28,20 28,24 28,24,20 28,25.5,23]
+        [--no-side-120] [--side-240] [--chart PNG] [--out MD]
 
 One cold start of the standard scene (side 60, h 0.102, S 30, A 1; its multilevel
 path), then from that state, each relaxed by Newton to fmax 1e-9:
@@ -13,7 +14,10 @@ path), then from that state, each relaxed by Newton to fmax 1e-9:
 * graded sheets: the disc of radius r (a) about x = 0.73 S refined once (a/2), for each
   ``--radii``; and at ``--level-radius`` refined 1, 2, 3 times (a/2, a/4, a/8 at the
   tip, each level inside half the previous radius), for the width's convergence in the
-  spacing with a Richardson extrapolation.
+  spacing with a Richardson extrapolation;
+* graded sheets with every ring far from the tip (``--far``: each level's radius, the
+  outermost first, evenly spaced: ``tip_inner``), the width by tip spacing beside the
+  uniform sheets'.
 
 Every state is measured as the paper study does (margins 4 a); R_c counts rows of a/2
 on every sheet (``row_spacing`` 0.5: the side-120 rows), so that the points are the
@@ -100,6 +104,9 @@ def main(argv=None) -> int:
     ap.add_argument("--radii", type=float, nargs="+", default=[7.0, 10.0, 14.0, 20.0])
     ap.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--level-radius", type=float, default=20.0)
+    ap.add_argument("--far", nargs="*", default=["28", "28,20", "28,24", "28,24,20",
+                                                  "28,25.5,23"],
+                    help="graded sheets by their levels' radii (a), outermost first")
     ap.add_argument("--no-side-120", action="store_true")
     ap.add_argument("--side-240", action="store_true",
                     help="also the uniform a/4 sheet (side 240, from side 120's state)")
@@ -150,6 +157,16 @@ def main(argv=None) -> int:
             continue
         fine(f"graded, r = {args.level_radius:g}, a/{2**n}",
              standard.replace(tip_radius=args.level_radius, tip_levels=n))
+
+    far = []
+    for spec in args.far:
+        radii = [float(x) for x in spec.split(",")]
+        scene = standard.replace(tip_radius=radii[0], tip_levels=len(radii),
+                                 tip_inner=radii[-1] if len(radii) > 1 else None)
+        if any(abs(a - b) > 1e-9 for a, b in zip(scene.tip_radii, radii, strict=True)):
+            raise SystemExit(f"--far {spec}: the radii must be evenly spaced")
+        fine(f"graded, r = {spec.replace(',', '/')}, a/{2 ** len(radii)}", scene)
+        far.append(rows[-1])
 
     say("| sheet | nodes | wall s | Newton steps | E (k a^2) | beta | width/h | "
         "R_c/S (rows 1-3; rows 2-4; rows 1,3,5) | fmax | crescent |")
@@ -207,6 +224,23 @@ def main(argv=None) -> int:
             say("width/h at the three finest tip spacings: "
                 + ", ".join(f"{x:.3f}" for x in w) + ": not monotonically converging, "
                 "no extrapolation")
+    if far:
+        say()
+        say("width/h by the spacing at the tip, sheets with every ring at least "
+            f"{min(min(float(x) for x in spec.split(',')) for spec in args.far):g} a from "
+            "the disc centre (and the uniform sheets):")
+        say()
+        say("| tip spacing | uniform | graded, rings far | mean of all | spread |")
+        say("|---|---|---|---|---|")
+        for n in (1, 2, 3, 4):
+            uni = [q["width_h"] for q in rows if q["label"].startswith(
+                "uniform a" + ("" if n == 0 else f"/{2**n}") + " ")]
+            gr = [q["width_h"] for q in far if q["label"].endswith(f"a/{2**n}")]
+            allw = uni + gr
+            if allw:
+                say(f"| a/{2**n} | " + (", ".join(f"{w:.3f}" for w in uni) or "-") + " | "
+                    + (", ".join(f"{w:.3f}" for w in gr) or "-") + f" | "
+                    f"{sum(allw) / len(allw):.3f} | {max(allw) - min(allw):.3f} |")
     if args.chart:
         chart(rows, args.chart)
         say()
