@@ -1,7 +1,7 @@
 """Does the paper's own minimiser, stopped where its ftol stops it, explain its exponents?
 (issue 16, first pass)
 
-    python examples/paper_solver.py [--budget 120] [--out paper_solver.json]
+    python examples/paper_solver.py [--budget 120] [--out paper_solver.db]
     python examples/paper_solver.py --solver scipy --start dents [--out ...]
     python examples/paper_solver.py --side 20 --ref-amplitude 0.003 --budget 5 --points 2
 
@@ -17,7 +17,8 @@ have stopped it.  ``--start dents`` starts from the paper's dents (which alone k
 forcing's symmetry) with the symmetry broken by a tenth of our cone start, the kind of
 nudge a start by hand gives.  Prints, per ftol, the
 width exponents (95 % t intervals) beside the converged ones and the paper's, and the
-states' errors.  Results go to ``--out`` point by point (a rerun resumes).
+states' errors.  Results go to ``--out`` point by point (a rerun resumes): an ase.db
+with every kept state as a row (``Store``), or a JSON list of the measurements.
 """
 
 from __future__ import annotations
@@ -148,16 +149,103 @@ def run_point(p: dict, side: int, budget: float, iterations: int | None = None,
         keep = _keep_recipes if solver == "recipes" else _keep_scipy
         kept = keep(atoms, budget, iterations, t0)
         wall = time.perf_counter() - t0
-        states = {}
+        states, positions = {}, {}
         for tol, (pos, t, evals, its) in kept.items():
             atoms.positions = pos
             key = tol if isinstance(tol, str) else f"{tol:g}"
             states[key] = {**measure(atoms), "wall": t, "evaluations": evals,
                            "iterations": its}
+            positions[key] = pos
         # the converged reference: Newton from the last CG state
         ref = relax(atoms, fmax=1e-9, quiet=True)
+        positions["newton"] = atoms.positions.copy()
         return {**p, "solver": solver, "start": start, "cg_wall": wall, "states": states,
-                "newton": {**measure(atoms), "converged": ref.converged}}
+                "newton": {**measure(atoms), "converged": ref.converged},
+                "_positions": positions}
+
+
+#: ase.db reserves "energy", "fmax" and element symbols ("S") as keys: stored as these
+_TO_DB = {"energy": "e_state", "fmax": "force_max", "h": "thickness", "S": "separation",
+          "A": "amplitude"}
+_FROM_DB = {v: k for k, v in _TO_DB.items()}
+
+
+class Store:
+    """The results in an ase.db (``--out *.db``): one row per kept state (and one per
+    Newton reference, ``stop="newton"``), keyed by sweep, h, S, solver, start and stop,
+    with the measurements as key-value pairs and the positions and topology as the
+    row's state (``ase_sheet.io.read_row``); or, for ``--out *.json``, the measurements
+    alone in one JSON list (the form of docs/paper_solver/)."""
+
+    def __init__(self, path: Path, side: int):
+        self.path, self.side = path, side
+        self.db = None
+        if path.suffix == ".db":
+            import ase.db
+
+            self.db = ase.db.connect(str(path))
+
+    def results(self) -> list[dict]:
+        if self.db is None:
+            return json.loads(self.path.read_text()) if self.path.exists() else []
+        points: dict = {}
+        for row in self.db.select():
+            kv = {_FROM_DB.get(k, k): v for k, v in row.key_value_pairs.items()}
+            kv["stop"] = kv["stop"].removeprefix("tol ")
+            key = (kv["sweep"], kv["h"], kv["S"])
+            r = points.setdefault(key, {"sweep": kv["sweep"], "h": kv["h"], "S": kv["S"],
+                                        "A": kv["A"], "solver": kv["solver"],
+                                        "start": kv["start"], "states": {}})
+            m = {k: kv.get(k) for k in ("energy", "fmax", "net_force", "width", "beta")}
+            m["sharp_tip"] = bool(kv.get("sharp_tip", False))
+            if kv["stop"] == "newton":
+                r["newton"] = {**m, "converged": bool(kv["converged"])}
+                r["cg_wall"] = kv["cg_wall"]
+            else:
+                r["states"][kv["stop"]] = {**m, "wall": kv["wall"],
+                                           "evaluations": kv["evaluations"],
+                                           "iterations": kv["iterations"]}
+        # a point counts once its Newton reference is stored (written with its states)
+        return [r for r in points.values() if "newton" in r]
+
+    def add(self, r: dict, done: list[dict]) -> None:
+        positions = r.pop("_positions", {})
+        done.append(r)
+        if self.db is None:
+            self.path.write_text(json.dumps(done, indent=1))
+            return
+        from ase_sheet.io import write_row
+
+        atoms = start_state(r, self.side, r["start"])
+        scene = scene_of(atoms)
+        data = {"scene": {**atoms.info["scene"], "parameters": scene.todict()}}
+        atoms.calc = None
+        common = {k: r[k] for k in ("sweep", "h", "S", "A", "solver", "start")}
+        with self.db:  # one transaction: a point is stored whole or not at all
+            for stop, m in [*r["states"].items(), ("newton", r["newton"])]:
+                atoms.positions = positions[stop]
+                kv = {k: v for k, v in m.items() if v is not None}
+                kv["sharp_tip"] = bool(kv.get("sharp_tip", False))
+                if stop == "newton":
+                    kv["converged"] = bool(kv["converged"])
+                    kv["cg_wall"] = r["cg_wall"]
+                kv = {_TO_DB.get(k, k): v for k, v in {**common, **kv}.items()}
+                # a stop like "1e-05" would read back as a number: stored as "tol 1e-05"
+                write_row(self.db, atoms, data=data,
+                          stop=stop if stop[0].isalpha() else f"tol {stop}", **kv)
+
+    @staticmethod
+    def state(row):
+        """A stored state with its scene and calculator, ready to measure or relax."""
+        from ase_sheet.io import read_row
+        from ase_sheet.scenes.base import scene_class
+
+        atoms = read_row(row)
+        rec = row.data["scene"]
+        scene = scene_class(rec["name"], rec.get("module")).from_dict(rec["parameters"])
+        scene.write_info(atoms)
+        scene.apply(atoms)
+        return atoms
 
 
 def report(results: list[dict], tols=FTOLS, name: str = "ftol", iterations=()) -> str:
@@ -275,8 +363,11 @@ def main(argv=None) -> int:
                     help="CG iterations per point at most (a budget that does not depend "
                     "on the machine's load)")
     ap.add_argument("--points", type=int, default=6, help="points per sweep")
+    ap.add_argument("--sweeps", nargs="+", choices=("h", "S"), default=["h", "S"],
+                    help="which rule-mode sweeps to run")
     ap.add_argument("--workers", type=int, default=2, help="processes (0: this one)")
-    ap.add_argument("--out", default="paper_solver.json")
+    ap.add_argument("--out", default="paper_solver.db",
+                    help="the store: .db (states and measurements; resumable) or .json")
     ap.add_argument("--solver", choices=("recipes", "scipy"), default="recipes",
                     help="Numerical Recipes' frprmn (the paper's) or scipy's fmin_cg")
     ap.add_argument("--start", choices=("cone", "dents"), default="cone")
@@ -284,7 +375,12 @@ def main(argv=None) -> int:
                     "point is stored)")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    done = json.loads(out.read_text()) if out.exists() else []
+    if out.suffix not in (".db", ".json"):
+        print(f"--out {out}: give a .db (the states and their measurements) or a .json "
+              "(the measurements alone)", file=sys.stderr)
+        return 2
+    store = Store(out, args.side)
+    done = store.results()
     other = {(r.get("solver", "recipes"), r.get("start", "cone")) for r in done} - {
         (args.solver, args.start)}
     if other:
@@ -293,7 +389,7 @@ def main(argv=None) -> int:
         return 2
     key = {(r["sweep"], r["h"], r["S"]) for r in done}
     todo = [p for p in points(args.side, args.ref_amplitude, args.points)
-            if (p["sweep"], p["h"], p["S"]) not in key]
+            if (p["sweep"], p["h"], p["S"]) not in key and p["sweep"] in args.sweeps]
     print(f"{len(todo)} points to run ({len(done)} stored), {args.budget:g} s of CG each",
           flush=True)
     t0 = time.perf_counter()
@@ -308,8 +404,7 @@ def main(argv=None) -> int:
             yield from (f.result() for f in futures)
 
     for r in finished():
-        done.append(r)
-        out.write_text(json.dumps(done, indent=1))
+        store.add(r, done)
         print(f"  {r['sweep']}: h {r['h']:.4g} S {r['S']:.4g}: ftol reached "
               f"{', '.join(r['states']) or 'none'} in {r['cg_wall']:.0f} s "
               f"(elapsed {time.perf_counter() - t0:.0f} s)", flush=True)

@@ -115,16 +115,20 @@ def test_paper_solver_example_at_a_tiny_size(tmp_path):
     """The paper's minimiser stopped at each ftol, at side 20, one point per sweep and
     1300 CG iterations (the S point's criterion passes 1e-4 at iteration 1291; an
     iteration budget, not seconds, so the machine's load cannot change the outcome):
-    every point stored with its Newton reference, the report printed."""
-    from examples.paper_solver import main
+    every point stored in the db with its Newton reference, one row per kept state,
+    each coming back with its scene and its stored energy; a rerun runs nothing; a
+    store of another solver is refused."""
+    import ase.db
 
-    out = tmp_path / "ps.json"
+    from examples.paper_solver import Store, main
+
+    out = tmp_path / "ps.db"
     argv = ["--side", "20", "--ref-amplitude", "0.003", "--budget", "600", "--iterations",
             "1300", "--points", "1", "--workers", "0", "--out", str(out)]
     code, text = run(main, argv)
     assert code == 0
-    results = json.loads(out.read_text())
-    assert [r["sweep"] for r in results] == ["h", "S"]
+    results = Store(out, 20).results()
+    assert sorted(r["sweep"] for r in results) == ["S", "h"]
     assert all(r["newton"]["converged"] for r in results)
     reached = [r for r in results if "0.0001" in r["states"]]
     assert [r["sweep"] for r in reached] == ["S"]  # the loosest stop, at the S point
@@ -132,6 +136,29 @@ def test_paper_solver_example_at_a_tiny_size(tmp_path):
     # a stopped state is not the minimum: its energy lies above it
     for r in reached:
         assert r["states"]["0.0001"]["energy"] > r["newton"]["energy"]
+    rows = list(ase.db.connect(str(out)).select())
+    assert sorted(r.stop for r in rows if r.sweep == "S") == [
+        "it1000", "it500", "newton", "tol 0.0001"]
+    for row in rows:
+        atoms = Store.state(row)
+        assert atoms.get_potential_energy() == pytest.approx(row.e_state, rel=1e-12)
+    code, text = run(main, argv)
+    assert code == 0 and text.startswith("0 points to run (2 stored)")
+    assert run(main, [*argv, "--solver", "scipy"])[0] == 2
+
+
+def test_paper_solver_json_store_round_trip(tmp_path):
+    """``--out *.json`` (the form of docs/paper_solver/): measurements appended point by
+    point and read back; the positions are not written there."""
+    from examples.paper_solver import Store
+
+    store = Store(tmp_path / "ps.json", 20)
+    done = store.results()
+    r = {"sweep": "h", "h": 0.1, "S": 10.0, "A": 1.0, "states": {}, "cg_wall": 1.0,
+         "newton": {"energy": 1.0}, "_positions": {"newton": np.zeros((3, 3))}}
+    store.add(r, done)
+    back = Store(tmp_path / "ps.json", 20).results()
+    assert back == [{k: v for k, v in r.items() if k != "_positions"}]
 
 
 def test_ridge_example(tmp_path):
