@@ -6,7 +6,8 @@ Usage: ``python benchmarks/bench_calculator.py [--sides 60 120] [--repeat 9]``
 
 ``--graded R``: kernel and Hessian time per node on the side-60 sheet with the crescent
 scene's tip disc of radius R refined ``--levels`` times (closure membrane, discrete-
-shells weights, potentials per area) against the uniform side-60 and side-120 sheets,
+shells weights, potentials per area) against the uniform side-60 and side-120 sheets and
+the uniform sheet of its own size (per-node cost grows with size: cache),
 timed in alternation; prints the ratios per node (issue 14's target: <= 1.2).
 
 ``--against``: the same measurement of another checkout of the package (e.g. a git
@@ -26,6 +27,7 @@ side 60, ASE overhead <= 20 %).
 from __future__ import annotations
 
 import argparse
+import math
 import time
 
 import numpy as np
@@ -123,18 +125,34 @@ def graded(args) -> None:
     scenes = {"uniform side 60": base,
               "uniform side 120": base.replace(side=120, thickness=0.204, separation=60.0,
                                                amplitude=256.0, xi=2.0)}
+    graded_names = []
     for n in args.levels:
-        scenes[f"graded r {args.graded:g}, {n} level(s)"] = base.replace(
-            tip_radius=args.graded, tip_levels=n)
+        name = f"graded r {args.graded:g}, {n} level(s)"
+        scenes[name] = base.replace(tip_radius=args.graded, tip_levels=n)
+        graded_names.append(name)
+    # per node, a sheet's cost grows with its size (cache: side 120 costs 1.05-1.15x
+    # side 60's): each graded sheet is also compared with the uniform side of its size
+    twins = {}
+    for name in graded_names:
+        nodes = len(scenes[name].sheet())
+        side = max(10, round((-3 + math.sqrt(9 + 12 * (nodes - 1))) / 6))  # 3 s (s+1) + 1
+        twins[name] = f"uniform side {side}"
+        scenes.setdefault(twins[name], base.replace(side=side, separation=side / 2))
     built = {k: setup(v) for k, v in scenes.items()}
     kt = best_times([b[1] for b in built.values()], args.repeat, 20)
     ht = best_times([b[2] for b in built.values()], max(3, args.repeat // 5), 1)
-    n0, k0, h0 = built["uniform side 60"][0], kt[0], ht[0]
+    per = {name: (kt[i] / b[0], ht[i] / b[0]) for i, (name, b) in enumerate(built.items())}
+    k0, h0 = per["uniform side 60"]
     print(f"{'sheet':>28} {'nodes':>7} {'kernel ms':>10} {'per node / side 60':>19} "
-          f"{'Hessian ms':>11} {'per node / side 60':>19}")
+          f"{'/ same size':>12} {'Hessian ms':>11} {'per node / side 60':>19} "
+          f"{'/ same size':>12}")
     for (name, (n, _, _)), tk, th in zip(built.items(), kt, ht, strict=True):
-        print(f"{name:>28} {n:7d} {1e3 * tk:10.3f} {(tk / n) / (k0 / n0):19.3f} "
-              f"{1e3 * th:11.2f} {(th / n) / (h0 / n0):19.3f}")
+        pk, ph = per[name]
+        twin = per.get(twins.get(name, ""))
+        same_k = f"{pk / twin[0]:12.3f}" if twin else f"{'':>12}"
+        same_h = f"{ph / twin[1]:12.3f}" if twin else f"{'':>12}"
+        print(f"{name:>28} {n:7d} {1e3 * tk:10.3f} {pk / k0:19.3f} {same_k} "
+              f"{1e3 * th:11.2f} {ph / h0:19.3f} {same_h}")
 
 
 def _kernel(atoms):
