@@ -68,20 +68,28 @@ def test_prolongation_onto_the_graded_sheet_is_quadratic_and_symmetric(
 def test_a_graded_state_comes_back_from_its_trajectory(graded_small):
     scene, atoms, _, path = graded_small
     back = load_state(read(path))
-    assert scene_of(back) == scene and scene_of(back).coarse_levels == 2
+    assert scene_of(back) == scene and scene_of(back).coarse_levels == scene.coarse_levels
     assert back.get_potential_energy() == atoms.get_potential_energy()
     assert np.array_equal(back.get_forces(), atoms.get_forces())
 
 
 def test_uniform_scenes_keep_their_stored_form_and_levels():
     """Stored crescent states predate the tip disc: a uniform scene writes exactly the
-    keys it wrote before, and keeps one coarser level."""
+    keys it wrote before, and its cold start keeps the one coarser level it has; the
+    side-120 similar scene gets two, a graded scene the uniform sheet first."""
+    from ase_sheet.scenes.multilevel import levels_of
+
+    def offered(scene):
+        return len(levels_of(scene, scene.coarse_levels, at_most=True)) - 1
+
     uniform = CrescentScene.create()
     assert set(uniform.todict()) == {"side", "thickness", "separation", "amplitude", "xi",
                                      "k", "J"}
-    assert uniform.coarse_levels == 1
+    assert offered(uniform) == 1
+    assert offered(uniform.replace(side=120, thickness=0.204, separation=60.0,
+                                   amplitude=256.0, xi=2.0)) == 2
     graded = uniform.replace(tip_radius=10.0)
-    assert graded.coarser() == uniform and graded.coarse_levels == 2
+    assert graded.coarser() == uniform and offered(graded) == 2
     assert {"tip_radius", "tip_levels"} <= set(graded.todict())
 
 

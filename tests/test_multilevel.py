@@ -214,3 +214,31 @@ def test_the_cli_relaxes_from_the_start_state_when_the_coarse_path_fails_the_che
     assert "crescent found" in text and "relaxed from the start state" in text
     summary = json.loads(out.with_suffix(".json").read_text())
     assert "escaped" in summary["coarse_levels"][0]["fine_check"]
+
+
+def test_a_resolved_crescent_state_is_prolonged_quadratically_an_unresolved_one_linearly():
+    """CrescentScene.prolong between uniform sheets: a state whose lattice resolves its
+    curvature (a smooth quadratic bowl: its profile's 'width' 1/|C| hundreds of
+    spacings) is carried over by the quadratic, exactly, images mirroring their
+    masters; a crease (0.67 spacings wide, under three) keeps the linear midpoints
+    (the path of the published cold starts, whose side-30 level is 2.8 wide)."""
+    from ase_sheet.constraints import MirrorSymmetry
+    from ase_sheet.scenes.crescent import CrescentScene
+    from ase_sheet.scenes.crescent.transfer import prolong
+
+    fine = CrescentScene.create(side=120, thickness=0.204, separation=60.0,
+                                amplitude=256.0, xi=2.0)
+    coarse = fine.coarser()
+    atoms = coarse.build()
+    x, y = atoms.positions[:, 0], atoms.positions[:, 1]
+    bowl = 0.02 * (x**2 + y**2)  # curvature 0.04 / a
+    atoms.positions[:, 2] = bowl
+    out = fine.prolong(atoms)
+    fx, fy = out.positions[:, 0], out.positions[:, 1]
+    assert np.abs(out.positions[:, 2] - 2 * 0.02 * ((fx / 2) ** 2 + (fy / 2) ** 2)).max() < 1e-9
+    mirror = next(c for c in out.constraints if isinstance(c, MirrorSymmetry))
+    assert mirror.max_asymmetry(out) == 0.0
+    crease = -2.0 * np.abs(x - 20.0)  # a kink along x = 20: curvature ~1/a there
+    atoms.positions[:, 2] = crease
+    out = fine.prolong(atoms)
+    assert np.array_equal(out.positions, prolong(atoms.positions, coarse.side))

@@ -24,7 +24,7 @@ from ...refinement import area_weights, refine
 from ...terms import RepulsivePotential
 from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene, scene_of
 from ..target import hold
-from .measure import check_crescent, has_sharp_tip
+from .measure import check_crescent, curvature_profile, has_sharp_tip
 from .profile import deformation_angle
 from .report import LATTICE_WIDTH, analyze, write_figures
 from .start import cone_guess, dents
@@ -142,8 +142,10 @@ class CrescentScene(Scene):
 
     def __post_init__(self):
         super().__post_init__()
-        # the graded scene's levels: the uniform sheet of the same spacing, then its own
-        object.__setattr__(self, "coarse_levels", 2 if self.tip_radius else 1)
+        # as many levels as the scene offers (coarser() says where they end: the
+        # standard scene has one, its side-120 similar scene two); a graded scene's
+        # first is the uniform sheet of the same spacing
+        object.__setattr__(self, "coarse_levels", 3 if self.tip_radius else 2)
 
     def validate(self) -> None:
         if isinstance(self.side, bool) or not isinstance(self.side, (int, np.integer)):
@@ -264,7 +266,7 @@ class CrescentScene(Scene):
         self.apply(atoms)
         return atoms
 
-    coarse_levels = 1
+    coarse_levels = 2
 
     def coarser(self) -> CrescentScene | None:
         """The similar scene on a lattice of twice the spacing: side, h, S, xi and span
@@ -283,9 +285,10 @@ class CrescentScene(Scene):
     def prolong(self, coarse: Atoms) -> Atoms:
         """This scene's sheet with the positions of ``coarse`` (a state of
         :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
-        (:func:`~.transfer.prolong`), lengths doubled; between gradings of one side,
-        quadratically (:func:`~ase_sheet.meshes.interpolate` order 2); the mirror pin as
-        ``coarse``'s."""
+        (:func:`~.transfer.prolong`), lengths doubled, or quadratically
+        (:func:`~ase_sheet.meshes.interpolate` order 2) where the coarse lattice
+        resolves the crescent (width >= LATTICE_WIDTH spacings); between gradings of
+        one side, quadratically; the mirror pin as ``coarse``'s."""
         source = scene_of(coarse)
         pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                      for c in coarse.constraints)
@@ -306,7 +309,19 @@ class CrescentScene(Scene):
                                             coarse.positions, self.sheet().positions[:, :2],
                                             order=2))
             return atoms
-        atoms.positions = prolong(coarse.positions, source.side)
+        if not _resolved(coarse):
+            atoms.positions = prolong(coarse.positions, source.side)
+            return atoms
+        # a crescent the coarse lattice resolves: a quadratic through its nodes starts
+        # 36x closer in energy (side 60 -> 120: 10 Newton steps instead of 27, the same
+        # state; docs/graded_mesh.md).  An unresolved one (the standard scene's side-30
+        # level, 2.8 spacings wide) keeps the midpoints: there the tip's crawl sets the
+        # count, and every published cold start runs through it
+        flat = source.sheet()
+        atoms.set_positions(interpolate(2.0 * flat.positions,
+                                        Topology.from_atoms(flat).triangles,
+                                        2.0 * coarse.positions, self.sheet().positions,
+                                        order=2))
         return atoms
 
     def refined(self, m: dict) -> CrescentScene | None:
@@ -419,6 +434,15 @@ class CrescentScene(Scene):
         f = m["flags"]
         return bool(f["crescent_found"] and "measurement_error" not in f
                     and f.get("sharp_tip", True))
+
+
+def _resolved(atoms: Atoms) -> bool:
+    """Whether a uniform state holds a crescent its lattice resolves: a tip curvature
+    profile whose width is at least LATTICE_WIDTH spacings (the analysis's flag)."""
+    try:
+        return curvature_profile(atoms).width >= LATTICE_WIDTH
+    except (ValueError, np.linalg.LinAlgError, KeyError):
+        return False
 
 
 @lru_cache(maxsize=8)
