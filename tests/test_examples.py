@@ -63,6 +63,7 @@ def test_crescent_beta_finds_the_amplitude(tmp_path, capsys):
     assert f"beta = {beta:.4f}" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # an end-to-end run (10-15 s): CI's slow tier
 def test_lattice_spacing_example_at_a_tiny_size():
     from examples.lattice_spacing import main
 
@@ -74,6 +75,7 @@ def test_lattice_spacing_example_at_a_tiny_size():
     assert "tip curvature in 1/h changes by" in text
 
 
+@pytest.mark.slow  # an end-to-end run (10-15 s): CI's slow tier
 def test_slope_checks_example_at_a_tiny_size(tmp_path):
     from examples.slope_checks import main
 
@@ -111,6 +113,7 @@ def test_examples_at_a_small_size(tmp_path):
     assert np.isfinite(change)
 
 
+@pytest.mark.slow  # an end-to-end run (10-15 s): CI's slow tier
 def test_paper_solver_example_at_a_tiny_size(tmp_path):
     """The paper's minimiser stopped at each ftol, at side 20, one point per sweep and
     1300 CG iterations (the S point's criterion passes 1e-4 at iteration 1291; an

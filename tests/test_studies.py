@@ -155,6 +155,7 @@ def _mini_study(n: int = 3):
     return [crescent_series("mini", 20, pts, **SMALL)]
 
 
+@pytest.mark.slow  # an end-to-end run (10-15 s): CI's slow tier
 def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     """The miniature study (side 20, three thicknesses, one sweep in both modes) on a
     Dask LocalCluster, its report, and a second run on local processes that finds

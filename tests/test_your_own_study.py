@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 DOC = Path(__file__).parents[1] / "docs" / "your_own_study.md"
 
 
@@ -26,6 +28,7 @@ def test_the_scene_is_at_most_forty_lines_of_code_as_the_page_says():
     assert len(lines) - scene <= 40
 
 
+@pytest.mark.slow  # an end-to-end run (10-15 s): CI's slow tier
 def test_every_code_block_runs_in_a_fresh_folder(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(tmp_path), MPLBACKEND="Agg")
     bin_dir = str(Path(sys.executable).parent)
