@@ -107,7 +107,7 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     if (green & ~equilateral).any():
         raise ValueError("the region's closure would split a closure triangle of an "
                          "earlier level: keep the region one triangle inside it")
-    # new nodes at the split edges' midpoints, numbered after the old ones
+    # new nodes at the split edges' midpoints (renumbered by rows below)
     mid = -np.ones(len(bonds), dtype=np.int64)
     new_bonds = np.flatnonzero(split)
     mid[new_bonds] = n + np.arange(len(new_bonds))
@@ -126,6 +126,14 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     new = np.concatenate(out).astype(np.int64)
     if len(new) != nt + 3 * int(red.sum()) + int(green.sum()):
         raise AssertionError("refine: triangle count does not add up")
+    # nodes numbered row by row (y, then x: the hexagonal sheet's own order) and the
+    # triangles sorted by their nodes, so that the kernels walk memory in order (in
+    # split-edge order the a/8 crescent sheet's kernel cost 7 % more, its Hessian 18 %)
+    order = np.lexsort((pos[:, 0], np.round(pos[:, 1], 9)))
+    label = np.empty(len(order), dtype=np.int64)
+    label[order] = np.arange(len(order))
+    pos, new = pos[order], label[new]
+    new = new[np.lexsort((new.max(axis=1), new.min(axis=1)))]
     out = sheet_from_triangles(pos, new)
     # the calculator gives closure triangles the lattice's membrane (graded_moduli);
     # measurements find the flat lattice (rows, the line of symmetry) in "flat"

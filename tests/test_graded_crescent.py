@@ -52,8 +52,11 @@ def test_prolongation_onto_the_graded_sheet_is_quadratic_and_symmetric(
     uniform = load_state(_small_relaxed_state[0])
     scene, relaxed, _, _ = graded_small
     start = scene.prolong(uniform)
-    n0 = len(uniform)
-    assert np.array_equal(start.positions[:n0], uniform.positions)
+    from scipy.spatial import cKDTree
+
+    d, shared = cKDTree(scene.sheet().positions).query(scene_of(uniform).sheet().positions)
+    assert d.max() < 1e-9  # every uniform node is a node of the graded sheet
+    assert np.array_equal(start.positions[shared], uniform.positions)
     mirror = next(c for c in start.constraints if isinstance(c, MirrorSymmetry))
     assert mirror.max_asymmetry(start) == 0.0
     flat = scene_of(uniform).sheet()
