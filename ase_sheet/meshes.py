@@ -177,8 +177,10 @@ def interpolate(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     return np.einsum("mj,mjk->mk", w, values[t])
 
 
-#: Nodes a quadratic prolongation fits (six coefficients): an edge midpoint's two
-#: rings on the triangular lattice reach 12 nodes within 1.33 spacings.
+#: Nodes a quadratic prolongation fits (six coefficients).  Of an edge midpoint on the
+#: triangular lattice: the 10 nodes within 1.5 spacings and 2 of the 4 at 1.80 (ties
+#: broken by the k-d tree, so a mirror-symmetric state needs its images set from
+#: their masters afterwards, as CrescentScene.prolong does).
 QUADRATIC_STENCIL = 12
 
 

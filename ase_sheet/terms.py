@@ -111,7 +111,7 @@ PACKED = "float64_zlib_base64"
 def pack_array(values: np.ndarray) -> dict[str, Any]:
     """A float array's JSON-ready stored form, bit-exact: its float64 bytes compressed
     (zlib) in base64.  A graded sheet's per-area weights take a few hundred distinct
-    values, so they pack ~100x smaller than a list of numbers (each of a scene's six
+    values, so they pack ~30x smaller than a list of numbers (each of a scene's six
     potentials stores its own)."""
     raw = np.ascontiguousarray(values, dtype="<f8").tobytes()
     return {PACKED: base64.b64encode(zlib.compress(raw, 6)).decode("ascii"),

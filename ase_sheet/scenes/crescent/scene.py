@@ -134,7 +134,7 @@ class CrescentScene(Scene):
     tip_at: float | None = parameter(None, "x (a) of the tip disc's centre", minimum=0.0,
                                      exclusive=False, default_text=f"{TIP_AT:g} S")
     # where the finer levels' rings go: a ring near the tip biases the width (rings at
-    # 14 a: -0.7..+1.5 %, at 20 a and beyond: 0.03 %; docs/graded_crescent.md)
+    # 14 a: -0.7..+1.5 %, at 20 a and beyond: 0.2 % or less; docs/graded_crescent.md)
     tip_inner: float | None = parameter(None, "radius (a) of the innermost level's disc; "
                                         "the levels' radii evenly spaced from tip_radius "
                                         "to it", minimum=0.0, exclusive=False,
@@ -296,8 +296,8 @@ class CrescentScene(Scene):
         if self.tip_radius or source.tip_radius:
             # between sheets of one spacing, graded differently: a quadratic through the
             # source's nearest nodes (exact on the nodes they share); the standard
-            # scene onto its a/2 disc: 5 Newton steps from it, 19 from linear
-            # (docs/graded_mesh.md)
+            # scene onto its a/2 disc: 7 Newton steps from it, 19 from linear
+            # (docs/bench_prolongation.md)
             if source.side != self.side:
                 raise ValueError(f"prolong: a graded sheet of side {self.side} cannot take "
                                  f"a state of side {source.side}")
