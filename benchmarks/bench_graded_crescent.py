@@ -33,6 +33,8 @@ import math
 import sys
 import time
 
+from _out import Lines
+
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import cold_relax
 from ase_sheet.scenes.crescent import CrescentScene
@@ -113,11 +115,7 @@ def main(argv=None) -> int:
     ap.add_argument("--chart", help="PNG: width and energy error against nodes and time")
     ap.add_argument("--out", help="also write the table to this file")
     args = ap.parse_args(argv)
-    lines: list[str] = []
-
-    def say(text: str = "") -> None:
-        print(text, flush=True)
-        lines.append(text)
+    say = Lines()
 
     standard = CrescentScene.create()
     t = time.perf_counter()
@@ -245,9 +243,7 @@ def main(argv=None) -> int:
         chart(rows, args.chart)
         say()
         say(f"chart: {args.chart}")
-    if args.out:
-        with open(args.out, "w") as fd:
-            fd.write("\n".join(lines) + "\n")
+    say.write(args.out)
     return 0
 
 

@@ -23,6 +23,7 @@ import sys
 import time
 
 import numpy as np
+from _out import Lines
 
 from ase_sheet.lattice import Topology
 from ase_sheet.meshes import interpolate
@@ -45,8 +46,9 @@ def main(argv=None) -> int:
     print(f"standard scene cold: {time.perf_counter() - t:.1f} s", file=sys.stderr)
     flat = standard.sheet()
     tri = Topology.from_atoms(flat).triangles
-    lines = ["| sheet | nodes | order | start E - E_min | Newton steps | wall s | E_min | "
-             "fmax |", "|---|---|---|---|---|---|---|---|"]
+    say = Lines()
+    say("| sheet | nodes | order | start E - E_min | Newton steps | wall s | E_min | fmax |")
+    say("|---|---|---|---|---|---|---|---|")
     sheets = [(spec, None) for spec in args.sheets]
     if args.side_120:
         sheets.append(("side 120", standard.replace(side=120, thickness=0.204,
@@ -76,16 +78,12 @@ def main(argv=None) -> int:
             states[order] = (atoms, e0, r, time.perf_counter() - t)
             print(f"{spec} order {order}: {r.steps} steps, {r.status}", file=sys.stderr)
         for order, (atoms, e0, r, wall) in states.items():
-            lines.append(f"| {label} | {len(atoms)} | "
-                         f"{order} | {e0 - r.energy:.3e} | {r.steps} | {wall:.1f} | "
-                         f"{r.energy:.12e} | {r.fmax:.1e} |")
+            say(f"| {label} | {len(atoms)} | {order} | {e0 - r.energy:.3e} | {r.steps} | "
+                f"{wall:.1f} | {r.energy:.12e} | {r.fmax:.1e} |")
         (a1, _, r1, _), (a2, _, r2, _) = states[1], states[2]
-        lines.append(f"| | | same state? | dE {r2.energy - r1.energy:+.1e}, largest node "
-                     f"distance {np.abs(a1.positions - a2.positions).max():.1e} a | | | | |")
-    print("\n".join(lines))
-    if args.out:
-        with open(args.out, "w") as fd:
-            fd.write("\n".join(lines) + "\n")
+        say(f"| | | same state? | dE {r2.energy - r1.energy:+.1e}, largest node distance "
+            f"{np.abs(a1.positions - a2.positions).max():.1e} a | | | | |")
+    say.write(args.out)
     return 0
 
 
