@@ -32,11 +32,14 @@ import warnings
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import ase.db
 import numpy as np
 
+from ase_sheet.io import read_row, write_row
 from ase_sheet.recipes_cg import RecipesCG
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import crescent, scene_of
+from ase_sheet.scenes.base import scene_class
 from ase_sheet.scenes.crescent import analyze
 from ase_sheet.scenes.crescent.start import cone_guess
 from ase_sheet.studies.fit import loglog_fit
@@ -181,8 +184,6 @@ class Store:
         self.path, self.side = path, side
         self.db = None
         if path.suffix == ".db":
-            import ase.db
-
             self.db = ase.db.connect(str(path))
 
     def results(self) -> list[dict]:
@@ -214,8 +215,6 @@ class Store:
         if self.db is None:
             self.path.write_text(json.dumps(done, indent=1))
             return
-        from ase_sheet.io import write_row
-
         atoms = start_state(r, self.side, r["start"])
         scene = scene_of(atoms)
         data = {"scene": {**atoms.info["scene"], "parameters": scene.todict()}}
@@ -237,9 +236,6 @@ class Store:
     @staticmethod
     def state(row):
         """A stored state with its scene and calculator, ready to measure or relax."""
-        from ase_sheet.io import read_row
-        from ase_sheet.scenes.base import scene_class
-
         atoms = read_row(row)
         rec = row.data["scene"]
         scene = scene_class(rec["name"], rec.get("module")).from_dict(rec["parameters"])
