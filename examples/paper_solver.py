@@ -49,7 +49,7 @@ FTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 GTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 DENT_TILT = 0.1  # the cone start's share in the dents start
 #: iteration budgets: the state after this many CG iterations (a run stopped by count)
-ITERATIONS = (500, 1000, 2000, 4000, 8000)
+ITERATIONS = (500, 1000, 2000, 4000, 8000, 16000)
 PAPER = {"h": 0.475, "S": 0.609}  # the paper's width exponents for these two sweeps
 
 
