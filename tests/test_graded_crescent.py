@@ -173,3 +173,27 @@ def test_adapt_refines_about_the_measured_tip_until_the_quantities_settle(small_
     _, _, loose = adapt(scene, load_state(atoms), quantities=("energy",), tol=0.02,
                         max_levels=3, measure_options=opts)
     assert len(loose) == 2 and loose[-1]["stopped"].startswith("every quantity")
+
+
+def test_refined_keeps_every_ring_away_from_the_tip():
+    """Each adaptive level adds half the spacing inside the innermost disc, which stays
+    at ADAPT_RADIUS S about the measured tip, while the coarser rings move out by
+    ADAPT_GAP S; a level whose discs would leave the sheet is not offered, nor one
+    without a measured tip."""
+    from ase_sheet.scenes.crescent.scene import ADAPT_GAP, ADAPT_RADIUS
+
+    scene = CrescentScene.create(side=20, separation=10.0)
+    m = {"width": {"tip_flat_x": -7.3}}  # either side of x = 0: the disc goes to |x|
+    one = scene.refined(m)
+    two = one.refined(m)
+    inner = round(ADAPT_RADIUS * 10.0, 2)
+    assert one.tip_radii == (inner,) and one.tip_x0 == 7.3
+    assert two.tip_radii == pytest.approx((inner + ADAPT_GAP * 10.0, inner), abs=0.01)
+    assert len(two.sheet()) > len(one.sheet())
+    # a third level's outer ring, 6.67 + 2 * 1.33 a about x = 7.3, would pass the
+    # sheet's edge at 16.3 a; on a larger sheet it is offered
+    assert two.refined(m) is None
+    big = CrescentScene.create(side=30, separation=10.0).refined(m).refined(m).refined(m)
+    assert big.tip_radii == pytest.approx(
+        (inner + 2 * ADAPT_GAP * 10.0, inner + ADAPT_GAP * 10.0, inner), abs=0.01)
+    assert scene.refined({}) is None
