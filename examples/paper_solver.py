@@ -252,11 +252,16 @@ def report(results: list[dict], tols=FTOLS, name: str = "ftol", iterations=()) -
         for sweep in ("h", "S"):
             rows = [r for r in results if r["sweep"] == sweep]
             got = [r["newton"] if ftol == "newton" else r["states"].get(ftol) for r in rows]
-            if not rows or any(g is None for g in got):
-                missing = sum(g is None for g in got)
+            missing = sum(g is None for g in got)
+            if not rows or (missing and len(rows) - missing < 3):
                 lines.append(f"{ftol:>7} {sweep:>5}  (not reached at {missing} of "
                              f"{len(rows)} points within the budget)")
                 continue
+            if missing:  # the slope of the points that reached the stop, labelled so
+                lines.append(f"{ftol:>7} {sweep:>5}  (not reached at {missing} of "
+                             f"{len(rows)} points; the {len(rows) - missing} that did:)")
+                rows = [r for r, g in zip(rows, got, strict=True) if g is not None]
+                got = [g for g in got if g is not None]
             if any(g["width"] is None for g in got):
                 lines.append(f"{ftol:>7} {sweep:>5}  (no crescent at "
                              f"{sum(g['width'] is None for g in got)} of {len(rows)} points)")
@@ -276,6 +281,29 @@ def report(results: list[dict], tols=FTOLS, name: str = "ftol", iterations=()) -
             ci = f"{fit['slope']:.3f} [{lo:.3f}, {hi:.3f}]" if fit["dof"] else f"{fit['slope']:.3f}"
             lines.append(f"{ftol:>7} {sweep:>5} {len(rows):>2} {ci:>24} {PAPER[sweep]:>6} "
                          f"{de:>10.1e} {dw:>10.1e} {nf:>9.1e} {wall:>6.0f} {tipless:>7}")
+            if missing:  # the same points' minima, for comparison
+                fn = loglog_fit(x, [r["newton"]["width"] for r in rows])
+                lo, hi = fn["slope_ci"]
+                ci = f"{fn['slope']:.3f} [{lo:.3f}, {hi:.3f}]"
+                lines.append(f"{'':>7} {'':>5} {len(rows):>2} {ci:>24}   (their Newton minima)")
+    return "\n".join(lines)
+
+
+def per_point(results: list[dict], tols, iterations=()) -> str:
+    """Each point's stopped states against its minimum: energy above it, width and
+    beta (the state and the minimum), iterations."""
+    lines = [f"{'stop':>7} {'sweep':>5} {'h':>7} {'S':>6} {'E/E_min - 1':>12} "
+             f"{'width':>8} {'minimum':>8} {'beta':>6} {'minimum':>7} {'iterations':>10}"]
+    for stop in [*(f"{f:g}" for f in tols), *(f"it{n}" for n in iterations)]:
+        for r in results:
+            g, n = r["states"].get(stop), r["newton"]
+            if g is None:
+                continue
+            w = f"{g['width']:8.3f}" if g["width"] is not None else f"{'-':>8}"
+            b = f"{g['beta']:6.3f}" if g["beta"] is not None else f"{'-':>6}"
+            lines.append(f"{stop:>7} {r['sweep']:>5} {r['h']:7.4f} {r['S']:6.2f} "
+                         f"{g['energy'] / n['energy'] - 1:+12.3e} {w} {n['width']:8.3f} "
+                         f"{b} {n['beta']:7.3f} {g['iterations']:>10}")
     return "\n".join(lines)
 
 
@@ -408,6 +436,7 @@ def main(argv=None) -> int:
     tols, name = (FTOLS, "ftol") if args.solver == "recipes" else (GTOLS, "gtol")
     its = ITERATIONS if args.solver == "recipes" else ()
     print(report(done, tols, name, its))
+    print("\nPer point:\n" + per_point(done, tols, its))
     if args.figure:
         figure(done, tols, name, Path(args.figure), its)
         print(f"wrote {args.figure}")
