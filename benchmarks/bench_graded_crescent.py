@@ -10,7 +10,9 @@ path), then from that state, each relaxed by Newton to fmax 1e-9:
 
 * the same physical scene on the uniform a/2 lattice: side 120 with h, S, xi doubled in
   its lattice units and A x 256 (the exact similarity; its coarser level is the
-  standard scene), prolonged from the side-60 state;
+  standard scene), prolonged from the side-60 state (``CrescentScene.prolong``:
+  quadratically since 68b2fe8, linear midpoints before; the graded sheets always by
+  the quadratic since dc71903);
 * graded sheets: the disc of radius r (a) about x = 0.73 S refined once (a/2), for each
   ``--radii``; and at ``--level-radius`` refined 1, 2, 3 times (a/2, a/4, a/8 at the
   tip, each level inside half the previous radius), for the width's convergence in the
@@ -231,8 +233,7 @@ def main(argv=None) -> int:
         say("| tip spacing | uniform | graded, rings far | mean of all | spread |")
         say("|---|---|---|---|---|")
         for n in (1, 2, 3, 4):
-            uni = [q["width_h"] for q in rows if q["label"].startswith(
-                "uniform a" + ("" if n == 0 else f"/{2**n}") + " ")]
+            uni = [q["width_h"] for q in rows if q["label"].startswith(f"uniform a/{2**n} ")]
             gr = [q["width_h"] for q in far if q["label"].endswith(f"a/{2**n}")]
             allw = uni + gr
             if allw:

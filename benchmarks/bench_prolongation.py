@@ -13,7 +13,7 @@ Newton to fmax 1e-9 from each.  Printed: the start's energy above the minimum, N
 steps and wall time, and the two minima's energy difference and largest node distance
 (the same state or not).  ``--side-120``: also the uniform a/2 sheet (side 120, the
 exact similar scene: h, S, xi doubled in its units, A x 256), from the side-60 state by
-the scene's own linear midpoints and by the quadratic.
+the uniform sheets' linear midpoints (``transfer.prolong``) and by the quadratic.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from ase_sheet.meshes import interpolate
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import cold_relax
 from ase_sheet.scenes.crescent import CrescentScene
+from ase_sheet.scenes.crescent.transfer import prolong
 
 
 def main(argv=None) -> int:
@@ -67,7 +68,9 @@ def main(argv=None) -> int:
         for order in (1, 2):
             atoms = scene.build(pin=True)
             if scale != 1.0 and order == 1:
-                atoms = scene.prolong(base)  # the scene's own linear midpoints
+                # the uniform sheets' linear midpoints (scene.prolong now picks the
+                # quadratic for a resolved state: it cannot be the linear row)
+                atoms.positions = prolong(base.positions, standard.side)
             else:
                 atoms.set_positions(interpolate(scale * flat.positions, tri,
                                                 scale * base.positions, target,
