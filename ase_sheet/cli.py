@@ -103,7 +103,10 @@ def _scene(args) -> int:
     json_path = out.with_suffix(".json")
     json_path.write_text(json.dumps(summary, indent=2))
     status = "converged" if result.converged else f"NOT converged ({result.message})"
-    before = "".join(f" after {c['wall_time']:.1f} s on {c['nodes']} nodes" for c in coarse)
+    before = ""
+    if coarse:  # coarsest first, as they ran
+        before = " after " + ", then ".join(f"{c['wall_time']:.1f} s on {c['nodes']} nodes"
+                                            for c in coarse)
     if coarse and ("dropped" in coarse[-1] or "fine_check" in coarse[-1]):
         before += " (not used)"
     print(

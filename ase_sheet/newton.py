@@ -157,10 +157,11 @@ class SheetNewton(Optimizer):
     Needs a calculator with ``get_hessian(atoms)`` (:class:`~ase_sheet.SheetCalculator`).
     ``maxstep`` caps the largest node displacement of a step (length units);
     ``net_tol`` (default: fmax) is the extra criterion on the net external force
-    (term forces plus the pin reaction).  Counters after a run: ``force_calls``,
-    ``factorizations``, ``cg_iterations``, ``rejected``, ``gradient_judged`` (steps whose
-energy change was below round-off, :data:`ROUNDOFF`, and so were judged by the
-gradients instead); ``radius`` is Delta.
+    (term forces plus the pin reaction); ``refactor_on_poor_step`` (default: the class
+    attribute) whether a poor step refreshes the preconditioner.  Counters after a run:
+    ``force_calls``, ``factorizations``, ``cg_iterations``, ``rejected``,
+    ``gradient_judged`` (steps whose energy change was below round-off,
+    :data:`ROUNDOFF`, and so were judged by the gradients instead); ``radius`` is Delta.
     """
 
     defaults = {**Optimizer.defaults, "maxstep": 2.0}
@@ -182,8 +183,11 @@ gradients instead); ``radius`` is Delta.
         maxstep: float | None = None,
         net_tol: float | None = None,
         max_cg: int = 40,
+        refactor_on_poor_step: bool | None = None,
         **kwargs,
     ):
+        if refactor_on_poor_step is not None:
+            self.refactor_on_poor_step = bool(refactor_on_poor_step)
         self.maxstep = self.defaults["maxstep"] if maxstep is None else float(maxstep)
         self.net_tol = net_tol
         self.max_cg = int(max_cg)

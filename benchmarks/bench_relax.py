@@ -9,7 +9,9 @@ it (L-BFGS prelude to fmax 1e-3, then Newton) and the multilevel start
 (``ase_sheet.scenes.multilevel``: the scene's coarser levels, the coarsest relaxed the
 same way and each finer one by Newton from its prolongation, to fmax 1e-6 below the
 scene and 1e-9 on it), each phase with its wall time, steps, factorisations, Hessians
-and CG iterations, and the state reached against the first path's.
+and CG iterations, and the state reached against the first path's.  ``--paths uniform``
+adds session 9's multilevel start: the coarser levels without their tip discs, and
+Newton's default options on them.
 
 Scene: side 60, h = 0.102 a, S = 30 a, A = 1 (beta = 2.742 rad; ``--amplitude``).  Two starts:
 
@@ -126,9 +128,9 @@ def table(rows: list[dict], e_ref: float) -> str:
     return "\n".join(lines)
 
 
-def _phases(atoms, label: str, prelude: bool, fmax: float) -> list[dict]:
+def _phases(atoms, label: str, prelude: bool, fmax: float, **newton) -> list[dict]:
     """Relax ``atoms`` as relax() does (optional L-BFGS prelude to 1e-3, then Newton to
-    ``fmax``), one dict per phase."""
+    ``fmax`` with the options ``newton``), one dict per phase."""
     from ase_sheet.relaxation import make_optimizer
 
     out = []
@@ -139,7 +141,7 @@ def _phases(atoms, label: str, prelude: bool, fmax: float) -> list[dict]:
         out.append({"phase": f"{label}: L-BFGS prelude", "nodes": len(atoms),
                     "steps": opt.nsteps, "wall": time.perf_counter() - t})
     t = time.perf_counter()
-    opt = make_optimizer("newton", atoms, net_tol=fmax)
+    opt = make_optimizer("newton", atoms, net_tol=fmax, **newton)
     opt.run(fmax=fmax, steps=2000)
     out.append({"phase": f"{label}: Newton", "nodes": len(atoms), "steps": opt.nsteps,
                 "wall": time.perf_counter() - t, "factorizations": opt.factorizations,
@@ -176,10 +178,15 @@ def cold(args) -> list[str]:
                 atoms = scene.build()
                 rows += _phases(atoms, "default start", True, 1e-9)
             else:
+                # "uniform": session 9's levels, the coarser lattices without their
+                # tip discs, relaxed with Newton's defaults (the before in one run)
+                levels = chain if path == "multilevel" else [
+                    level for i, level in enumerate(chain)
+                    if i == 0 or not getattr(level, "tip_radius", 0)]
                 atoms = None
-                for depth, level in enumerate(reversed(chain)):
-                    last = depth == len(chain) - 1
-                    label = f"multilevel, level {len(chain) - 1 - depth}"
+                for depth, level in enumerate(reversed(levels)):
+                    last = depth == len(levels) - 1
+                    label = f"{path}, level {len(levels) - 1 - depth}"
                     if depth:
                         t = time.perf_counter()
                         atoms = level.prolong(atoms)
@@ -187,7 +194,10 @@ def cold(args) -> list[str]:
                                      "wall": time.perf_counter() - t})
                     else:
                         atoms = level.build()
-                    rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX)
+                    # "uniform" also as session 9 relaxed its coarse levels
+                    options = {} if last or path == "uniform" else level.coarse_options
+                    rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX,
+                                    **options)
                     check = level.check(atoms)
                     if not last and not check.ok:  # as multilevel_start: drop it
                         rows.append({"phase": f"{label}: fails its check ({check.message}); "
@@ -241,7 +251,8 @@ def main() -> None:
     ap.add_argument("--start", choices=["cold"], default=None,
                     help="cold: time the scene from scratch per phase (cone vs multilevel)")
     ap.add_argument("--paths", nargs="+", default=["cone", "multilevel"],
-                    choices=["cone", "multilevel"], help="with --start cold: paths to time "
+                    choices=["cone", "multilevel", "uniform"],
+                    help="with --start cold: paths to time "
                     "(cone: the scene's default start)")
     ap.add_argument("--scene", default="crescent", help="with --start cold: the scene")
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",

@@ -42,8 +42,8 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def standard():
     # side 60, h = 0.102, S = 30, A = 1, as the main job relaxes it
-    atoms, coarse = multilevel_start(CrescentScene.create(), 1)
-    assert coarse[0]["ok"] and coarse[0]["nodes"] == 2791
+    atoms, coarse = multilevel_start(CrescentScene.create(), 2)
+    assert [c["nodes"] for c in coarse] == [2791, 3937] and all(c["ok"] for c in coarse)
     result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
     assert result.converged
     # measured where they no longer depend on the path (see the module docstring)

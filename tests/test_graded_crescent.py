@@ -78,8 +78,9 @@ def test_a_graded_state_comes_back_from_its_trajectory(graded_small):
 
 def test_uniform_scenes_keep_their_stored_form_and_levels():
     """Stored crescent states predate the tip disc: a uniform scene writes exactly the
-    keys it wrote before, and its cold start keeps the one coarser level it has; the
-    side-120 similar scene gets two, a graded scene the uniform sheet first."""
+    keys it wrote before.  Its cold start has two coarser levels (side 30 with the tip
+    disc at a, then side 30 uniform); the side-120 similar scene four; a graded scene
+    the uniform sheet first."""
     from ase_sheet.scenes.multilevel import levels_of
 
     def offered(scene):
@@ -88,11 +89,11 @@ def test_uniform_scenes_keep_their_stored_form_and_levels():
     uniform = CrescentScene.create()
     assert set(uniform.todict()) == {"side", "thickness", "separation", "amplitude", "xi",
                                      "k", "J"}
-    assert offered(uniform) == 1
+    assert offered(uniform) == 2
     assert offered(uniform.replace(side=120, thickness=0.204, separation=60.0,
-                                   amplitude=256.0, xi=2.0)) == 2
+                                   amplitude=256.0, xi=2.0)) == 4
     graded = uniform.replace(tip_radius=10.0)
-    assert graded.coarser() == uniform and offered(graded) == 2
+    assert graded.coarser() == uniform and offered(graded) == 3
     assert {"tip_radius", "tip_levels"} <= set(graded.todict())
 
 

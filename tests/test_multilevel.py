@@ -14,13 +14,18 @@ def test_the_coarser_crescent_halves_every_length_and_refuses_what_escapes():
     c = fine.coarser()
     assert (c.side, c.thickness, c.separation, c.xi, c.k) == (30, 0.051, 15.0, 0.5, 1.0)
     assert c.amplitude == pytest.approx(1.0 / 256, rel=1e-15)
-    assert c.coarser() is None  # xi would be 0.25 a: the sheet slipped past the centres
+    # the tip disc at the fine spacing (ADAPT_RADIUS S), then the similar scene uniform
+    assert (c.tip_radius, c.tip_levels, c.tip_x0) == (10.0, 1, pytest.approx(10.95))
+    assert c.coarser() == c.replace(tip_radius=0.0)
+    assert c.coarser().coarser() is None  # xi would be 0.25 a: the sheet slipped past
     assert CrescentScene.create(side=61, separation=30).coarser() is None  # odd side
     assert CrescentScene.create(side=40).coarser() is None  # side 20 < MIN_COARSE_SIDE
     assert CrescentScene.create(side=80, span=30.0).coarser().span == 15.0
-    with pytest.raises(ValueError, match="offers 1 coarser level"):
-        levels_of(fine, 2)
-    assert len(levels_of(fine, 3, at_most=True)) == 2
+    # a disc that would leave the coarse sheet (S = 41: x 15.0 + r 13.7 > 25.0): none
+    assert CrescentScene.create(separation=41.0).coarser().tip_radius == 0.0
+    with pytest.raises(ValueError, match="offers 2 coarser level"):
+        levels_of(fine, 3)
+    assert len(levels_of(fine, 4, at_most=True)) == 3
     with pytest.raises(ValueError, match="levels must be"):
         levels_of(fine, -1)
 
@@ -42,7 +47,7 @@ def test_the_coarser_scene_has_a_quarter_of_every_energy_of_the_same_shape():
     potential's share instead."""
     fine = CrescentScene.create()
     fa = _smooth(fine.build(), lift=4.0)
-    coarse = fine.coarser()
+    coarse = fine.coarser().coarser()  # the similar scene, uniform
     ca = coarse.build()
     ca.positions = restrict(fa.positions, fine.side)
     ef, ec = fa.calc.get_energy_split(fa), ca.calc.get_energy_split(ca)
@@ -57,7 +62,7 @@ def test_the_coarser_scene_has_a_quarter_of_every_energy_of_the_same_shape():
 
 def test_prolong_keeps_the_coarse_nodes_and_the_pin():
     fine = CrescentScene.create()
-    coarse = fine.coarser()
+    coarse = fine.coarser().coarser()
     for pin in (True, False):
         ca = coarse.build(pin=pin)
         fa = fine.prolong(ca)
@@ -75,7 +80,7 @@ def test_a_coarse_state_that_fails_its_check_falls_back_to_the_cold_start(monkey
     fine scene's own cone, not the escaped shape."""
     monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
     scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
-    atoms, report = multilevel_start(scene, 1)
+    atoms, report = multilevel_start(scene, 2)  # side 10 first: it escapes, so it ends there
     assert len(report) == 1 and report[0]["nodes"] == 331
     assert not report[0]["ok"] and report[0]["dropped"]
     assert "escaped" in report[0]["check"]
@@ -87,7 +92,7 @@ def test_a_coarse_state_that_fails_its_check_falls_back_to_the_cold_start(monkey
 def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys):
     from ase_sheet.cli import main
 
-    assert main(["crescent", "--side", "60", "--coarse-levels", "2", "--quiet"]) == 2
+    assert main(["crescent", "--side", "60", "--coarse-levels", "3", "--quiet"]) == 2
     assert "--coarse-levels" in capsys.readouterr().err
 
 
@@ -221,14 +226,14 @@ def test_a_resolved_crescent_state_is_prolonged_quadratically_an_unresolved_one_
     curvature (a smooth quadratic bowl: its profile's 'width' 1/|C| hundreds of
     spacings) is carried over by the quadratic, exactly, images mirroring their
     masters; a crease (0.67 spacings wide, under three) keeps the linear midpoints
-    (the path of the published cold starts, whose side-30 level is 2.8 wide)."""
+    (the path of session 9's cold starts, whose side-30 level is 2.8 wide)."""
     from ase_sheet.constraints import MirrorSymmetry
     from ase_sheet.scenes.crescent import CrescentScene
     from ase_sheet.scenes.crescent.transfer import prolong
 
     fine = CrescentScene.create(side=120, thickness=0.204, separation=60.0,
                                 amplitude=256.0, xi=2.0)
-    coarse = fine.coarser()
+    coarse = fine.coarser().coarser()  # side 60, uniform
     atoms = coarse.build()
     x, y = atoms.positions[:, 0], atoms.positions[:, 1]
     bowl = 0.02 * (x**2 + y**2)  # curvature 0.04 / a
@@ -242,3 +247,34 @@ def test_a_resolved_crescent_state_is_prolonged_quadratically_an_unresolved_one_
     atoms.positions[:, 2] = crease
     out = fine.prolong(atoms)
     assert np.array_equal(out.positions, prolong(atoms.positions, coarse.side))
+
+
+def test_a_coarse_state_with_its_tip_disc_carries_the_disc_onto_the_fine_lattice():
+    """The standard scene's coarser level keeps its tip disc at the fine spacing: its
+    disc nodes are fine nodes, so the prolonged sheet takes them bit for bit (lengths
+    doubled), and a quadratic field everywhere (the fit is exact for quadratics).
+    Control: a crease is exact at the disc's nodes only, not at the fine nodes the
+    fit makes outside it."""
+    fine = CrescentScene.create()
+    coarse = fine.coarser()
+    atoms = coarse.build()
+    x, y = atoms.positions[:, 0], atoms.positions[:, 1]
+    atoms.positions[:, 2] = 0.01 * (x**2 + 2 * y**2)
+    out = fine.prolong(atoms)
+    fx, fy = out.positions[:, 0], out.positions[:, 1]
+    assert np.abs(out.positions[:, 2] - 2 * 0.01 * ((fx / 2) ** 2 + 2 * (fy / 2) ** 2)).max() < 1e-9
+    atoms.positions[:, 2] = -np.abs(x - 11.0)  # a crease through the disc
+    out = fine.prolong(atoms)
+    # which fine nodes are coarse nodes doubled: match by the flat positions
+    flat_c, flat_f = 2 * coarse.sheet().positions[:, :2], fine.sheet().positions[:, :2]
+    key = {tuple(np.round(p, 6)): i for i, p in enumerate(flat_c)}
+    shared = [(i, key[tuple(np.round(p, 6))]) for i, p in enumerate(flat_f)
+              if tuple(np.round(p, 6)) in key]
+    fi, ci = np.array(shared).T
+    in_disc = np.hypot(flat_f[fi, 0] / 2 - coarse.tip_x0, flat_f[fi, 1] / 2) < coarse.tip_radius
+    assert in_disc.sum() > 1000  # the disc's nodes are fine nodes
+    assert np.array_equal(out.positions[fi], 2 * atoms.positions[ci])
+    kink = np.abs(flat_f[:, 0] - 22.0) < 1.0
+    made = np.setdiff1d(np.flatnonzero(kink), fi)
+    assert len(made) > 0
+    assert np.abs(out.positions[made, 2] + 2 * np.abs(flat_f[made, 0] / 2 - 11.0)).max() > 1e-3

@@ -89,3 +89,27 @@ def test_constraints_it_cannot_reduce_are_refused():
     atoms.set_constraint(FixCom())
     with pytest.raises(NotImplementedError, match="not FixCom"):
         SheetNewton(atoms, logfile=None)
+
+
+def test_refactor_on_poor_step_is_an_option_and_changes_only_the_path():
+    """relax(..., refactor_on_poor_step=False) reaches SheetNewton (the coarser levels of
+    a crescent cold start use it): fewer factorisations on a start with poor steps, the
+    same minimum; the default (True) refreshes on every poor step.  An unknown option is
+    still refused."""
+    from ase_sheet.relaxation import make_optimizer, relax
+    from ase_sheet.scenes import CrescentScene
+
+    scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
+    counts, energies = {}, {}
+    for flag in (True, False):
+        atoms = scene.build()
+        opt = make_optimizer("newton", atoms, refactor_on_poor_step=flag)
+        assert opt.refactor_on_poor_step is flag
+        opt.run(fmax=1e-8, steps=2000)
+        counts[flag], energies[flag] = opt.factorizations, atoms.get_potential_energy()
+    assert counts[False] < counts[True]
+    assert energies[False] == pytest.approx(energies[True], rel=1e-9)
+    atoms = scene.build()
+    assert relax(atoms, fmax=1e-6, quiet=True, refactor_on_poor_step=False).converged
+    with pytest.raises(TypeError, match="unknown option"):
+        relax(scene.build(), quiet=True, refactor=False)

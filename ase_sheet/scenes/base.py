@@ -181,6 +181,9 @@ class Scene(ABC):
     #: coarser levels a cold start relaxes first by default (:mod:`.multilevel`;
     #: needs :meth:`coarser` and :meth:`prolong`)
     coarse_levels: ClassVar[int] = 0
+    #: Newton options (:func:`~ase_sheet.relaxation.relax`) for this scene relaxed as a
+    #: coarser level of a cold start, where it is a start, not a result
+    coarse_options: ClassVar[dict] = {}
 
     # ---- what a scene writes -------------------------------------------------------
     @abstractmethod

@@ -28,6 +28,7 @@ from .base import Scene, SceneCheck, scene_of
 COARSE_FMAX = 1e-6
 
 
+
 def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
     """``[scene, scene.coarser(), ...]`` with ``levels`` coarser scenes; when the scene
     offers fewer, ValueError naming how many (``at_most``: the ones it offers)."""
@@ -49,7 +50,8 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
                      fmax: float = COARSE_FMAX, log=None) -> tuple[Atoms, list[dict]]:
     """A start for ``scene``: its ``levels`` coarser scenes relaxed in turn from the
     coarsest one's ``start`` (Newton with relax()'s L-BFGS prelude on the coarsest,
-    plain Newton after each prolongation) to ``fmax``, the last prolonged onto
+    plain Newton after each prolongation; the level's ``coarse_options``) to ``fmax``, the last
+    prolonged onto
     ``scene``'s sheet.  ``levels = 0`` is ``scene.build(start)``.
 
     Returns ``(atoms, report)``: the unrelaxed sheet of ``scene`` and one dict per
@@ -66,7 +68,7 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
         t0 = time.perf_counter()
         atoms = level.build(start) if depth == 0 else level.prolong(atoms)
         result = relax(atoms, fmax=fmax, net_tol=fmax, log=log, quiet=log is None,
-                       prelude="lbfgs" if depth == 0 else None)
+                       prelude="lbfgs" if depth == 0 else None, **level.coarse_options)
         check = level.check(atoms)
         report.append({
             "level": levels - depth, "nodes": len(atoms), "status": result.status,

@@ -143,9 +143,9 @@ class CrescentScene(Scene):
     def __post_init__(self):
         super().__post_init__()
         # as many levels as the scene offers (coarser() says where they end: the
-        # standard scene has one, its side-120 similar scene two); a graded scene's
-        # first is the uniform sheet of the same spacing
-        object.__setattr__(self, "coarse_levels", 3 if self.tip_radius else 2)
+        # standard scene has two, side 30 with its tip disc and side 30 uniform; its
+        # side-120 similar scene four); a graded scene's first is the uniform sheet
+        object.__setattr__(self, "coarse_levels", 5 if self.tip_radius else 4)
 
     def validate(self) -> None:
         if isinstance(self.side, bool) or not isinstance(self.side, (int, np.integer)):
@@ -266,48 +266,66 @@ class CrescentScene(Scene):
         self.apply(atoms)
         return atoms
 
-    coarse_levels = 2
+    coarse_levels = 4
+    # a start needs no particular path: without refreshing the preconditioner on every
+    # poor step the standard scene's side-30 level takes 168 Newton steps, not 310 (to
+    # another coarse minimum, the same final state: docs/bench_relax_cold.md)
+    coarse_options = {"refactor_on_poor_step": False}
 
     def coarser(self) -> CrescentScene | None:
-        """The similar scene on a lattice of twice the spacing: side, h, S, xi and span
-        halved in lattice units, A times :data:`COARSER_AMPLITUDE`; None when the side
-        is odd or the result would have side < :data:`MIN_COARSE_SIDE` or xi <
-        :data:`MIN_COARSE_XI`.  A graded scene's coarser level is the uniform sheet."""
+        """The next level of a cold start.  A graded scene's is the uniform sheet of its
+        spacing.  A uniform scene's is the similar scene on a lattice of twice the
+        spacing (side, h, S, xi and span halved in lattice units, A times
+        :data:`COARSER_AMPLITUDE`) with a disc of :data:`ADAPT_RADIUS` S around the tip
+        at this scene's spacing (the graded scene's coarser level is then that similar
+        scene uniform); None when the side is odd or the similar scene would have side <
+        :data:`MIN_COARSE_SIDE` or xi < :data:`MIN_COARSE_XI`."""
         if self.tip_radius:
             return self.replace(tip_radius=0.0, tip_levels=1, tip_at=None, tip_inner=None)
         if self.side % 2 or self.side // 2 < MIN_COARSE_SIDE or self.xi / 2 < MIN_COARSE_XI:
             return None
-        return self.replace(
+        similar = self.replace(
             side=self.side // 2, thickness=self.thickness / 2,
             separation=self.separation / 2, amplitude=self.amplitude * COARSER_AMPLITUDE,
             xi=self.xi / 2, span=None if self.span is None else self.span / 2)
+        # The tip crawls node by node (docs/cold_start.md): relaxed on the fine lattice
+        # the crawl costs ~90 Newton steps of the whole sheet; on the coarse lattice
+        # with the tip disc at the fine spacing it costs the same steps on a third of
+        # the nodes, and the fine sheet then needs ~10 (benchmarks/bench_relax.py
+        # --start cold, docs/bench_relax_cold.md)
+        try:
+            return similar.replace(tip_radius=round(ADAPT_RADIUS * similar.separation, 2))
+        except ParameterError:
+            return similar
 
     def prolong(self, coarse: Atoms) -> Atoms:
         """This scene's sheet with the positions of ``coarse`` (a state of
         :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
         (:func:`~.transfer.prolong`), lengths doubled, or quadratically
         (:func:`~ase_sheet.meshes.interpolate` order 2) where the coarse lattice
-        resolves the crescent (width >= LATTICE_WIDTH spacings); between gradings of
-        one side, quadratically; the mirror pin as ``coarse``'s."""
+        resolves the crescent (width >= LATTICE_WIDTH spacings); from or onto a graded
+        sheet (the same side, or half it), quadratically; the mirror pin as
+        ``coarse``'s."""
         source = scene_of(coarse)
         pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                      for c in coarse.constraints)
         atoms = self.build(pin=pinned)
         if self.tip_radius or source.tip_radius:
-            # between sheets of one spacing, graded differently: a quadratic through the
-            # source's nearest nodes (exact on the nodes they share); the standard
-            # scene onto its a/2 disc: 7 Newton steps from it, 19 from linear
+            # a quadratic through the source's nearest nodes (exact on the nodes they
+            # share: the tip disc of a coarser level lies on the finer lattice); the
+            # standard scene onto its a/2 disc: 7 Newton steps from it, 19 from linear
             # (docs/bench_prolongation.md)
-            if source.side != self.side:
-                raise ValueError(f"prolong: a graded sheet of side {self.side} cannot take "
-                                 f"a state of side {source.side}")
+            if self.side not in (source.side, 2 * source.side):
+                raise ValueError(f"prolong: a sheet of side {self.side} cannot take a "
+                                 f"state of side {source.side} (same side or half)")
+            scale = self.side / source.side  # lengths in the target's lattice units
             flat = source.sheet()
             # through the constraint: images are their masters' reflections (the
             # nearest nodes of a point on y = 0 tie, so a fit alone is 4e-3 a off)
-            atoms.set_positions(interpolate(flat.positions[:, :2],
+            atoms.set_positions(interpolate(scale * flat.positions[:, :2],
                                             Topology.from_atoms(flat).triangles,
-                                            coarse.positions, self.sheet().positions[:, :2],
-                                            order=2))
+                                            scale * coarse.positions,
+                                            self.sheet().positions[:, :2], order=2))
             return atoms
         if not _resolved(coarse):
             atoms.positions = prolong(coarse.positions, source.side)
