@@ -338,9 +338,10 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
                        help=f"hold {q} at this value by adjusting {spec.parameter} "
                        f"(tolerance {spec.tol:g}){': ' + spec.help if spec.help else ''}")
     c.add_argument("--coarse-levels", type=_levels, default=None, metavar="N",
-                   help="relax the same scene on N coarser lattices first (a multilevel "
-                   f"start; default {cls.coarse_levels}, at most what the scene offers; "
-                   "0: the start state itself)")
+                   help="relax the scene's N coarser levels first (a multilevel start: "
+                   "the same physical scene on coarser lattices; default: as many as "
+                   f"the scene offers, up to {cls.coarse_levels}; 0: the start state "
+                   "itself)")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
     c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
     c.add_argument("-o", "--output", default=f"{cls.name}.traj")

@@ -38,9 +38,9 @@ import numpy as np
 from ase_sheet.io import read_row, write_row
 from ase_sheet.recipes_cg import RecipesCG
 from ase_sheet.relaxation import ConvergenceWarning, relax
-from ase_sheet.scenes import crescent, scene_of
+from ase_sheet.scenes import CrescentScene, cold_relax, crescent, scene_of
 from ase_sheet.scenes.base import scene_class
-from ase_sheet.scenes.crescent import analyze
+from ase_sheet.scenes.crescent import analyze, set_scene
 from ase_sheet.scenes.crescent.start import cone_guess
 from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.paper import SEPARATIONS, THICKNESSES
@@ -72,9 +72,10 @@ def measure(atoms) -> dict:
             "sharp_tip": bool(m["flags"].get("sharp_tip")) if ok else False}
 
 
-def start_state(p: dict, side: int, start: str):
-    """The point's sheet from our cone start or from the paper's dents nudged off the
-    symmetric branch by DENT_TILT of the cone start."""
+def start_state(p: dict, side: int, start: str, positions: np.ndarray | None = None):
+    """The point's sheet from our cone start, from the paper's dents nudged off the
+    symmetric branch by DENT_TILT of the cone start, or (``"neighbour"``) at
+    ``positions``, its sweep neighbour's minimum (:func:`neighbour_starts`)."""
     atoms = crescent(side=side, thickness=p["h"], separation=p["S"], amplitude=p["A"],
                      start="dents" if start == "dents" else "cone")
     if start == "dents":
@@ -82,7 +83,47 @@ def start_state(p: dict, side: int, start: str):
         pos = atoms.positions
         pos[:, 2] += DENT_TILT * cone_guess(pos, scene)
         atoms.set_positions(pos, apply_constraint=False)
+    elif start == "neighbour":
+        if positions is None or positions.shape != atoms.positions.shape:
+            raise ValueError("start 'neighbour' needs the neighbour's positions, "
+                             f"{atoms.positions.shape}")
+        atoms.set_positions(positions, apply_constraint=False)
     return atoms
+
+
+def _key(p: dict) -> tuple:
+    return (p["sweep"], p["h"], p["S"])
+
+
+def neighbour_starts(pts: list[dict], side: int, log=print) -> dict:
+    """For ``--start neighbour``: per point (by sweep, h, S), the start, the minimum
+    of its sweep neighbour (the point before it; the first point's, the second's),
+    and the point's own minimum.  The minima come by continuation, as a sweep by hand
+    would have them: the sweep's first point cold (multilevel, Newton to fmax 1e-9),
+    each next by Newton from the one before with the scene moved to it."""
+    out = {}
+    for sweep in ("h", "S"):
+        chain = [p for p in pts if p["sweep"] == sweep]
+        minima, atoms = [], None
+        for p in chain:
+            t = time.perf_counter()
+            if atoms is None:
+                scene = CrescentScene.create(side=side, thickness=p["h"], separation=p["S"],
+                                             amplitude=p["A"])
+                atoms, result, *_ = cold_relax(scene, fmax=1e-9, quiet=True)
+            else:
+                set_scene(atoms, thickness=p["h"], separation=p["S"], amplitude=p["A"])
+                result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
+            m = {**measure(atoms), "converged": result.converged}
+            minima.append((atoms.positions.copy(), m))
+            log(f"  continuation {sweep}: h {p['h']:.4g} S {p['S']:.4g}: E {m['energy']:.10e}, "
+                f"width {m['width'] if m['width'] is None else round(m['width'], 3)}, "
+                f"{result.status} in {time.perf_counter() - t:.0f} s")
+        for k, p in enumerate(chain):
+            j = k - 1 if k else min(1, len(chain) - 1)
+            out[_key(p)] = {"positions": minima[j][0], "continuation": minima[k][1],
+                            "from": {"h": chain[j]["h"], "S": chain[j]["S"]}}
+    return out
 
 
 def _keep_recipes(atoms, budget, iterations, t0):
@@ -139,15 +180,17 @@ def _keep_scipy(atoms, budget, iterations, t0):
 
 
 def run_point(p: dict, side: int, budget: float, iterations: int | None = None,
-              solver: str = "recipes", start: str = "cone") -> dict:
+              solver: str = "recipes", start: str = "cone",
+              neighbour: dict | None = None) -> dict:
     """One long run of the paper's minimiser (or scipy's CG) from ``start`` (at most
     ``budget`` s and, if given, ``iterations`` iterations); the states where each
-    tolerance stops."""
+    tolerance stops.  ``neighbour``: this point's entry of :func:`neighbour_starts`."""
     from threadpoolctl import threadpool_limits
 
     warnings.simplefilter("ignore", ConvergenceWarning)
     with threadpool_limits(limits=1):
-        atoms = start_state(p, side, start)
+        atoms = start_state(p, side, start,
+                            None if neighbour is None else neighbour["positions"])
         t0 = time.perf_counter()
         keep = _keep_recipes if solver == "recipes" else _keep_scipy
         kept = keep(atoms, budget, iterations, t0)
@@ -162,9 +205,13 @@ def run_point(p: dict, side: int, budget: float, iterations: int | None = None,
         # the converged reference: Newton from the last CG state
         ref = relax(atoms, fmax=1e-9, quiet=True)
         positions["newton"] = atoms.positions.copy()
-        return {**p, "solver": solver, "start": start, "cg_wall": wall, "states": states,
-                "newton": {**measure(atoms), "converged": ref.converged},
-                "_positions": positions}
+        out = {**p, "solver": solver, "start": start, "cg_wall": wall, "states": states,
+               "newton": {**measure(atoms), "converged": ref.converged},
+               "_positions": positions}
+        if neighbour is not None:  # where it started, and the continuation's minimum
+            out["start_from"] = neighbour["from"]
+            out["continuation"] = neighbour["continuation"]
+        return out
 
 
 #: ase.db reserves "energy", "fmax" and element symbols ("S") as keys: stored as these
@@ -202,6 +249,10 @@ class Store:
             if kv["stop"] == "newton":
                 r["newton"] = {**m, "converged": bool(kv["converged"])}
                 r["cg_wall"] = kv["cg_wall"]
+                if "cont_energy" in kv:
+                    r["continuation"] = {"energy": kv["cont_energy"],
+                                         "width": kv.get("cont_width")}
+                    r["start_from"] = {"h": kv["from_h"], "S": kv["from_S"]}
             else:
                 r["states"][kv["stop"]] = {**m, "wall": kv["wall"],
                                            "evaluations": kv["evaluations"],
@@ -215,7 +266,8 @@ class Store:
         if self.db is None:
             self.path.write_text(json.dumps(done, indent=1))
             return
-        atoms = start_state(r, self.side, r["start"])
+        atoms = crescent(side=self.side, thickness=r["h"], separation=r["S"],
+                         amplitude=r["A"])  # the scene and topology; positions below
         scene = scene_of(atoms)
         data = {"scene": {**atoms.info["scene"], "parameters": scene.todict()}}
         atoms.calc = None
@@ -228,6 +280,12 @@ class Store:
                 if stop == "newton":
                     kv["converged"] = bool(kv["converged"])
                     kv["cg_wall"] = r["cg_wall"]
+                    if "continuation" in r:  # a neighbour start's branch check
+                        c = r["continuation"]
+                        kv["cont_energy"] = c["energy"]
+                        if c["width"] is not None:
+                            kv["cont_width"] = c["width"]
+                        kv["from_h"], kv["from_S"] = r["start_from"]["h"], r["start_from"]["S"]
                 kv = {_TO_DB.get(k, k): v for k, v in {**common, **kv}.items()}
                 # a stop like "1e-05" would read back as a number: stored as "tol 1e-05"
                 write_row(self.db, atoms, data=data,
@@ -394,7 +452,9 @@ def main(argv=None) -> int:
                     help="the store: .db (states and measurements; resumable) or .json")
     ap.add_argument("--solver", choices=("recipes", "scipy"), default="recipes",
                     help="Numerical Recipes' frprmn (the paper's) or scipy's fmin_cg")
-    ap.add_argument("--start", choices=("cone", "dents"), default="cone")
+    ap.add_argument("--start", choices=("cone", "dents", "neighbour"), default="cone",
+                    help="cone: ours; dents: the paper's, nudged; neighbour: the minimum "
+                    "of the point before in the sweep (continuation, one branch)")
     ap.add_argument("--figure", default=None, help="PNG of the exponents (when every "
                     "point is stored)")
     args = ap.parse_args(argv)
@@ -417,21 +477,33 @@ def main(argv=None) -> int:
     print(f"{len(todo)} points to run ({len(done)} stored), {args.budget:g} s of CG each",
           flush=True)
     t0 = time.perf_counter()
+    starts = {}
+    if args.start == "neighbour" and todo:
+        print("the sweeps' minima by continuation (the starts):", flush=True)
+        starts = neighbour_starts([p for p in points(args.side, args.ref_amplitude,
+                                                     args.points)
+                                   if p["sweep"] in {q["sweep"] for q in todo}], args.side,
+                                  log=lambda s: print(s, flush=True))
+
     def finished():
+        jobs = [(p, args.side, args.budget, args.iterations, args.solver, args.start,
+                 starts.get(_key(p))) for p in todo]
         if args.workers == 0:
-            yield from (run_point(p, args.side, args.budget, args.iterations, args.solver,
-                                  args.start) for p in todo)
+            yield from (run_point(*job) for job in jobs)
             return
         with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futures = [ex.submit(run_point, p, args.side, args.budget, args.iterations,
-                                 args.solver, args.start) for p in todo]
+            futures = [ex.submit(run_point, *job) for job in jobs]
             yield from (f.result() for f in futures)
 
     for r in finished():
         store.add(r, done)
+        branch = ""
+        if "continuation" in r:
+            branch = (f"; Newton from the last state vs the continuation minimum: dE/E "
+                      f"{r['newton']['energy'] / r['continuation']['energy'] - 1:+.1e}")
         print(f"  {r['sweep']}: h {r['h']:.4g} S {r['S']:.4g}: ftol reached "
               f"{', '.join(r['states']) or 'none'} in {r['cg_wall']:.0f} s "
-              f"(elapsed {time.perf_counter() - t0:.0f} s)", flush=True)
+              f"(elapsed {time.perf_counter() - t0:.0f} s){branch}", flush=True)
     done.sort(key=lambda r: (r["sweep"], r["h"], r["S"]))
     tols, name = (FTOLS, "ftol") if args.solver == "recipes" else (GTOLS, "gtol")
     its = ITERATIONS if args.solver == "recipes" else ()

@@ -150,6 +150,35 @@ def test_paper_solver_example_at_a_tiny_size(tmp_path):
     assert run(main, [*argv, "--solver", "scipy"])[0] == 2
 
 
+@pytest.mark.slow  # an end-to-end run (~20 s): CI's slow tier
+def test_paper_solver_neighbour_starts_follow_one_branch(tmp_path):
+    """``--start neighbour`` at side 20, two S points: each starts from the other's
+    minimum (continuation), the Newton reference from its last CG state is the
+    continuation minimum (the same branch), and both come back from the store.  From a
+    neighbour's minimum the loosest stop comes within a few hundred iterations; from the
+    cone the S point needed 1291 and the h point more than 1300 (the test above: the
+    control)."""
+    from examples.paper_solver import Store, main
+
+    out = tmp_path / "pn.db"
+    argv = ["--side", "20", "--ref-amplitude", "0.003", "--budget", "600", "--iterations",
+            "600", "--points", "2", "--sweeps", "S", "--start", "neighbour", "--workers",
+            "0", "--out", str(out)]
+    code, text = run(main, argv)
+    assert code == 0 and "by continuation" in text
+    results = sorted(Store(out, 20).results(), key=lambda r: r["S"])
+    assert [r["start"] for r in results] == ["neighbour", "neighbour"]
+    assert [r["start_from"]["S"] for r in results] == [results[1]["S"], results[0]["S"]]
+    for r in results:
+        assert r["newton"]["converged"]
+        assert r["newton"]["energy"] == pytest.approx(r["continuation"]["energy"], rel=1e-9)
+        assert "0.0001" in r["states"] and r["states"]["0.0001"]["iterations"] < 600
+    # a rerun runs nothing and does not redo the continuation
+    code, text = run(main, argv)
+    assert code == 0 and text.startswith("0 points to run (2 stored)")
+    assert "by continuation" not in text
+
+
 def test_paper_solver_json_store_round_trip(tmp_path):
     """``--out *.json`` (the form of docs/paper_solver/): measurements appended point by
     point and read back; the positions are not written there."""
