@@ -114,6 +114,9 @@ def neighbour_starts(pts: list[dict], side: int, log=print) -> dict:
             else:
                 set_scene(atoms, thickness=p["h"], separation=p["S"], amplitude=p["A"])
                 result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
+            if not result.converged:  # a start must be a minimum, or the sweep says why not
+                raise RuntimeError(f"continuation {sweep}: h {p['h']:g} S {p['S']:g} did not "
+                                   f"converge ({result.status}: {result.message})")
             m = {**measure(atoms), "converged": result.converged}
             minima.append((atoms.positions.copy(), m))
             log(f"  continuation {sweep}: h {p['h']:.4g} S {p['S']:.4g}: E {m['energy']:.10e}, "
