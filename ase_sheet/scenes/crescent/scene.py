@@ -334,7 +334,8 @@ class CrescentScene(Scene):
         # 36x closer in energy (side 60 -> 120: 10 Newton steps instead of 27, the same
         # state; docs/graded_mesh.md).  An unresolved one (the standard scene's side-30
         # level, 2.8 spacings wide) keeps the midpoints: there the tip's crawl sets the
-        # count, and every published cold start runs through it
+        # count (session 9's cold starts; since session 10 the crawl runs on the coarse
+        # level's tip disc, and this branch serves scenes whose disc does not fit)
         flat = source.sheet()
         atoms.set_positions(interpolate(2.0 * flat.positions,
                                         Topology.from_atoms(flat).triangles,
