@@ -144,8 +144,9 @@ class CrescentScene(Scene):
         super().__post_init__()
         # as many levels as the scene offers (coarser() says where they end: the
         # standard scene has two, side 30 with its tip disc and side 30 uniform; its
-        # side-120 similar scene four); a graded scene's first is the uniform sheet
-        object.__setattr__(self, "coarse_levels", 5 if self.tip_radius else 4)
+        # side-120 similar scene four); a graded scene's first is the uniform sheet.
+        # Even (graded: odd) so that a chain cut short still starts on a uniform sheet
+        object.__setattr__(self, "coarse_levels", 9 if self.tip_radius else 8)
 
     def validate(self) -> None:
         if isinstance(self.side, bool) or not isinstance(self.side, (int, np.integer)):
@@ -266,7 +267,7 @@ class CrescentScene(Scene):
         self.apply(atoms)
         return atoms
 
-    coarse_levels = 4
+    coarse_levels = 8
     # a start needs no particular path: without refreshing the preconditioner on every
     # poor step the standard scene's side-30 level takes 168 Newton steps, not 310 (to
     # another coarse minimum, the same final state: docs/bench_relax_cold.md)
