@@ -264,9 +264,33 @@ class SheetNewton(Optimizer):
         self.sigma = sigma / 10.0 if sigma > 1e-12 * scale else 0.0
         self.t_factor += time.perf_counter() - t
 
-    def _steihaug(self, H, g: np.ndarray, radius: float) -> tuple[np.ndarray, int, bool]:
-        """Truncated PCG for the trust-region step: (p, iterations, hit boundary)."""
-        M, lu, perm, iperm = self._M, self._lu, self._perm, self._iperm
+    def _steihaug(self, H, g: np.ndarray, radius: float,
+                  trace: list | None = None) -> tuple[np.ndarray, int, bool]:
+        """Truncated PCG for the trust-region step: (p, iterations, hit boundary).
+
+        ``trace``: a list that receives each iteration's (z, d, d.H.d, z_new, |z_new|_M^2,
+        converged); given back non-empty (the same H, g and preconditioner, a smaller
+        radius: a rejected step), the iterations are replayed from it instead of
+        recomputed — the same arithmetic, so the same step bit for bit, without solves.
+        """
+        M = self._M
+
+        def to_boundary(z, d):
+            # tau >= 0 with |z + tau d|_M = radius
+            Md, Mz = M @ d, M @ z
+            a, b, c = d @ Md, 2 * (z @ Md), z @ Mz - radius**2
+            return (-b + np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
+
+        if trace:
+            # a smaller radius ends the same iterations at or before where they ended
+            for it, (z, d, dHd, z_new, zz, done) in enumerate(trace, 1):
+                if dHd <= 0 or zz >= radius**2:
+                    return z + to_boundary(z, d) * d, it, True
+                if done:
+                    return z_new.copy(), it, False
+            return trace[-1][3].copy(), len(trace), False
+        record = trace.append if trace is not None else (lambda item: None)
+        lu, perm, iperm = self._lu, self._perm, self._iperm
 
         def solve(v):
             return lu.solve(v[perm])[iperm]
@@ -279,30 +303,29 @@ class SheetNewton(Optimizer):
         d = -y
         ry = float(r @ y)
 
-        def to_boundary(z, d):
-            # tau >= 0 with |z + tau d|_M = radius
-            Md, Mz = M @ d, M @ z
-            a, b, c = d @ Md, 2 * (z @ Md), z @ Mz - radius**2
-            return (-b + np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
-
         for it in range(1, self.max_cg + 1):
             Hd = H @ d
             dHd = float(d @ Hd)
             if dHd <= 0:
+                record((z, d, dHd, None, np.inf, False))
                 return z + to_boundary(z, d) * d, it, True
             alpha = ry / dHd
             z_new = z + alpha * d
-            if float(z_new @ (M @ z_new)) >= radius**2:
+            zz = float(z_new @ (M @ z_new))
+            if zz >= radius**2:
+                record((z, d, dHd, z_new, zz, False))
                 return z + to_boundary(z, d) * d, it, True
             r = r + alpha * Hd
-            if float(np.linalg.norm(r)) <= tol:
-                return z_new, it, False
+            done = float(np.linalg.norm(r)) <= tol
+            record((z, d, dHd, z_new, zz, done))
+            if done:  # a copy: the caller scales its step in place, the trace keeps it
+                return z_new.copy(), it, False
             y = solve(r)
             ry_new = float(r @ y)
             d = -y + (ry_new / ry) * d
             ry = ry_new
             z = z_new
-        return z, self.max_cg, False
+        return z.copy(), self.max_cg, False
 
     # ------------------------------------------------------------- the step
     def step(self):
@@ -317,9 +340,12 @@ class SheetNewton(Optimizer):
             self._refactor(H)
         if self.radius is None:
             self.radius = max(np.sqrt(2.0 * abs(e0)), 1e-6)
+        trace: list = []  # this step's CG iterations, for a retry with a smaller radius
         for _ in range(50):
-            p, its, boundary = self._steihaug(H, g, self.radius)
-            self.cg_iterations += its
+            replay = bool(trace)
+            p, its, boundary = self._steihaug(H, g, self.radius, trace)
+            if not replay:
+                self.cg_iterations += its
             dx = self.P @ p
             big = float(np.abs(dx).max())
             if big > self.maxstep:
@@ -353,6 +379,7 @@ class SheetNewton(Optimizer):
             self.radius *= self.shrink
             if its > 1 and self.refactor_on_poor_step:
                 self._refactor(H)
+                trace.clear()  # a new preconditioner: new iterations
         raise RuntimeError("SheetNewton: no acceptable step after 50 trust-radius reductions")
 
 

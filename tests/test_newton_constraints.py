@@ -116,3 +116,46 @@ def test_refactor_on_poor_step_is_an_option_of_relax_and_sheet_newton():
     assert relax(atoms, fmax=1e-3, quiet=True, refactor_on_poor_step=False).fmax_ok
     with pytest.raises(TypeError, match="unknown option"):
         relax(scene.build(), quiet=True, refactor=False)
+
+
+def test_a_retry_with_a_smaller_radius_replays_the_cg_iterations_bit_for_bit():
+    """After a rejected step SheetNewton shrinks the radius and solves again with the
+    same Hessian, gradient and preconditioner: the trace of the first solve gives the
+    same step, bit for bit, with no triangular solve, for radii that end CG at each
+    iteration.  Control: the radius matters (each gives a different, shorter step), so
+    the replay is not handing back the old step."""
+    from ase_sheet.scenes import CrescentScene
+
+    atoms = CrescentScene.create(side=20, separation=10.0, amplitude=0.003).build()
+    opt = SheetNewton(atoms, logfile=None)
+    g = -(opt.PT @ atoms.get_forces(apply_constraint=False).ravel())
+    H = (opt.PT @ atoms.calc.get_hessian(atoms) @ opt.P).tocsr()
+    # a preconditioner far from H (shifted by 3x its largest diagonal), as a stale
+    # one is: CG needs several iterations
+    opt.sigma = 3.0 * float(np.abs(H.diagonal()).max())
+    opt._refactor(H)
+
+    class Counting:  # the factorisation, counting its solves
+        def __init__(self, lu):
+            self.lu, self.calls = lu, 0
+
+        def solve(self, v):
+            self.calls += 1
+            return self.lu.solve(v)
+
+    opt._lu = Counting(opt._lu)
+    big, its_big, boundary = opt._steihaug(H, g, 1e6, trace := [])
+    assert its_big == len(trace) >= 4 and not boundary
+    norms = [np.sqrt(t[4]) for t in trace]  # |z_k|_M, growing with k
+    steps = []
+    for k in range(len(trace) - 1):
+        radius = 0.5 * (norms[k] + norms[k + 1])  # ends CG at iteration k + 2
+        fresh = opt._steihaug(H, g, radius)
+        calls = opt._lu.calls
+        replayed = opt._steihaug(H, g, radius, trace)
+        assert opt._lu.calls == calls  # no solves
+        assert replayed[1:] == fresh[1:] == (k + 2, True)
+        assert np.array_equal(replayed[0], fresh[0])
+        steps.append(replayed[0])
+    assert all(not np.array_equal(a, b) for a, b in zip(steps[:-1], steps[1:], strict=True))
+    assert all(np.linalg.norm(s) < np.linalg.norm(big) + 1e-12 for s in steps)
