@@ -28,7 +28,6 @@ from .base import Scene, SceneCheck, scene_of
 COARSE_FMAX = 1e-6
 
 
-
 def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
     """``[scene, scene.coarser(), ...]`` with ``levels`` coarser scenes; when the scene
     offers fewer, ValueError naming how many (``at_most``: the ones it offers)."""
@@ -50,9 +49,9 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
                      fmax: float = COARSE_FMAX, log=None) -> tuple[Atoms, list[dict]]:
     """A start for ``scene``: its ``levels`` coarser scenes relaxed in turn from the
     coarsest one's ``start`` (Newton with relax()'s L-BFGS prelude on the coarsest,
-    plain Newton after each prolongation; the level's ``coarse_options``) to ``fmax``, the last
-    prolonged onto
-    ``scene``'s sheet.  ``levels = 0`` is ``scene.build(start)``.
+    plain Newton after each prolongation, each with the level's ``coarse_options``) to
+    ``fmax``, the last prolonged onto ``scene``'s sheet.  ``levels = 0`` is
+    ``scene.build(start)``.
 
     Returns ``(atoms, report)``: the unrelaxed sheet of ``scene`` and one dict per
     coarse level (nodes, status, energy, steps, wall time, the check's verdict).  When
