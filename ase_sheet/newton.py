@@ -111,13 +111,15 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, int(count.sum())))
 
 
-def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 200) -> np.ndarray:
+def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np.ndarray:
     """A nested-dissection ordering of the unknowns of a sheet (n,) from their (n, 2)
     positions and the Hessian's pattern: halve along the longer extent, order the two
-    halves first (recursively) and the separator between them last.  For a 2-D mesh
-    this keeps the fill of the factor low; on the standard scene the sparse LU takes
-    0.60 s instead of 0.98 s with SuperLU's own MMD ordering (6.3 vs 6.7 million
-    factor entries).  Any permutation is correct; this one is only faster."""
+    halves first (recursively) and the separator between them last, down to ``leaf``
+    unknowns.  For a 2-D mesh this keeps the fill of the factor low: factorisations
+    faster than with SuperLU's MMD and COLAMD orderings on every sheet of
+    ``benchmarks/bench_ordering.py`` (docs/bench_ordering.md), where leaves of 25
+    instead of 200 unknowns cut factorisation and solve times by 8-35 %.  Any
+    permutation is correct; this one is only faster."""
     graph = graph.tocsr()
     out: list[np.ndarray] = []
 
