@@ -2,7 +2,7 @@
 
 Kernels add 3x3 blocks straight into the ``data`` array of a fixed CSR matrix; the
 ``slots`` arrays map (block, entry) to the position in ``data``.  Building the pattern
-costs one sort of all block entries (about 0.5 s at side 60); every Hessian after that
+costs one sort of the coupled node pairs; every Hessian after that
 is a kernel call with no sorting and no COO-to-CSR conversion.  ``pattern_of`` keeps
 one pattern per Topology, so calculators built for the same sheet (a study builds one
 per point) share it instead of each sorting again.
@@ -47,32 +47,39 @@ def _block_keys(p: np.ndarray, q: np.ndarray, n3: int) -> np.ndarray:
 
 
 def build_pattern(topo: Topology) -> HessianPattern:
-    n3 = 3 * topo.n_nodes
-    b = topo.bonds
+    """The CSR pattern of the Hessian of ``topo`` and its slot maps.  Every coupled node
+    pair (p, q) owns a full 3x3 block, so the pattern is laid out block by block: one
+    sort of the node pairs (a ninth of the entries), rows 3p + r holding p's blocks in
+    q order, three columns each.  The same row-major CSR as sorting every entry's key."""
+    n = topo.n_nodes
+    b = topo.bonds.astype(np.int64)
     bp = np.stack([b[:, 0], b[:, 0], b[:, 1], b[:, 1]], axis=1).ravel()
     bq = np.stack([b[:, 0], b[:, 1], b[:, 0], b[:, 1]], axis=1).ravel()
-    h = topo.hinges
+    h = topo.hinges.astype(np.int64)
     hp = np.repeat(h, 4, axis=1).ravel()
     hq = np.tile(h, (1, 4)).ravel()
-    nodes = np.arange(topo.n_nodes)
-    keys = [_block_keys(bp, bq, n3), _block_keys(hp, hq, n3), _block_keys(nodes, nodes, n3)]
-    sizes = [k.size for k in keys]
-    uniq, inv = np.unique(np.concatenate([k.ravel() for k in keys]), return_inverse=True)
-    inv = inv.astype(np.int64)
-    rows = uniq // n3
-    indptr = np.zeros(n3 + 1, dtype=np.int64)
-    np.add.at(indptr, rows + 1, 1)
-    np.cumsum(indptr, out=indptr)
-    cut = np.cumsum(sizes)[:-1]
-    bs, hs, ns = np.split(inv, cut)
-    return HessianPattern(
-        shape=(n3, n3),
-        indptr=indptr,
-        indices=(uniq % n3).astype(np.int32 if n3 < 2**31 else np.int64),
-        bond_slots=bs.reshape(-1, 9),
-        hinge_slots=hs.reshape(-1, 9),
-        node_slots=ns.reshape(-1, 9),
-    )
+    nodes = np.arange(n, dtype=np.int64)
+    pairs = [bp * n + bq, hp * n + hq, nodes * n + nodes]
+    sizes = [len(k) for k in pairs]
+    blocks, which = np.unique(np.concatenate(pairs), return_inverse=True)
+    p, q = blocks // n, blocks % n
+    degree = np.bincount(p, minlength=n)  # blocks in node p's rows
+    first = np.cumsum(degree) - degree  # blocks before node p's rows
+    rank = np.arange(len(blocks)) - first[p]
+    r = np.arange(3)
+    # entry (block, r, c) sits at 9 first[p] + 3 r degree[p] + 3 rank + c
+    at = ((9 * first[p] + 3 * rank)[:, None, None]
+          + 3 * r[None, :, None] * degree[p][:, None, None] + r[None, None, :])
+    at = at.reshape(len(blocks), 9)
+    n3 = 3 * n
+    indices = np.empty(9 * len(blocks), dtype=np.int32 if n3 < 2**31 else np.int64)
+    indices[at] = (3 * q[:, None] + np.tile(r, 3)[None, :])
+    indptr = np.empty(n3 + 1, dtype=np.int64)
+    indptr[:-1] = (9 * first[:, None] + 3 * r[None, :] * degree[:, None]).ravel()
+    indptr[-1] = 9 * len(blocks)
+    bs, hs, ns = np.split(at[which.ravel()], np.cumsum(sizes)[:-1])
+    return HessianPattern(shape=(n3, n3), indptr=indptr, indices=indices,
+                          bond_slots=bs, hinge_slots=hs, node_slots=ns)
 
 
 _PATTERNS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()

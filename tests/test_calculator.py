@@ -215,3 +215,40 @@ def test_results_hold_ase_properties_only_and_the_hessian_is_one(small_loaded):
     assert calc.get_hessian(atoms) is not H  # a new state, a new Hessian
     calc.reset()
     assert calc.results == {} and calc._extra == {}
+
+
+def _pattern_by_entries(topo):
+    """The Hessian pattern the slow way: every block entry's row-major key, sorted."""
+    n3 = 3 * topo.n_nodes
+    pairs = []
+    for p, q in [(topo.bonds[:, [0, 0, 1, 1]].ravel(), topo.bonds[:, [0, 1, 0, 1]].ravel()),
+                 (np.repeat(topo.hinges, 4, axis=1).ravel(), np.tile(topo.hinges, (1, 4)).ravel()),
+                 (np.arange(topo.n_nodes), np.arange(topo.n_nodes))]:
+        r = np.arange(3)
+        rows = 3 * p[:, None, None] + r[None, :, None]
+        cols = 3 * q[:, None, None] + r[None, None, :]
+        pairs.append((rows * n3 + cols).reshape(len(p), 9))
+    keys, slots = np.unique(np.concatenate([k.ravel() for k in pairs]), return_inverse=True)
+    sizes = np.cumsum([k.size for k in pairs])[:-1]
+    return keys // n3, keys % n3, [s.reshape(-1, 9) for s in np.split(slots.ravel(), sizes)]
+
+
+@pytest.mark.parametrize("graded", [False, True], ids=["hexagon", "refined disc"])
+def test_the_block_wise_hessian_pattern_is_the_entry_wise_one(graded):
+    """build_pattern lays the CSR out block by block; it must be exactly the row-major
+    pattern of every entry's key sorted, slots included (a hexagon, and a sheet with a
+    red-green refined disc: irregular degrees)."""
+    from ase_sheet.hessian import build_pattern
+    from ase_sheet.refinement import refine
+
+    sheet = hexagonal_sheet(8)
+    if graded:
+        sheet = refine(sheet, lambda c: np.linalg.norm(c - [2.0, 0.0], axis=1) < 3.0)
+    topo = Topology.from_atoms(sheet)
+    pat = build_pattern(topo)
+    rows, cols, (bs, hs, ns) = _pattern_by_entries(topo)
+    got_rows = np.repeat(np.arange(pat.shape[0]), np.diff(pat.indptr))
+    np.testing.assert_array_equal(got_rows, rows)
+    np.testing.assert_array_equal(pat.indices, cols)
+    for got, want in [(pat.bond_slots, bs), (pat.hinge_slots, hs), (pat.node_slots, ns)]:
+        np.testing.assert_array_equal(got, want)
