@@ -8,6 +8,7 @@ constraints that act node by node (FixAtoms, FixCartesian, FixedPlane, FixedLine
 from __future__ import annotations
 
 import time
+import zlib
 
 import numpy as np
 import scipy.sparse as sp
@@ -111,6 +112,86 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, int(count.sum())))
 
 
+class ReducedHessian:
+    """``P^T H P`` (n, n) for a fixed reduction P (3N, n), by one sparse product with
+    H's values: which entries of H add (with which signs) into which entry of the
+    reduced matrix is worked out once per pattern of H and reused while the pattern
+    stays (a calculator's Hessian keeps its pattern): a sixth of the time of the two
+    general sparse products it replaces (docs/cold_start.md)."""
+
+    def __init__(self, P: sp.spmatrix):
+        self.P = sp.csr_matrix(P)
+        self._pattern: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _build(self, H: sp.csr_matrix) -> None:
+        key = _fingerprint(self.P, with_data=True) + _fingerprint(H)
+        hit = _REDUCTIONS.get(key)
+        arrays = (self.P.indptr, self.P.indices, self.P.data, H.indptr, H.indices)
+        if hit is not None and all(np.array_equal(x, y)
+                                   for x, y in zip(hit["arrays"], arrays, strict=True)):
+            self._G, self._indptr, self._indices = hit["G"], hit["indptr"], hit["indices"]
+            self._pattern = hit["arrays"][3:]
+            return
+        self._map(H)
+        _REDUCTIONS[key] = {"G": self._G, "indptr": self._indptr, "indices": self._indices,
+                            "arrays": (self.P.indptr.copy(), self.P.indices.copy(),
+                                       self.P.data.copy(), *self._pattern)}
+        while len(_REDUCTIONS) > 4:
+            del _REDUCTIONS[next(iter(_REDUCTIONS))]
+
+    def _map(self, H: sp.csr_matrix) -> None:
+        P, n3 = self.P, H.shape[0]
+        prow = np.diff(P.indptr)
+        rows = np.repeat(np.arange(n3), np.diff(H.indptr))
+        cols = H.indices.astype(np.int64)
+
+        if prow.max(initial=0) <= 1:  # each coordinate in at most one column (no oblique
+            k2 = np.flatnonzero((prow[rows] == 1) & (prow[cols] == 1))  # constraint)
+            pa, pb = P.indptr[rows[k2]], P.indptr[cols[k2]]
+        else:
+            def expand(k, i):
+                # each (entry k, coordinate i) once per entry of P's row i: (k, P's entry)
+                c = prow[i]
+                k2 = np.repeat(k, c)
+                first = np.repeat(np.cumsum(c) - c, c)
+                at = P.indptr[i][np.repeat(np.arange(len(k)), c)]
+                return k2, at + np.arange(len(k2)) - first
+
+            k1, pa = expand(np.arange(len(cols)), rows)
+            k2, pb = expand(k1, cols[k1])
+            pa = np.repeat(pa, prow[cols[k1]])
+        n = P.shape[1]
+        keys = P.indices[pa].astype(np.int64) * n + P.indices[pb]
+        uniq, entry = np.unique(keys, return_inverse=True)
+        self._G = sp.csr_matrix((P.data[pa] * P.data[pb], (entry.ravel(), k2)),
+                                shape=(len(uniq), len(cols)))
+        self._indptr = np.searchsorted(uniq // n, np.arange(n + 1)).astype(np.int64)
+        self._indices = (uniq % n).astype(np.int32)
+        self._pattern = (H.indptr.copy(), H.indices.copy())
+
+    def __call__(self, H: sp.spmatrix) -> sp.csr_matrix:
+        H = sp.csr_matrix(H)
+        if not H.has_sorted_indices:
+            H = H.sorted_indices()
+        known = self._pattern
+        if known is None or not (np.array_equal(known[0], H.indptr)
+                                 and np.array_equal(known[1], H.indices)):
+            self._build(H)
+        n = self.P.shape[1]
+        return sp.csr_matrix((self._G @ H.data, self._indices, self._indptr), shape=(n, n))
+
+
+#: The last few reductions worked out, by the fingerprints of P and of H's pattern: a
+#: study's every point builds a new SheetNewton on the same sheet (the map takes ~0.13 s
+#: at side 60, a few Newton steps' saving).  A hit is confirmed array by array.
+_REDUCTIONS: dict = {}
+
+
+def _fingerprint(A: sp.csr_matrix, with_data: bool = False) -> tuple:
+    arrays = (A.indptr, A.indices, A.data) if with_data else (A.indptr, A.indices)
+    return (A.shape, A.nnz) + tuple(zlib.crc32(np.ascontiguousarray(x)) for x in arrays)
+
+
 def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np.ndarray:
     """A nested-dissection ordering of the unknowns of a sheet (n,) from their (n, 2)
     positions and the Hessian's pattern: halve along the longer extent, order the two
@@ -196,6 +277,7 @@ class SheetNewton(Optimizer):
         super().__init__(atoms, restart, logfile, trajectory, **kwargs)
         self.P = reduction_matrix(atoms)
         self.PT = self.P.T.tocsr()
+        self._reduce = ReducedHessian(self.P)
         self._perm = None  # fill-reducing order, from the first Hessian's pattern
         self.radius = None
         self.sigma = 0.0
@@ -336,7 +418,7 @@ class SheetNewton(Optimizer):
         e0 = atoms.get_potential_energy()
         g = -(self.PT @ atoms.get_forces(apply_constraint=False).ravel())
         t = time.perf_counter()
-        H = (self.PT @ atoms.calc.get_hessian(atoms) @ self.P).tocsr()
+        H = self._reduce(atoms.calc.get_hessian(atoms))
         self.t_hessian += time.perf_counter() - t
         if self._lu is None:
             self._refactor(H)

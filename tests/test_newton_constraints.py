@@ -8,11 +8,12 @@ constraint promises."""
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from ase.constraints import FixAtoms, FixCartesian, FixCom, FixedLine, FixedPlane
 from ase.optimize import LBFGS
 
 from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet
-from ase_sheet.newton import SheetNewton, reduction_matrix
+from ase_sheet.newton import ReducedHessian, SheetNewton, reduction_matrix
 
 N = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)  # a mirror-invariant oblique direction
 
@@ -82,6 +83,56 @@ def test_reduction_matrix_columns_span_exactly_the_allowed_motions():
     atoms.constraints[0].adjust_forces(atoms, g)
     np.testing.assert_allclose((P @ (P.T @ f.ravel())).reshape(-1, 3), g, atol=1e-12)
     assert P.shape[1] == 3 * len(atoms) - len(rim(atoms))
+
+
+@pytest.mark.parametrize("mirror", [False, True], ids=["alone", "with MirrorSymmetry"])
+@pytest.mark.parametrize("name", list(CONSTRAINTS))
+def test_the_reduced_hessian_is_p_transpose_h_p_and_follows_a_new_pattern(name, mirror):
+    """ReducedHessian(P)(H) equals the dense P^T H P (oblique constraints give P rows
+    with several entries), and a Hessian with another pattern (an extra coupling) is
+    reduced by a new map, not the stale one."""
+    atoms = sheet()
+    cons = [CONSTRAINTS[name](atoms)]
+    if mirror:
+        cons.insert(0, MirrorSymmetry.from_atoms(atoms))
+    atoms.set_constraint(cons)
+    atoms.rattle(0.02, seed=3)
+    P = reduction_matrix(atoms)
+    reduce = ReducedHessian(P)
+    H = atoms.calc.get_hessian(atoms)
+    dense = P.T.toarray() @ H.toarray() @ P.toarray()
+    np.testing.assert_allclose(reduce(H).toarray(), dense, rtol=0, atol=1e-13 * np.abs(dense).max())
+    free = np.setdiff1d(np.arange(len(atoms)), rim(atoms))
+    x = atoms.positions[free, 0]
+    i, j = 3 * free[np.argmin(x)] + 2, 3 * free[np.argmax(x)] + 2  # far apart: a new pattern
+    extra = sp.csr_matrix(([0.7, 0.7], ([i, j], [j, i])), shape=H.shape)
+    dense2 = P.T.toarray() @ (H + extra).toarray() @ P.toarray()
+    assert not np.allclose(dense2, dense)
+    np.testing.assert_allclose(reduce(H + extra).toarray(), dense2, rtol=0,
+                               atol=1e-13 * np.abs(dense2).max())
+    np.testing.assert_allclose(reduce(H).toarray(), dense, rtol=0, atol=1e-13 * np.abs(dense).max())
+
+
+def test_a_new_newton_on_the_same_sheet_reuses_the_reduction_and_another_p_does_not():
+    """A study builds a SheetNewton per point: the second reduction on the same P and
+    pattern reuses the first's map; a P with other values (one column's sign
+    flipped) gets its own, and the right matrix."""
+    atoms = sheet()
+    atoms.set_constraint([MirrorSymmetry.from_atoms(atoms), FixAtoms(indices=rim(atoms))])
+    P = reduction_matrix(atoms)
+    H = atoms.calc.get_hessian(atoms)
+    first, again = ReducedHessian(P), ReducedHessian(P.copy())
+    first(H)
+    again(H)
+    assert again._G is first._G
+    flipped = P.tocsc(copy=True)
+    flipped.data[flipped.indptr[0]:flipped.indptr[1]] *= -1.0
+    other = ReducedHessian(flipped.tocsr())
+    got = other(H).toarray()
+    assert other._G is not first._G
+    dense = flipped.T.toarray() @ H.toarray() @ flipped.toarray()
+    assert not np.allclose(dense, first(H).toarray())
+    np.testing.assert_allclose(got, dense, rtol=0, atol=1e-13 * np.abs(dense).max())
 
 
 def test_constraints_it_cannot_reduce_are_refused():
