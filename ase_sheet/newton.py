@@ -181,6 +181,19 @@ class ReducedHessian:
         return sp.csr_matrix((self._G @ H.data, self._indices, self._indptr), shape=(n, n))
 
 
+def _lowest_ritz_value(H: sp.csr_matrix) -> float:
+    """Lanczos' lowest Ritz value of symmetric H (>= its lowest eigenvalue, whatever
+    the accuracy reached); 0.0 when ARPACK gives none."""
+    from scipy.sparse.linalg import ArpackNoConvergence, eigsh
+
+    try:
+        return float(eigsh(H, k=1, which="SA", tol=1e-2, v0=np.ones(H.shape[0]),
+                           maxiter=max(300, H.shape[0] // 10),
+                           return_eigenvectors=False)[0])
+    except ArpackNoConvergence as exc:
+        return float(exc.eigenvalues.min()) if len(exc.eigenvalues) else 0.0
+
+
 #: The last few reductions worked out, by the fingerprints of P and of H's pattern: a
 #: study's every point builds a new SheetNewton on the same sheet (the map takes ~0.13 s
 #: at side 60, a few Newton steps' saving).  A hit is confirmed array by array.
@@ -243,7 +256,8 @@ class SheetNewton(Optimizer):
     (term forces plus the pin reaction); ``refactor_on_poor_step`` (default: the class
     attribute) whether a poor step refreshes the preconditioner.  Counters after a run:
     ``force_calls``, ``factorizations``, ``cg_iterations``, ``rejected``,
-    ``gradient_judged`` (steps whose energy change was below round-off,
+    ``shifts_skipped`` (shifts not tried, known from a Lanczos bound to leave M
+    indefinite), ``gradient_judged`` (steps whose energy change was below round-off,
     :data:`ROUNDOFF`, and so were judged by the gradients instead); ``radius`` is Delta.
     """
 
@@ -287,6 +301,7 @@ class SheetNewton(Optimizer):
         self.factorizations = 0
         self.cg_iterations = 0
         self.rejected = 0
+        self.shifts_skipped = 0
         self.gradient_judged = 0
         self.t_hessian = 0.0
         self.t_factor = 0.0
@@ -341,6 +356,15 @@ class SheetNewton(Optimizer):
             # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia
             if np.array_equal(lu.perm_r, lu.perm_c) and np.all(lu.U.diagonal() > 0):
                 break
+            if sigma == 0.0:
+                # skip the shifts that cannot work: sigma below -lambda_min(H) leaves
+                # M indefinite, and Lanczos' lowest Ritz value theta >= lambda_min
+                # bounds them (one eigsh instead of up to eight factorisations; the
+                # shift reached is the same)
+                floor = 0.99 * -_lowest_ritz_value(H)
+                while max(10.0 * sigma, 1e-9 * scale) < floor:
+                    sigma = max(10.0 * sigma, 1e-9 * scale)
+                    self.shifts_skipped += 1
             sigma = max(10.0 * sigma, 1e-9 * scale)
         else:
             raise RuntimeError("SheetNewton: could not make the preconditioner positive definite")

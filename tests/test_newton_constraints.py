@@ -210,3 +210,32 @@ def test_a_retry_with_a_smaller_radius_replays_the_cg_iterations_bit_for_bit():
         steps.append(replayed[0])
     assert all(not np.array_equal(a, b) for a, b in zip(steps[:-1], steps[1:], strict=True))
     assert all(np.linalg.norm(s) < np.linalg.norm(big) + 1e-12 for s in steps)
+
+
+def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
+    """On an indefinite Hessian (the small scene's cone start) the first factorisation
+    fails; the Lanczos bound then skips shifts below -lambda_min and the shift reached,
+    and the factor, are those of the plain ramp (the bound replaced by 0: no skip),
+    with fewer factorisations.  Control: a bound 100x too deep skips a shift that
+    would have worked, and the shift differs."""
+    import ase_sheet.newton as newton
+    from ase_sheet.scenes import CrescentScene
+
+    atoms = CrescentScene.create(side=20, separation=10.0, amplitude=0.003).build()
+
+    def factor():
+        opt = SheetNewton(atoms, logfile=None)
+        opt._refactor(opt._reduce(atoms.calc.get_hessian(atoms)))
+        return opt
+
+    bounded = factor()
+    assert bounded.shifts_skipped >= 2
+    true_ritz = newton._lowest_ritz_value
+    monkeypatch.setattr(newton, "_lowest_ritz_value", lambda H: 0.0)
+    ramp = factor()
+    assert ramp.shifts_skipped == 0
+    assert ramp.factorizations == bounded.factorizations + bounded.shifts_skipped
+    assert ramp.sigma == bounded.sigma > 0
+    assert np.array_equal(ramp._lu.U.data, bounded._lu.U.data)
+    monkeypatch.setattr(newton, "_lowest_ritz_value", lambda H: 100.0 * true_ritz(H))
+    assert factor().sigma > bounded.sigma
