@@ -136,7 +136,7 @@ class ReducedHessian:
         _REDUCTIONS[key] = {"G": self._G, "indptr": self._indptr, "indices": self._indices,
                             "arrays": (self.P.indptr.copy(), self.P.indices.copy(),
                                        self.P.data.copy(), *self._pattern)}
-        while len(_REDUCTIONS) > 4:
+        while len(_REDUCTIONS) > 2:
             del _REDUCTIONS[next(iter(_REDUCTIONS))]
 
     def _map(self, H: sp.csr_matrix) -> None:
