@@ -65,16 +65,19 @@ class RelaxResult:
 
 
 class _Progress:
-    """Prints a line at most every ``every`` seconds (and at the end)."""
+    """Prints a line at most every ``every`` seconds (and at the end), numbered by the
+    optimiser's own step count (the one the status line reports)."""
 
-    def __init__(self, atoms: Atoms, label: str, stream, every: float, t0: float):
+    def __init__(self, atoms: Atoms, label: str, stream, every: float, t0: float, opt):
         self.atoms, self.label, self.stream, self.every = atoms, label, stream, every
-        self.t0 = t0
+        self.t0, self.opt = t0, opt
         self.last = -np.inf
-        self.step = 0
+
+    @property
+    def step(self) -> int:
+        return int(self.opt.nsteps)
 
     def __call__(self, force: bool = False) -> None:
-        self.step += 1
         now = time.perf_counter()
         if self.stream is None or (not force and now - self.last < self.every):
             return
@@ -342,7 +345,7 @@ def relax(
                 stage_steps = 2000 if stage_method == "newton" else 1_000_000
             opts = options if stage_method == method else {}
             opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
-            progress = _Progress(atoms, stage_method, stream, log_every, t0)
+            progress = _Progress(atoms, stage_method, stream, log_every, t0, opt)
             opt.attach(progress)
             prelude_stage = len(plan) > 1 and k == 0
             start = atoms.positions.copy()

@@ -352,3 +352,23 @@ def test_a_prelude_that_goes_uphill_is_abandoned_for_newton_from_the_start():
     guarded = relax(fresh(), prelude_fmax=1e-7, quiet=True)  # make the prelude run
     assert guarded.converged and guarded.stages[0]["stopped"].startswith("uphill")
     assert guarded.energy == pytest.approx(alone.energy, rel=1e-10) and alone.energy < 0
+
+
+def test_progress_lines_count_the_steps_the_status_reports(small_relaxed):
+    """The progress log numbers its lines by the optimiser's steps: the last line of
+    each stage carries the stage's step count (it once ran two ahead: the observer's
+    call before the first step and the final forced line were counted too)."""
+    import io
+    import re
+
+    atoms, _ = small_relaxed
+    atoms.positions[:, 2] += 0.05 * np.cos(atoms.positions[:, 0] / 3.0)
+    log = io.StringIO()
+    result = relax(atoms, fmax=1e-8, log=log, log_every=0.0)
+    assert result.converged
+    lines = log.getvalue().splitlines()
+    for stage in result.stages:
+        numbers = [int(m.group(1)) for line in lines
+                   if (m := re.match(rf"\s*{stage['method']} step\s+(\d+)", line))]
+        assert numbers[0] == 0 and numbers[-1] == stage["steps"] > 1
+        assert numbers[1:-1] == list(range(1, stage["steps"] + 1))
