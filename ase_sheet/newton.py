@@ -181,17 +181,31 @@ class ReducedHessian:
         return sp.csr_matrix((self._G @ H.data, self._indices, self._indptr), shape=(n, n))
 
 
-def _lowest_ritz_value(H: sp.csr_matrix) -> float:
-    """Lanczos' lowest Ritz value of symmetric H (>= its lowest eigenvalue, whatever
-    the accuracy reached); 0.0 when ARPACK gives none."""
-    from scipy.sparse.linalg import ArpackNoConvergence, eigsh
+def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
+    """The lowest Ritz value of symmetric H from ``steps`` Lanczos iterations (fully
+    reorthogonalised, from a constant vector): never below H's lowest eigenvalue, by
+    Cauchy interlacing, however far from it; a fixed cost (~0.04 s at 6000 unknowns)
+    where ARPACK's eigsh, run to convergence, once took 15 s on a nearly singular H."""
+    from scipy.linalg import eigh_tridiagonal
 
-    try:
-        return float(eigsh(H, k=1, which="SA", tol=1e-2, v0=np.ones(H.shape[0]),
-                           maxiter=max(300, H.shape[0] // 10),
-                           return_eigenvectors=False)[0])
-    except ArpackNoConvergence as exc:
-        return float(exc.eigenvalues.min()) if len(exc.eigenvalues) else 0.0
+    n = H.shape[0]
+    steps = min(steps, n)
+    Q = np.empty((steps, n))
+    alpha, beta = np.empty(steps), np.empty(steps)
+    q = np.full(n, 1.0 / np.sqrt(n))
+    m = 0
+    for j in range(steps):
+        Q[j], m = q, j + 1
+        w = H @ q
+        alpha[j] = q @ w
+        for _ in range(2):  # twice is enough (Parlett's "twice is enough")
+            w -= Q[:m].T @ (Q[:m] @ w)
+        beta[j] = np.linalg.norm(w)
+        if beta[j] <= 1e-12 * max(abs(alpha[j]), 1.0):
+            break
+        q = w / beta[j]
+    return float(eigh_tridiagonal(alpha[:m], beta[:m - 1], eigvals_only=True,
+                                  select="i", select_range=(0, 0))[0])
 
 
 #: The last few reductions worked out, by the fingerprints of P and of H's pattern: a
@@ -243,18 +257,23 @@ class SheetNewton(Optimizer):
     Each step solves the trust-region subproblem min g.p + p.H.p/2, |p|_M <= Delta
     by Steihaug's truncated conjugate gradients (Nocedal & Wright, Alg. 7.2) in the
     reduced coordinates, preconditioned by a sparse LU of M = H_ref + sigma I taken at
-    an earlier step.  The factorisation (~0.5 s at side 60) is reused while it keeps
+    an earlier step.  The factorisation (~0.26 s at side 60) is reused while it keeps
     CG short and refreshed otherwise; a sparse matrix-vector product and a triangular
-    solve (~15 ms) are all a CG iteration costs.  Negative curvature (away from the
+    solve (~12 ms) are all a CG iteration costs.  Negative curvature (away from the
     minimum) ends CG at the trust boundary; sigma is raised until M is positive
-    definite, which the LU pivot signs show.  Near the minimum M = H, CG takes one
+    definite, which the LU pivot signs show (starting above a Lanczos bound when H
+    itself is indefinite).  Near the minimum M = H, CG takes one
     iteration and the method is plain Newton (quadratic convergence).
 
     Needs a calculator with ``get_hessian(atoms)`` (:class:`~ase_sheet.SheetCalculator`).
     ``maxstep`` caps the largest node displacement of a step (length units);
     ``net_tol`` (default: fmax) is the extra criterion on the net external force
     (term forces plus the pin reaction); ``refactor_on_poor_step`` (default: the class
-    attribute) whether a poor step refreshes the preconditioner.  Counters after a run:
+    attribute) whether a poor step refreshes the preconditioner; ``shift_bound``:
+    when the run's first factorisation fails, skip the shifts a Lanczos bound rules
+    out (the same shift, fewer factorisations far from a minimum; ~a third of a
+    factorisation wasted where H is only slightly indefinite, so off by default).
+    Counters after a run:
     ``force_calls``, ``factorizations``, ``cg_iterations``, ``rejected``,
     ``shifts_skipped`` (shifts not tried, known from a Lanczos bound to leave M
     indefinite), ``gradient_judged`` (steps whose energy change was below round-off,
@@ -281,10 +300,12 @@ class SheetNewton(Optimizer):
         net_tol: float | None = None,
         max_cg: int = 40,
         refactor_on_poor_step: bool | None = None,
+        shift_bound: bool = False,
         **kwargs,
     ):
         if refactor_on_poor_step is not None:
             self.refactor_on_poor_step = bool(refactor_on_poor_step)
+        self.shift_bound = bool(shift_bound)
         self.maxstep = self.defaults["maxstep"] if maxstep is None else float(maxstep)
         self.net_tol = net_tol
         self.max_cg = int(max_cg)
@@ -356,11 +377,11 @@ class SheetNewton(Optimizer):
             # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia
             if np.array_equal(lu.perm_r, lu.perm_c) and np.all(lu.U.diagonal() > 0):
                 break
-            if sigma == 0.0:
-                # skip the shifts that cannot work: sigma below -lambda_min(H) leaves
-                # M indefinite, and Lanczos' lowest Ritz value theta >= lambda_min
-                # bounds them (one eigsh instead of up to eight factorisations; the
-                # shift reached is the same)
+            if sigma == 0.0 and self.shift_bound and not self.factorizations - 1:
+                # the run's first factorisation failed: skip the shifts that cannot
+                # work (sigma below -lambda_min(H) leaves M indefinite, and Lanczos'
+                # lowest Ritz value theta >= lambda_min bounds them): the shift reached
+                # is the same, with up to eight factorisations fewer from a far start
                 floor = 0.99 * -_lowest_ritz_value(H)
                 while max(10.0 * sigma, 1e-9 * scale) < floor:
                     sigma = max(10.0 * sigma, 1e-9 * scale)

@@ -201,8 +201,8 @@ def _evaluations(atoms: Atoms) -> int:
 def make_optimizer(method: str, atoms: Atoms, **kw):
     """An ASE optimiser for ``method`` with the lattice-unit settings above, for users
     who drive ASE themselves (``opt = make_optimizer("lbfgs", atoms); opt.run(...)``).
-    ``kw``: ``maxstep`` (a), ``dt`` (FIRE), ``net_tol`` and ``refactor_on_poor_step``
-    (Newton)."""
+    ``kw``: ``maxstep`` (a), ``dt`` (FIRE), ``net_tol``, ``refactor_on_poor_step`` and
+    ``shift_bound`` (Newton)."""
     from ase.optimize import FIRE, LBFGS
     from ase.optimize.sciopt import SciPyFminCG
 
@@ -216,6 +216,7 @@ def make_optimizer(method: str, atoms: Atoms, **kw):
         return SheetNewton(
             atoms, logfile=None, maxstep=kw.get("maxstep", 1.0), net_tol=kw.get("net_tol"),
             max_cg=kw.get("max_cg", 40), refactor_on_poor_step=kw.get("refactor_on_poor_step"),
+            shift_bound=kw.get("shift_bound", False),
         )
     raise ValueError(f"method must be one of {METHODS}, got {method!r}")
 
@@ -238,7 +239,8 @@ def _run(opt, fmax: float, steps: int) -> str:
 
 
 #: Options each method's optimiser takes through ``relax(**options)``.
-OPTIONS = {"newton": {"maxstep", "max_cg", "refactor_on_poor_step"}, "lbfgs": {"maxstep"},
+OPTIONS = {"newton": {"maxstep", "max_cg", "refactor_on_poor_step", "shift_bound"},
+           "lbfgs": {"maxstep"},
            "fire": {"dt", "maxstep"}, "cg": set()}
 
 #: Default stall windows (steps without energy or force progress).
@@ -287,8 +289,8 @@ def relax(
     ``stall_window``: steps without progress (no energy decrease beyond round-off, no
     new lowest fmax) after which a stage stops with status "stalled" (default per
     method, :data:`STALL_WINDOW`).  Extra ``options`` go to the optimiser (``maxstep``,
-    ``dt``, ``max_cg``, ``refactor_on_poor_step``; :data:`OPTIONS`); any other keyword
-    is a TypeError.
+    ``dt``, ``max_cg``, ``refactor_on_poor_step``, ``shift_bound``; :data:`OPTIONS`); any
+    other keyword is a TypeError.
 
     Never raises for what happens during the run: a diverged, degenerate (a collapsed
     triangle: non-finite energy), stalled or step-limited run returns with

@@ -11,7 +11,11 @@ same way and each finer one by Newton from its prolongation, to fmax 1e-6 below 
 scene and 1e-9 on it), each phase with its wall time, steps, factorisations, Hessians
 and CG iterations, and the state reached against the first path's.  ``--paths uniform``
 adds session 9's multilevel start: the coarser levels without their tip discs, and
-Newton's default options on them.
+Newton's default options on them.  ``--against CHECKOUT [--rounds 3]`` times the
+multilevel start of another checkout's ``ase_sheet`` (a git worktree of an older
+commit: the before) and of this one (the after), alternated in fresh processes, each
+code's kernels compiled first, with every round's wall time, their ratio, both final
+states compared and the last round's phases.
 
 Scene: side 60, h = 0.102 a, S = 30 a, A = 1 (beta = 2.742 rad; ``--amplitude``).  Two starts:
 
@@ -154,10 +158,16 @@ def _phases(atoms, label: str, prelude: bool, fmax: float, **newton) -> list[dic
 
 def cold(args) -> list[str]:
     """A scene from scratch: its default start, and the multilevel start."""
+    scene, chain, rows, totals = cold_runs(args)
+    return cold_tables(scene, chain, rows, totals)
+
+
+def cold_runs(args) -> tuple:
+    """Time the cold ``args.paths``: (scene, chain, phase rows, totals per path)."""
     from threadpoolctl import threadpool_limits
 
     from ase_sheet.newton import net_external_force
-    from ase_sheet.scenes import scene_class
+    from ase_sheet.scenes import multilevel, scene_class
     from ase_sheet.scenes.multilevel import COARSE_FMAX, levels_of
 
     given = dict(kv.split("=", 1) for kv in args.set)
@@ -195,7 +205,8 @@ def cold(args) -> list[str]:
                     else:
                         atoms = level.build()
                     # "uniform" also as session 9 relaxed its coarse levels
-                    options = {} if last or path == "uniform" else level.coarse_options
+                    options = {} if last or path == "uniform" else {
+                        **getattr(multilevel, "COARSE_OPTIONS", {}), **level.coarse_options}
                     rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX,
                                     **options)
                     check = level.check(atoms)
@@ -213,7 +224,11 @@ def cold(args) -> list[str]:
                             "positions": atoms.positions.copy()}
             print(f"[{path}] {totals[path]['wall']:.1f} s, E = {totals[path]['energy']:.12e}",
                   flush=True)
-    first = args.paths[0]
+    return scene, chain, rows, totals
+
+
+def cold_tables(scene, chain, rows: list[dict], totals: dict) -> list[str]:
+    first = next(iter(totals))
     e_ref = totals[first]["energy"]
     lines = [f"scene: {scene.name} " + ", ".join(f"{k} = {v:g}" for k, v in scene.todict().items()
                                                  if isinstance(v, (int, float))),
@@ -241,6 +256,70 @@ def cold(args) -> list[str]:
     return lines
 
 
+def against(args) -> list[str]:
+    """The multilevel cold start by another checkout's ase_sheet ("before") and by this
+    one's ("after"), alternated in fresh processes for ``args.rounds`` rounds (each code's
+    kernels compiled first by a small scene), and the two final states compared."""
+    import json
+    import os
+    import subprocess
+    import tempfile
+
+    here = str(Path(__file__).resolve().parents[1])
+    base = str(Path(args.against).resolve())
+    scene_args = ["--scene", args.scene, "--side", str(args.side), "--amplitude",
+                  str(args.amplitude), "--set", *args.set]
+
+    def once(root: str, extra: list[str]) -> dict:
+        with tempfile.TemporaryDirectory() as d:
+            dump = f"{d}/out.npz"
+            subprocess.run([sys.executable, __file__, "--start", "cold", "--paths",
+                            "multilevel", "--dump", dump, *extra],
+                           env=dict(os.environ, PYTHONPATH=root), check=True,
+                           stdout=subprocess.DEVNULL)
+            z = np.load(dump)
+            return {"positions": z["positions"], **json.loads(str(z["meta"]))}
+
+    for root in (base, here):  # compile each checkout's kernels outside the timing
+        once(root, ["--scene", "crescent", "--side", "20", "--set", "separation=10",
+                    "amplitude=0.003"])
+    runs: dict[str, list[dict]] = {"before": [], "after": []}
+    for r in range(args.rounds):
+        for who, root in (("before", base), ("after", here)):
+            runs[who].append(once(root, scene_args))
+            print(f"round {r + 1}: {who} {runs[who][-1]['wall']:.1f} s", flush=True)
+    lines = [f"before: ase_sheet from `{args.against}`; after: from `{here}`; "
+             f"{args.rounds} rounds, before and after alternated, fresh processes", "",
+             "| round | before s | after s | before / after |", "|---|---|---|---|"]
+    for r, (b, a) in enumerate(zip(runs["before"], runs["after"], strict=True), 1):
+        lines.append(f"| {r} | {b['wall']:.1f} | {a['wall']:.1f} | {b['wall'] / a['wall']:.2f} |")
+    med = {who: float(np.median([x["wall"] for x in v])) for who, v in runs.items()}
+    lines.append(f"| median | {med['before']:.1f} | {med['after']:.1f} "
+                 f"| {med['before'] / med['after']:.2f} |")
+    b, a = runs["before"][-1], runs["after"][-1]
+    dist = float(np.linalg.norm(a["positions"] - b["positions"], axis=1).max())
+    lines += ["", f"final states (last round): E before {b['energy']:.12e}, after "
+              f"{a['energy']:.12e}, relative {a['energy'] / b['energy'] - 1:+.1e}; largest "
+              f"node distance {dist:.1e} a; fmax {b['fmax']:.1e} / {a['fmax']:.1e}; net force "
+              f"{b['net']:.1e} / {a['net']:.1e}", "",
+              "phases of the last round:", "",
+              "| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
+              "| rejected | E reached | fmax |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for who, run in (("before", b), ("after", a)):
+        for row in run["rows"]:
+            row = dict(row, phase=f"{who}: {row['phase']}")
+            if "factorizations" in row:
+                lines.append(
+                    f"| {row['phase']} | {row['nodes']} | {row['steps']} | {row['wall']:.1f} "
+                    f"| {row['factorizations']} ({row['t_factor']:.1f}) | {row['t_hessian']:.1f} "
+                    f"| {row['cg']} | {row['rejected']} | {row['energy']:.12e} "
+                    f"| {row['fmax']:.1e} |")
+            else:
+                lines.append(f"| {row['phase']} | {row['nodes']} | {row.get('steps', '-')} "
+                             f"| {row['wall']:.1f} | - | - | - | - | - | - |")
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--side", type=int, default=60)
@@ -258,10 +337,23 @@ def main() -> None:
     ap.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE",
                     help="with --start cold: scene parameters (e.g. spacing=0.5)")
     ap.add_argument("--out", default=None, help="also write the tables to this Markdown file")
+    ap.add_argument("--against", metavar="CHECKOUT",
+                    help="with --start cold: time another checkout's ase_sheet (e.g. a git "
+                    "worktree of an older commit) against this one, alternated")
+    ap.add_argument("--rounds", type=int, default=3, help="with --against: rounds")
+    ap.add_argument("--dump", help=argparse.SUPPRESS)  # --against's child processes
     args = ap.parse_args()
     warnings.simplefilter("ignore")
+    if args.start == "cold" and args.dump:
+        import json
+
+        _, _, rows, totals = cold_runs(args)
+        t = totals["multilevel"]
+        meta = {"rows": rows, **{k: t[k] for k in ("wall", "energy", "net", "fmax")}}
+        np.savez(args.dump, positions=t["positions"], meta=json.dumps(meta))
+        return
     if args.start == "cold":
-        text = "\n".join(cold(args))
+        text = "\n".join(against(args) if args.against else cold(args))
         print(text)
         if args.out:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)

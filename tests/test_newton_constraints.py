@@ -214,17 +214,18 @@ def test_a_retry_with_a_smaller_radius_replays_the_cg_iterations_bit_for_bit():
 
 def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
     """On an indefinite Hessian (the small scene's cone start) the first factorisation
-    fails; the Lanczos bound then skips shifts below -lambda_min and the shift reached,
-    and the factor, are those of the plain ramp (the bound replaced by 0: no skip),
-    with fewer factorisations.  Control: a bound 100x too deep skips a shift that
-    would have worked, and the shift differs."""
+    fails; with ``shift_bound`` the Lanczos bound then skips shifts below -lambda_min,
+    and the shift reached and the factor are those of the plain ramp (the bound
+    replaced by 0: no skip; the default, no bound), with fewer factorisations.
+    Control: a bound 100x too deep skips a shift that would have worked, and the
+    shift differs."""
     import ase_sheet.newton as newton
     from ase_sheet.scenes import CrescentScene
 
     atoms = CrescentScene.create(side=20, separation=10.0, amplitude=0.003).build()
 
-    def factor():
-        opt = SheetNewton(atoms, logfile=None)
+    def factor(bound=True):
+        opt = SheetNewton(atoms, logfile=None, shift_bound=bound)
         opt._refactor(opt._reduce(atoms.calc.get_hessian(atoms)))
         return opt
 
@@ -239,3 +240,6 @@ def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
     assert np.array_equal(ramp._lu.U.data, bounded._lu.U.data)
     monkeypatch.setattr(newton, "_lowest_ritz_value", lambda H: 100.0 * true_ritz(H))
     assert factor().sigma > bounded.sigma
+    monkeypatch.setattr(newton, "_lowest_ritz_value", true_ritz)
+    default = factor(bound=False)  # off by default: the plain ramp
+    assert default.shifts_skipped == 0 and default.sigma == bounded.sigma

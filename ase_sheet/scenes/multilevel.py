@@ -28,6 +28,12 @@ from .base import Scene, SceneCheck, scene_of
 COARSE_FMAX = 1e-6
 
 
+#: Newton options of every coarse level, before the scene's own ``coarse_options``: a
+#: coarse level starts far from its minimum (the cone, or a prolongation), where the
+#: first factorisation's shift ramp is long (SheetNewton's ``shift_bound``).
+COARSE_OPTIONS = {"shift_bound": True}
+
+
 def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
     """``[scene, scene.coarser(), ...]`` with ``levels`` coarser scenes; when the scene
     offers fewer, ValueError naming how many (``at_most``: the ones it offers)."""
@@ -66,8 +72,9 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
     for depth, level in enumerate(reversed(chain[1:])):
         t0 = time.perf_counter()
         atoms = level.build(start) if depth == 0 else level.prolong(atoms)
+        options = {**COARSE_OPTIONS, **level.coarse_options}
         result = relax(atoms, fmax=fmax, net_tol=fmax, log=log, quiet=log is None,
-                       prelude="lbfgs" if depth == 0 else None, **level.coarse_options)
+                       prelude="lbfgs" if depth == 0 else None, **options)
         check = level.check(atoms)
         report.append({
             "level": levels - depth, "nodes": len(atoms), "status": result.status,
