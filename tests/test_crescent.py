@@ -162,18 +162,19 @@ def test_relax_holds_blas_to_its_threads_while_it_runs(monkeypatch):
 
 
 def test_fmax_alone_is_not_convergence(small_relaxed):
-    """CG stopped at fmax 1e-5: every node is below fmax, yet the potentials' net force
-    is over 10x fmax and the energy over 1 % above the minimum (measured 5.9e-4 and
-    7.4 %), with nodes 0.1 a or more from where they end (measured 1.5 a)."""
+    """CG stopped at fmax 1e-4: every node is below fmax, yet the potentials' net force
+    is over 10x fmax and the energy over 1 % above the minimum (measured 9.0e-3 and
+    167 %; at fmax 1e-5, 6 s instead of 1 s, 5.9e-4 and 8 %), with nodes 0.1 a or more
+    from where they end (measured 2.6 a)."""
     ref, _ = small_relaxed
     atoms = crescent(**SMALL)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        r = relax(atoms, method="cg", fmax=1e-5, quiet=True)
-    assert r.fmax_ok and r.fmax <= 1e-5
+        r = relax(atoms, method="cg", fmax=1e-4, quiet=True)
+    assert r.fmax_ok and r.fmax <= 1e-4
     assert not r.net_ok and not r.converged and r.status == "not converged"
     assert "do not balance" in r.message
-    assert np.abs(r.net_force).max() > 10 * 1e-5
+    assert np.abs(r.net_force).max() > 10 * 1e-4
     e_min = ref.get_potential_energy()
     assert (r.energy - e_min) / e_min > 1e-2
     assert np.abs(atoms.positions - ref.positions).max() > 0.1
