@@ -184,8 +184,8 @@ class ReducedHessian:
 def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
     """The lowest Ritz value of symmetric H from ``steps`` Lanczos iterations (fully
     reorthogonalised, from a constant vector): never below H's lowest eigenvalue, by
-    Cauchy interlacing, however far from it; a fixed cost (~0.04 s at 6000 unknowns)
-    where ARPACK's eigsh, run to convergence, once took 15 s on a nearly singular H."""
+    Cauchy interlacing, however far from it, and at a fixed cost, which ARPACK run to
+    convergence is not on a nearly singular H (docs/cold_start.md)."""
     from scipy.linalg import eigh_tridiagonal
 
     n = H.shape[0]
@@ -198,7 +198,7 @@ def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
         Q[j], m = q, j + 1
         w = H @ q
         alpha[j] = q @ w
-        for _ in range(2):  # twice is enough (Parlett's "twice is enough")
+        for _ in range(2):  # "twice is enough" (Parlett)
             w -= Q[:m].T @ (Q[:m] @ w)
         beta[j] = np.linalg.norm(w)
         if beta[j] <= 1e-12 * max(abs(alpha[j]), 1.0):
@@ -208,7 +208,7 @@ def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
                                   select="i", select_range=(0, 0))[0])
 
 
-#: The last few reductions worked out, by the fingerprints of P and of H's pattern: a
+#: The last two reductions worked out, by the fingerprints of P and of H's pattern: a
 #: study's every point builds a new SheetNewton on the same sheet (the map takes ~0.13 s
 #: at side 60, a few Newton steps' saving).  A hit is confirmed array by array.
 _REDUCTIONS: dict = {}
@@ -261,9 +261,10 @@ class SheetNewton(Optimizer):
     CG short and refreshed otherwise; a sparse matrix-vector product and a triangular
     solve (~12 ms) are all a CG iteration costs.  Negative curvature (away from the
     minimum) ends CG at the trust boundary; sigma is raised until M is positive
-    definite, which the LU pivot signs show (starting above a Lanczos bound when H
-    itself is indefinite).  Near the minimum M = H, CG takes one
-    iteration and the method is plain Newton (quadratic convergence).
+    definite, which the LU pivot signs show (with ``shift_bound``, from above a
+    Lanczos bound when the first factorisation finds H indefinite).  Near the
+    minimum M = H, CG takes one iteration and the method is plain Newton (quadratic
+    convergence).
 
     Needs a calculator with ``get_hessian(atoms)`` (:class:`~ase_sheet.SheetCalculator`).
     ``maxstep`` caps the largest node displacement of a step (length units);
@@ -271,8 +272,9 @@ class SheetNewton(Optimizer):
     (term forces plus the pin reaction); ``refactor_on_poor_step`` (default: the class
     attribute) whether a poor step refreshes the preconditioner; ``shift_bound``:
     when the run's first factorisation fails, skip the shifts a Lanczos bound rules
-    out (the same shift, fewer factorisations far from a minimum; ~a third of a
-    factorisation wasted where H is only slightly indefinite, so off by default).
+    out (the same shift, fewer factorisations far from a minimum; up to about one
+    factorisation's time wasted where H is only slightly indefinite, so off by
+    default).
     Counters after a run:
     ``force_calls``, ``factorizations``, ``cg_iterations``, ``rejected``,
     ``shifts_skipped`` (shifts not tried, known from a Lanczos bound to leave M
