@@ -227,23 +227,28 @@ def cold_runs(args) -> tuple:
     return scene, chain, rows, totals
 
 
+#: The per-phase table's header, and one row of it.
+PHASE_HEADER = ["| phase | nodes | steps | wall s | factorisations (s) | Hessians s "
+                "| CG iterations | rejected | E reached | fmax |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+
+
+def phase_line(r: dict) -> str:
+    if "factorizations" in r:
+        return (f"| {r['phase']} | {r['nodes']} | {r['steps']} | {r['wall']:.1f} "
+                f"| {r['factorizations']} ({r['t_factor']:.1f}) | {r['t_hessian']:.1f} "
+                f"| {r['cg']} | {r['rejected']} | {r['energy']:.12e} | {r['fmax']:.1e} |")
+    return (f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} | {r['wall']:.1f} "
+            "| - | - | - | - | - | - |")
+
+
 def cold_tables(scene, chain, rows: list[dict], totals: dict) -> list[str]:
     first = next(iter(totals))
     e_ref = totals[first]["energy"]
     lines = [f"scene: {scene.name} " + ", ".join(f"{k} = {v:g}" for k, v in scene.todict().items()
                                                  if isinstance(v, (int, float))),
-             f"levels (0 = the scene): {len(chain) - 1} coarser", "",
-             "| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
-             "| rejected | E reached | fmax |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if "factorizations" in r:
-            lines.append(
-                f"| {r['phase']} | {r['nodes']} | {r['steps']} | {r['wall']:.1f} "
-                f"| {r['factorizations']} ({r['t_factor']:.1f}) | {r['t_hessian']:.1f} "
-                f"| {r['cg']} | {r['rejected']} | {r['energy']:.12e} | {r['fmax']:.1e} |")
-        else:
-            lines.append(f"| {r['phase']} | {r['nodes']} | {r.get('steps', '-')} "
-                         f"| {r['wall']:.1f} | - | - | - | - | - | - |")
+             f"levels (0 = the scene): {len(chain) - 1} coarser", "", *PHASE_HEADER]
+    lines += [phase_line(r) for r in rows]
     lines += ["", f"| path | wall s | E | (E - E_{first})/E_{first} | max node distance "
               f"from {first}'s (a) | fmax | net force |", "|---|---|---|---|---|---|---|"]
     for path, t in totals.items():
@@ -302,21 +307,9 @@ def against(args) -> list[str]:
               f"{a['energy']:.12e}, relative {a['energy'] / b['energy'] - 1:+.1e}; largest "
               f"node distance {dist:.1e} a; fmax {b['fmax']:.1e} / {a['fmax']:.1e}; net force "
               f"{b['net']:.1e} / {a['net']:.1e}", "",
-              "phases of the last round:", "",
-              "| phase | nodes | steps | wall s | factorisations (s) | Hessians s | CG iterations "
-              "| rejected | E reached | fmax |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for who, run in (("before", b), ("after", a)):
-        for row in run["rows"]:
-            row = dict(row, phase=f"{who}: {row['phase']}")
-            if "factorizations" in row:
-                lines.append(
-                    f"| {row['phase']} | {row['nodes']} | {row['steps']} | {row['wall']:.1f} "
-                    f"| {row['factorizations']} ({row['t_factor']:.1f}) | {row['t_hessian']:.1f} "
-                    f"| {row['cg']} | {row['rejected']} | {row['energy']:.12e} "
-                    f"| {row['fmax']:.1e} |")
-            else:
-                lines.append(f"| {row['phase']} | {row['nodes']} | {row.get('steps', '-')} "
-                             f"| {row['wall']:.1f} | - | - | - | - | - | - |")
+              "phases of the last round:", "", *PHASE_HEADER]
+    lines += [phase_line(dict(row, phase=f"{who}: {row['phase']}"))
+              for who, run in (("before", b), ("after", a)) for row in run["rows"]]
     return lines
 
 
