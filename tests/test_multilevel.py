@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from ase_sheet.relaxation import relax
 from ase_sheet.scenes import multilevel
 from ase_sheet.scenes.crescent import CrescentScene, restrict
 from ase_sheet.scenes.crescent import scene as crescent_scene
@@ -87,6 +88,24 @@ def test_a_coarse_state_that_fails_its_check_falls_back_to_the_cold_start(monkey
     assert np.array_equal(atoms.positions, scene.build().positions)
     same, none = multilevel_start(scene, 0)
     assert none == [] and np.array_equal(same.positions, atoms.positions)
+
+
+def test_coarse_levels_relax_with_the_generic_and_the_scene_options(monkeypatch):
+    """Every coarse level gets multilevel.COARSE_OPTIONS (the shift bound) and the
+    scene's own coarse_options (the crescent: no refactorisation on a poor step); the
+    scene's own level is not relaxed here at all."""
+    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    seen = []
+
+    def recording(atoms, **kw):
+        seen.append(kw)
+        return relax(atoms, **kw)
+
+    monkeypatch.setattr(multilevel, "relax", recording)
+    scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
+    multilevel_start(scene, 1)
+    assert len(seen) == 1
+    assert seen[0]["shift_bound"] is True and seen[0]["refactor_on_poor_step"] is False
 
 
 def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys):
