@@ -129,12 +129,14 @@ class SheetCalculator(Calculator):
         terms = None
         if "potentials" in kwargs:
             terms = [term_from_dict(p) for p in kwargs["potentials"]]
-            kwargs["potentials"] = [t.todict() for t in terms]
+            kwargs["potentials"] = [_stored_form(t) for t in terms]
         self._validate({**self.parameters, **kwargs})
         changed = super().set(**kwargs)
         if changed:
             self.reset()
         if terms is not None:
+            if self._topo is not None:
+                _check_terms(terms, self._topo.n_nodes)
             self.terms = terms
         p = self.parameters
         self._k = np.atleast_1d(np.asarray(p["k"], dtype=float))
@@ -217,6 +219,7 @@ class SheetCalculator(Calculator):
         if topo is None or topo.n_nodes != len(atoms) or not _same(desc, topo.descriptor):
             topo = Topology.from_atoms(atoms)
             self._check_sizes(topo)
+            self._check_terms(topo.n_nodes)
             self._topo = topo
             self._scratch = None
             self._derive()
@@ -242,6 +245,9 @@ class SheetCalculator(Calculator):
                     f"lengths); these range over {rest.min():.4g}..{rest.max():.4g}: "
                     "give J (per hinge) instead"
                 )
+
+    def _check_terms(self, n_nodes: int) -> None:
+        _check_terms(self.terms, n_nodes)
 
     def _rest(self, topo: Topology) -> np.ndarray:
         rl = self.parameters["rest_lengths"]
@@ -335,7 +341,13 @@ class SheetCalculator(Calculator):
             e_s, e_b, e_p = np.zeros(n), np.zeros(n), np.zeros(n)
         else:
             e_s = e_b = e_p = _EMPTY
-        es, eb, ep, net = self.evaluate(pos, forces, e_s, e_b, e_p, want)
+        try:
+            es, eb, ep, net = self.evaluate(pos, forces, e_s, e_b, e_p, want)
+        except (FloatingPointError, TermError):
+            self.results, self._extra = {}, {}
+            self._positions = None
+            _checked_positions(atoms)  # NaN or inf positions are the cause: say so
+            raise
         energy = es + eb + ep
         if not np.isfinite(energy):
             # NaN/inf positions always poison the energy; name them if that is the cause
@@ -398,12 +410,21 @@ class SheetCalculator(Calculator):
             forces_t.fill(0.0)
             for t, term in enumerate(self.terms):
                 if term.provides_net_force:
-                    ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
+                    e = term.energy_forces(pos_t, forces_t, e_p if want else None)
                     net[t] = term.net_force
                 else:  # the term's net force: what it added to the running sum
                     before = forces_t.sum(axis=1)
-                    ep += term.energy_forces(pos_t, forces_t, e_p if want else None)
+                    e = term.energy_forces(pos_t, forces_t, e_p if want else None)
                     net[t] = forces_t.sum(axis=1) - before
+                if not math.isfinite(e):  # the state at the term's singularity
+                    raise FloatingPointError(f"term {t} ({type(term).__name__}) returned "
+                                             f"a non-finite energy ({e})")
+                # a NaN anywhere in its forces makes their sum NaN: one check per term
+                if not (np.isfinite(net[t]).all()
+                        and (not term.provides_net_force or np.isfinite(forces_t.sum()))):
+                    raise TermError(f"term {t} ({type(term).__name__}) returned non-finite "
+                                    f"forces (net {net[t]}) with a finite energy ({e})")
+                ep += e
             add_rows(forces, forces_t)
         return es, eb, ep, net
 
@@ -459,9 +480,13 @@ class SheetCalculator(Calculator):
         couplings = []
         if self.terms:
             blocks = np.zeros((len(atoms), 3, 3))
-            for term in self.terms:
+            for t, term in enumerate(self.terms):
                 term.hessian_blocks(pos, blocks)
                 c = term.hessian_couplings(pos)
+                if not np.isfinite(blocks.sum()) or (
+                        c is not None and not np.isfinite(np.sum(c[2]))):
+                    raise TermError(f"term {t} ({type(term).__name__}) returned a "
+                                    "non-finite Hessian")
                 if c is not None:
                     couplings.append(c)
             data[pat.node_slots.ravel()] += blocks.ravel()
@@ -575,6 +600,45 @@ def _degenerate(pos: np.ndarray, topo: Topology) -> str:
         corners = tri[area == 0][:10].tolist()
         parts.append(f"triangles with zero area at nodes {corners}")
     return "; ".join(parts) or "no coincident nodes or flat triangles found"
+
+
+def _check_terms(terms, n_nodes: int) -> None:
+    for t, term in enumerate(terms):
+        try:
+            term.check_nodes(n_nodes)
+        except ValueError as exc:
+            raise ValueError(f"term {t} ({type(term).__name__}): {exc}") from None
+
+
+def _stored_form(term: ExternalTerm) -> dict:
+    """``term.todict()``, checked: the class's name and module and JSON-ready keyword
+    arguments (what ASE writes into every frame and row), or ValueError saying what is
+    wrong, so a state never goes out that cannot be read back."""
+    from ase.io.jsonio import encode
+
+    cls = type(term)
+    d = term.todict()
+    what = f"{cls.__name__}.todict()"
+    if not isinstance(d, dict) or set(d) != {"name", "module", "kwargs"}:
+        raise ValueError(f"{what} must return self.term_dict(**kwargs) (keys name, module, "
+                         f"kwargs), got {d!r}")
+    if (d["name"], d["module"]) != (cls.__name__, cls.__module__):
+        raise ValueError(f"{what} names {d['module']}.{d['name']}, not its own class "
+                         f"{cls.__module__}.{cls.__name__}")
+    if not isinstance(d["kwargs"], dict):
+        raise ValueError(f"{what}: kwargs must be a dict, got {d['kwargs']!r}")
+    try:
+        encode(d)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} is not JSON-ready (ASE stores it in every frame): "
+                         f"{exc}") from None
+    return d
+
+
+class TermError(ValueError):
+    """An external term that returned non-finite forces with a finite energy, or a
+    non-finite Hessian: a fault of the term, never taken for a degenerate step (a
+    non-finite energy is a FloatingPointError naming the term)."""
 
 
 class NonFinitePositions(ValueError):

@@ -30,17 +30,34 @@ from pathlib import Path
 # are not worth hiding in functions.  The studies stay lazy.
 from . import __version__
 from .analysis.state import StateError, load_state, state_summary, to_json
+from .budget import SheetTooLarge, require_relaxation
+from .outputs import OutputError, check_output, check_outputs, publish, staged, write_text
 from .relaxation import ConvergenceWarning
 from .scenes import ParameterError, hold, load_plugins, registered_scenes, scene_of
 from .scenes.crescent import MIN_SIDE
 from .scenes.multilevel import cold_relax, levels_of
+from .trust import UntrustedModule
 
 
 def _scene(args) -> int:
     """Build a registered scene from its options, relax it (holding a target quantity
     if asked), check, measure, and write the trajectory and a JSON summary."""
     scene = args.scene_obj
-    out = Path(args.output)
+    try:  # before any work: a relaxation must never end on a path it cannot write
+        out = check_output(args.output, args.force, suffixes=(".traj",))
+        out, json_path = check_outputs([out, out.with_suffix(".json")], args.force)
+    except OutputError as exc:
+        return _refused(scene.name, exc)
+    nodes = scene.estimated_nodes()
+    try:
+        if nodes is not None:
+            require_relaxation(nodes, args.method, f"the {scene.name}'s sheet")
+        return _relax_scene(args, scene, out, json_path)
+    except SheetTooLarge as exc:  # the estimate above, or a mesh builder's own
+        return _refused(scene.name, exc)
+
+
+def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
     log = None if args.quiet else sys.stdout
     levels = args.coarse_levels
     if levels is None:  # the scene's default, where this scene has that many
@@ -77,7 +94,7 @@ def _scene(args) -> int:
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
         atoms, result, check, coarse, (history, search_error) = cold_relax(
             scene, levels, args.start, prepare=prepare, log=log, method=args.method,
-            fmax=args.fmax, trajectory=str(out), quiet=args.quiet)
+            fmax=args.fmax, trajectory=str(out), overwrite=args.force, quiet=args.quiet)
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:
@@ -100,8 +117,7 @@ def _scene(args) -> int:
         "search_error": search_error,
         "trajectory": str(out),
     }
-    json_path = out.with_suffix(".json")
-    json_path.write_text(json.dumps(summary, indent=2))
+    write_text(json_path, json.dumps(summary, indent=2))
     status = "converged" if result.converged else f"NOT converged ({result.message})"
     before = ""
     if coarse:  # coarsest first, as they ran
@@ -132,11 +148,24 @@ def _scene(args) -> int:
     return 0 if (result.converged and check.ok and not search_error and not error) else 1
 
 
+def _refused(command: str, exc: Exception) -> int:
+    """Say why a command cannot run (no traceback) and return its exit status, 2."""
+    print(f"ase-sheet {command}: error: {exc}", file=sys.stderr)
+    return 2
+
+
 def _analyze(args) -> int:
     path = Path(args.trajectory)
-    if not path.exists():
-        print(f"no such file: {path}", file=sys.stderr)
-        return 2
+    if not path.is_file():
+        return _refused("analyze", f"no such file: {path}")
+    stem = path.with_suffix("")
+    if args.frame != -1:
+        stem = stem.with_name(f"{stem.name}_frame{args.frame}")
+    json_path = stem.with_name(stem.name + "_analysis.json")
+    try:
+        check_output(json_path, args.force)
+    except OutputError as exc:
+        return _refused("analyze", exc)
     try:
         atoms = load_state(path, frame=args.frame)
     except StateError as exc:
@@ -144,18 +173,24 @@ def _analyze(args) -> int:
         return 2
     try:
         scene = scene_of(atoms)
+    except UntrustedModule as exc:  # refused, not measured as if it had no scene
+        return _refused("analyze", f"{path}: {exc}")
     except ValueError as exc:  # a sheet built by hand: the generic measurements only
         print(f"note: {exc}; generic measurements only (energies, convergence)")
         scene = None
     options = {"tip_margin": args.tip_margin, "dent_margin": args.dent_margin}
     result = (scene.measure(atoms, **options) if scene is not None
               else state_summary(atoms))
-    stem = path.with_suffix("")
-    if args.frame != -1:
-        stem = stem.with_name(f"{stem.name}_frame{args.frame}")
-    json_path = stem.with_name(stem.name + "_analysis.json")
-    json_path.write_text(to_json(result))
-    figures = [] if args.no_figures or scene is None else scene.figures(result, stem)
+    if args.no_figures or scene is None:
+        figures = []
+    else:  # drawn aside, then moved beside the file only if none replaces one unasked
+        try:
+            with staged(stem.parent) as aside:
+                drawn = scene.figures(result, aside / stem.name)
+                figures = [str(f) for f in publish(drawn, stem.parent, args.force)]
+        except OutputError as exc:
+            return _refused("analyze", exc)
+    write_text(json_path, to_json(result))
     flags = result["flags"]
     state = result["state"]
     print(
@@ -344,7 +379,11 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
                    "itself)")
     c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
     c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
-    c.add_argument("-o", "--output", default=f"{cls.name}.traj")
+    c.add_argument("-o", "--output", default=f"{cls.name}.traj",
+                   help=f"trajectory (.traj); the summary goes beside it as .json "
+                   f"(default {cls.name}.traj)")
+    c.add_argument("--force", action="store_true",
+                   help="replace existing outputs (each once its new file is complete)")
     c.add_argument("--quiet", action="store_true")
     c.set_defaults(scene_class=cls)
     return c
@@ -379,6 +418,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     z.add_argument("trajectory")
     z.add_argument("--frame", type=int, default=-1)
     z.add_argument("--no-figures", action="store_true")
+    z.add_argument("--force", action="store_true",
+                   help="replace an earlier analysis of this file (its JSON and figures)")
     z.add_argument("--tip-margin", type=_margin, default=4.0, help="a, left out of the beta fits")
     z.add_argument("--dent-margin", type=_margin, default=4.0, help="a, around the potentials")
     st = sub.add_parser("study", help="run a stored, resumable study and write its report")

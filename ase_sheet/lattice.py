@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from ase import Atoms
 
+from .budget import hexagon_nodes, require_build
+
 INFO_KEY = "ase_sheet"
 _SQRT3 = np.sqrt(3.0)
 
@@ -78,6 +80,9 @@ class Topology:
                 "build them with ase_sheet.hexagonal_sheet / sheet_from_triangles, or read "
                 "ase.db rows with ase_sheet.io.read_row, which restores it"
             )
+        n = _descriptor_nodes(desc)  # before building: a damaged record may name a huge one
+        if n != len(atoms):
+            raise ValueError(f"sheet topology has {n} nodes but the Atoms have {len(atoms)}")
         topo = topology_from_descriptor(desc)
         if topo.n_nodes != len(atoms):
             raise ValueError(
@@ -87,6 +92,34 @@ class Topology:
 
 
 _CACHE: dict[tuple, Topology] = {}
+
+
+def _descriptor_nodes(desc) -> int:
+    """The node count a descriptor claims, checked for form (ValueError naming what
+    is wrong): a hexagon's side and spacing, a triangulation's count and triangles."""
+    if not isinstance(desc, dict):
+        raise ValueError(f"the sheet topology record is not a dict: {type(desc).__name__}")
+    kind = desc.get("lattice")
+    if kind == "hexagonal":
+        side, spacing = desc.get("side"), desc.get("spacing")
+        if isinstance(side, bool) or not isinstance(side, (int, np.integer)) or side < 1:
+            raise ValueError(f"the hexagonal topology record's side is not a positive "
+                             f"integer: {side!r}")
+        if isinstance(spacing, bool) or not isinstance(spacing, (int, float, np.number)) \
+                or not (np.isfinite(spacing) and spacing > 0):
+            raise ValueError(f"the hexagonal topology record's spacing is not a positive "
+                             f"number: {spacing!r}")
+        return hexagon_nodes(int(side))
+    if kind == "triangles":
+        n = desc.get("n_nodes")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 3:
+            raise ValueError(f"the topology record's n_nodes is not an integer >= 3: {n!r}")
+        tri = np.asarray(desc.get("triangles"))
+        if tri.ndim != 2 or tri.shape[1] != 3 or tri.dtype.kind not in "iu":
+            raise ValueError(f"the topology record's triangles are not (T, 3) integers "
+                             f"(shape {tri.shape}, dtype {tri.dtype})")
+        return int(n)
+    raise ValueError(f"unknown sheet lattice descriptor {kind!r}")
 
 
 def topology_from_descriptor(desc: dict) -> Topology:
@@ -148,6 +181,7 @@ def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]
     Node (i, j) sits at i*a1 + j*a2 with a1 = (a, 0), a2 = (a/2, a*sqrt(3)/2) and
     |i|, |j|, |i + j| <= side; nodes are ordered row by row (j, then i).
     """
+    require_build(hexagon_nodes(side), f"a hexagonal sheet of side {side}")
     s = side
     ij = [(i, j) for j in range(-s, s + 1) for i in range(-s, s + 1) if abs(i + j) <= s]
     ij = np.array(ij, dtype=np.int64)

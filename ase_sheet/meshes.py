@@ -16,6 +16,7 @@ import math
 import numpy as np
 from ase import Atoms
 
+from .budget import hexagon_nodes, require_build
 from .lattice import Topology, hexagonal_sheet, sheet_from_triangles
 
 
@@ -35,29 +36,37 @@ def cut(sheet: Atoms, keep: np.ndarray) -> Atoms:
     return sheet_from_triangles(sheet.positions[used], new[tri])
 
 
-def _lattice(extent: float, spacing: float) -> Atoms:
-    return hexagonal_sheet(int(math.ceil(extent / spacing)) + 2, spacing)
+def _lattice(extent: float, spacing: float, what: str) -> Atoms:
+    """The hexagonal sheet a shape ``what`` of ``extent`` (a) is cut from, refused
+    before it is built when it cannot fit in memory."""
+    spacing = _positive("spacing", spacing)
+    side = int(math.ceil(extent / spacing)) + 2
+    require_build(hexagon_nodes(side), f"{what} (cut from a hexagon of side {side})")
+    return hexagonal_sheet(side, spacing)
 
 
 def _positive(name: str, value: float) -> float:
-    if not (np.isfinite(value) and value > 0):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (
+            np.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a positive length, got {value!r}")
     return float(value)
 
 
 def disc(radius: float, spacing: float = 1.0) -> Atoms:
     """The lattice nodes within ``radius`` of the origin and the triangles among them."""
+    spacing = _positive("spacing", spacing)
     radius = _positive("radius", radius)
-    hexa = _lattice(radius, spacing)
+    hexa = _lattice(radius, spacing, f"disc(radius={radius:g}, spacing={spacing:g})")
     return cut(hexa, np.linalg.norm(hexa.positions[:, :2], axis=1) <= radius + 1e-9 * spacing)
 
 
 def annulus(inner: float, outer: float, spacing: float = 1.0) -> Atoms:
     """The lattice nodes with ``inner`` <= r <= ``outer`` and the triangles among them."""
+    spacing = _positive("spacing", spacing)
     inner, outer = _positive("inner", inner), _positive("outer", outer)
     if not outer - inner >= 2 * spacing:
         raise ValueError(f"the ring must be at least two spacings wide, got {inner}..{outer}")
-    hexa = _lattice(outer, spacing)
+    hexa = _lattice(outer, spacing, f"annulus({inner:g}, {outer:g}, spacing={spacing:g})")
     r = np.linalg.norm(hexa.positions[:, :2], axis=1)
     tol = 1e-9 * spacing
     return cut(hexa, (r >= inner - tol) & (r <= outer + tol))
@@ -66,8 +75,10 @@ def annulus(inner: float, outer: float, spacing: float = 1.0) -> Atoms:
 def rectangle(width: float, height: float, spacing: float = 1.0) -> Atoms:
     """The lattice nodes with |x| <= width/2 and |y| <= height/2 (a strip when one is
     much longer) and the triangles among them; bonds along x."""
+    spacing = _positive("spacing", spacing)
     width, height = _positive("width", width), _positive("height", height)
-    hexa = _lattice(math.hypot(width, height), spacing)
+    hexa = _lattice(math.hypot(width, height), spacing,
+                    f"rectangle({width:g}, {height:g}, spacing={spacing:g})")
     p = hexa.positions
     tol = 1e-9 * spacing
     return cut(hexa, (np.abs(p[:, 0]) <= width / 2 + tol) & (np.abs(p[:, 1]) <= height / 2 + tol))
@@ -96,6 +107,7 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
     ``spacing``: two cone points of 60-degree deficit, a ridge between them along x);
     the positions are a start, the sheet folded by ``fold`` rad about the x axis with
     the joined nodes midway.  Bonds run along y, so the cuts follow lattice lines."""
+    spacing = _positive("spacing", spacing)
     length, width = _positive("length", length), _positive("width", width)
     k = int(round(apex_distance / (2 * math.sqrt(3) * spacing)))
     if k < 1:
@@ -103,7 +115,8 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
     half = k * math.sqrt(3) * spacing  # apex x on the lattice
     if not half + 2 * spacing < length / 2:
         raise ValueError("the apexes must lie inside the sheet (apex_distance < length)")
-    hexa = _lattice(math.hypot(length, width), spacing)
+    hexa = _lattice(math.hypot(length, width), spacing,
+                    f"boat({length:g}, {width:g}, spacing={spacing:g})")
     p = hexa.positions
     p[:, :2] = np.stack([-p[:, 1], p[:, 0]], axis=1)  # rotate: bonds along y
     tol = 1e-9 * spacing

@@ -26,6 +26,7 @@ from collections.abc import Callable
 import numpy as np
 from ase import Atoms
 
+from .budget import require_build
 from .graded_moduli import CLOSURE_KEY, RED_GREEN
 from .lattice import INFO_KEY, Topology, bond_indices, sheet_from_triangles
 
@@ -110,6 +111,7 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     # new nodes at the split edges' midpoints (renumbered by rows below)
     mid = -np.ones(len(bonds), dtype=np.int64)
     new_bonds = np.flatnonzero(split)
+    require_build(n + len(new_bonds), f"refine ({n} nodes, {int(red.sum())} triangles red)")
     mid[new_bonds] = n + np.arange(len(new_bonds))
     pos = np.concatenate([p, 0.5 * (p[bonds[new_bonds, 0]] + p[bonds[new_bonds, 1]])])
     out = [tri[~red & ~green]]

@@ -18,6 +18,7 @@ the external forces balance: |sum of term forces + pin reaction| <= ``net_tol``
 
 from __future__ import annotations
 
+import math
 import numbers
 import sys
 import time
@@ -30,6 +31,7 @@ from ase import Atoms
 
 from .calculator import NonFinitePositions
 from .newton import SheetNewton, net_external_force
+from .outputs import check_output, replacing
 
 METHODS = ("newton", "cg", "lbfgs", "fire")
 
@@ -271,6 +273,7 @@ def relax(
     quiet: bool = False,
     blas_threads: int | None = 1,
     stall_window: int | None = None,
+    overwrite: bool = False,
     **options,
 ) -> RelaxResult:
     """Relax ``atoms`` in place and report what was reached.
@@ -279,7 +282,9 @@ def relax(
     the net external force.  ``steps``: iteration cap (default 2000 for Newton, 10^6
     for first-order methods).  ``trajectory``: a ``.traj`` path; frames every
     ``traj_interval`` steps (default: every 25th Newton step, every 500th otherwise)
-    plus the start and the final state with per-node energies.  Progress goes to
+    plus the start and the final state with per-node energies, written to a temporary
+    file beside it and renamed when the run ends (an existing file is refused with an
+    :class:`~ase_sheet.outputs.OutputError` unless ``overwrite``).  Progress goes to
     ``log`` every ``log_every`` seconds unless ``quiet``.  ``blas_threads``: threads
     the BLAS libraries may use meanwhile (None: leave them as they are).  Alone on 2
     cores one thread costs nothing (0.31 vs 0.32 s per Newton step at side 60), but two
@@ -309,14 +314,19 @@ def relax(
         raise ValueError(f"prelude must be one of {METHODS} or None, got {prelude!r}")
     if stall_window is not None and not (isinstance(stall_window, int) and stall_window >= 1):
         raise ValueError(f"stall_window must be a positive int or None, got {stall_window!r}")
-    for name, value in (("fmax", fmax), ("net_tol", 1.0 if net_tol is None else net_tol)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
-            raise ValueError(f"{name} must be a number > 0 (k a), got {value!r}")
+    # fmax = inf would call any state converged; net_tol = inf leaves the net force out
+    for name, value, inf_ok in (("fmax", fmax, False),
+                                ("net_tol", 1.0 if net_tol is None else net_tol, True)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                value > 0 and (math.isfinite(value) or inf_ok)):
+            raise ValueError(f"{name} must be a finite number > 0 (k a), got {value!r}")
     if steps is not None and not (isinstance(steps, numbers.Integral) and steps >= 1):
         raise ValueError(f"steps must be a positive int or None, got {steps!r}")
     if blas_threads is not None and not (isinstance(blas_threads, int) and blas_threads >= 1):
         raise ValueError(f"blas_threads must be a positive int or None, got {blas_threads!r}")
     net_tol = fmax if net_tol is None else float(net_tol)
+    if trajectory is not None:
+        check_output(trajectory, force=overwrite)
     try:
         atoms.get_potential_energy()
     except (FloatingPointError, NonFinitePositions) as exc:  # bad input, not the run's
@@ -328,13 +338,15 @@ def relax(
     stages = []
     message = ""
     traj = None
-    if trajectory is not None:
-        from ase.io.trajectory import Trajectory
+    # an exception reaches the trajectory's rename, which then keeps the earlier file
+    with ExitStack() as limits:
+        if trajectory is not None:
+            from ase.io.trajectory import Trajectory
 
-        traj = Trajectory(trajectory, "w", atoms)
-        traj.write()
-    limits = ExitStack()
-    try:
+            # closed before the rename (ExitStack: last in, first out)
+            tmp = limits.enter_context(replacing(trajectory))
+            traj = limits.enter_context(Trajectory(str(tmp), "w", atoms))
+            traj.write()
         if blas_threads is not None:
             from threadpoolctl import threadpool_limits
 
@@ -408,10 +420,6 @@ def relax(
         if traj is not None:
             atoms.get_potential_energies()  # so the last frame carries per-node energies
             traj.write()
-    finally:
-        limits.close()
-        if traj is not None:
-            traj.close()
     converged = fmax_ok and net_ok
     if not converged and not message:
         message = (

@@ -5,17 +5,18 @@ A term is an :class:`ExternalTerm` subclass: its abstract methods ``energy_force
 kernels or plain NumPy); the calculator sums terms and computes each one's net force,
 so a plane, a ring or an indenter is one more class here, or in the user's own module,
 and no change to :mod:`ase_sheet.calculator`.  Terms are stored as ``todict()`` in
-``.traj`` files and db rows and rebuilt by :func:`term_from_dict`, which imports the
-class's module: a term defined in an importable module comes back in a fresh process
-with no registration call.
+``.traj`` files and db rows and rebuilt by :func:`term_from_dict`: a term comes back
+in a fresh process once its module is imported there or trusted
+(:mod:`ase_sheet.trust`; a file alone never makes a module run).
 """
 
 from __future__ import annotations
 
 import base64
-import importlib
+import numbers
 import zlib
 from abc import ABC, abstractmethod
+from inspect import isabstract
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,7 @@ from .kernels.potentials import (
     weighted_repulsive_energy_forces,
     weighted_repulsive_hessian_blocks,
 )
+from .trust import named_module
 
 _REGISTRY: dict[tuple[str, str], type] = {}
 
@@ -39,26 +41,27 @@ def register_term(cls: type) -> type:
 
 def term_from_dict(d: dict[str, Any]) -> ExternalTerm:
     """The term a ``todict()`` describes: ``{"name", "module", "kwargs"}`` (a
-    description without "module", as stored before it existed, is looked up by name)."""
+    description without "module", as stored before it existed, is looked up by name).
+    The module is imported only as :mod:`ase_sheet.trust` allows: a file never
+    chooses what code runs (:class:`~ase_sheet.trust.UntrustedModule` says how to
+    allow one)."""
     if isinstance(d, ExternalTerm):
         return d
-    if not isinstance(d, dict) or "name" not in d or "kwargs" not in d:
+    if not isinstance(d, dict) or not isinstance(d.get("name"), str) \
+            or not isinstance(d.get("kwargs"), dict):
         raise ValueError(f"not an ase_sheet term description: {d!r}")
     name, module = d["name"], d.get("module")
     cls = _REGISTRY.get((module, name)) if module else next(
         (c for (_, n), c in _REGISTRY.items() if n == name), None)
     if cls is None and module:
-        try:
-            cls = getattr(importlib.import_module(module), name, None)
-        except ImportError as exc:
-            raise ValueError(f"term {name!r}: cannot import its module {module!r} ({exc}); "
-                             "make it importable (PYTHONPATH) to rebuild the term") from exc
-        if cls is None and module == "__main__":
-            raise ValueError(f"term {name!r} was defined in a script (__main__): put the "
-                             "class in an importable module to read it back elsewhere")
-    if cls is None or not (isinstance(cls, type) and issubclass(cls, ExternalTerm)):
+        cls = getattr(named_module(module, f"term {name!r}"), name, None)
+        cls = _REGISTRY.get((module, name), cls)  # its import may have registered it
+    if not (isinstance(cls, type) and issubclass(cls, ExternalTerm)) or isabstract(cls):
         raise ValueError(f"not an ase_sheet term description: {d!r}")
-    return cls(**d["kwargs"])
+    try:
+        return cls(**d["kwargs"])
+    except TypeError as exc:  # arguments that do not fit the class
+        raise ValueError(f"term {name!r}: its stored arguments do not fit: {exc}") from exc
 
 
 class ExternalTerm(ABC):
@@ -92,6 +95,12 @@ class ExternalTerm(ABC):
     @abstractmethod
     def todict(self) -> dict[str, Any]:
         """``self.term_dict(**kwargs)`` with the arguments that rebuild this term."""
+
+    def check_nodes(self, n_nodes: int) -> None:
+        """Raise ValueError if this term does not fit a sheet of ``n_nodes`` nodes (node
+        indices beyond it, per-node arrays of another length); the calculator calls it
+        when it meets a sheet.  Default: any sheet fits."""
+        return None
 
     def hessian_couplings(self, positions: np.ndarray):
         """Off-diagonal node blocks d2U/dr_i dr_j (i != j) as (rows, cols, values) of
@@ -147,6 +156,7 @@ class RepulsivePotential(ExternalTerm):
         c = np.array(center, dtype=float)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise ValueError(f"center must be 3 finite numbers, got {center!r}")
+        amplitude, xi = _real("amplitude", amplitude), _real("xi", xi)
         if not (np.isfinite(amplitude) and amplitude >= 0):
             # A < 0 is an attractive well (nodes fall into it and pile up): not this term
             raise ValueError(f"amplitude must be finite and >= 0, got {amplitude!r}")
@@ -171,6 +181,9 @@ class RepulsivePotential(ExternalTerm):
     amplitude = property(lambda self: self._amplitude, doc="A, energy * length^8")
     xi = property(lambda self: self._xi, doc="range xi, length units")
     weights = property(lambda self: self._weights, doc="(N,) node weights, or None")
+
+    def check_nodes(self, n_nodes: int) -> None:
+        self._check_weights(n_nodes)
 
     def _check_weights(self, n: int) -> None:
         if self._weights is not None and len(self._weights) != n:
@@ -225,10 +238,18 @@ def _checked_vector(name: str, value, unit: bool = False) -> np.ndarray:
     return v
 
 
+def _real(name: str, value) -> float:
+    """``value`` as a float if it is a real number (not a string, not a bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+    return float(value)
+
+
 def _checked_positive(name: str, value) -> float:
+    value = _real(name, value)
     if not (np.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be > 0, got {value!r}")
-    return float(value)
+    return value
 
 
 class _Penalty(ExternalTerm):
@@ -428,6 +449,11 @@ class PairSpring(ExternalTerm):
         self._k = _checked_positive("stiffness", stiffness)
 
     pairs = property(lambda self: self._p.copy(), doc="(P, 2) node pairs")
+
+    def check_nodes(self, n_nodes: int) -> None:
+        if self._p.max() >= n_nodes:
+            raise ValueError(f"PairSpring joins node {int(self._p.max())}, beyond this sheet's "
+                             f"{n_nodes} nodes")
 
     def _stretch(self, pos):
         d = pos[self._p[:, 1]] - pos[self._p[:, 0]]

@@ -1,6 +1,6 @@
 """The external-term contract: a user's term, written to the base class's docstring,
 works in the calculator, reports its net force, and comes back from a .traj in a
-fresh process without any registration call."""
+fresh process once the user names its module (a file alone never imports it)."""
 
 import json
 import subprocess
@@ -12,6 +12,7 @@ import pytest
 
 from ase_sheet import ExternalTerm, SheetCalculator, hexagonal_sheet
 from ase_sheet.terms import term_from_dict
+from ase_sheet.trust import allow_modules
 
 USER_TERM = textwrap.dedent('''
     import numpy as np
@@ -69,12 +70,21 @@ def user_module(tmp_path, monkeypatch):
     return user_terms, tmp_path
 
 
-def _fresh(script: str, arg, where) -> dict:
-    """Run ``script`` on ``arg`` in a new interpreter that can import the user's module."""
+def _run_fresh(script: str, arg, where, trusted: bool = True):
+    """Run ``script`` on ``arg`` in a new interpreter that can import the user's module
+    and, if ``trusted``, is told to (ASE_SHEET_MODULES)."""
     import os
 
-    out = subprocess.run([sys.executable, "-c", script, str(arg)], capture_output=True,
-                         text=True, env={**os.environ, "PYTHONPATH": str(where)})
+    env = {**os.environ, "PYTHONPATH": str(where)}
+    env.pop("ASE_SHEET_MODULES", None)
+    if trusted:
+        env["ASE_SHEET_MODULES"] = "user_terms"
+    return subprocess.run([sys.executable, "-c", script, str(arg)], capture_output=True,
+                          text=True, env=env)
+
+
+def _fresh(script: str, arg, where) -> dict:
+    out = _run_fresh(script, arg, where)
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)
 
@@ -105,6 +115,10 @@ def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_mod
         assert got["term"] == "Tether"
         assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
     assert np.allclose(_fresh(READ_BACK, path, where)["net"][0], net[0], atol=1e-14)
+    # the control: the same files, the module importable but not named, are refused
+    for script, source in ((READ_BACK, path), (READ_ROW, db)):
+        out = _run_fresh(script, source, where, trusted=False)
+        assert out.returncode != 0 and "'user_terms', which is not imported" in out.stderr
 
 
 def test_the_contract_is_enforced_and_bad_descriptions_are_named():
@@ -114,13 +128,16 @@ def test_the_contract_is_enforced_and_bad_descriptions_are_named():
 
     with pytest.raises(TypeError, match="abstract"):
         Half()
+    with pytest.raises(ValueError, match="'no_such_module', which is not imported"):
+        term_from_dict({"name": "X", "module": "no_such_module", "kwargs": {}})
+    allow_modules("no_such_module")  # trusted, and then it is looked for
     with pytest.raises(ValueError, match="cannot import its module 'no_such_module'"):
         term_from_dict({"name": "X", "module": "no_such_module", "kwargs": {}})
     with pytest.raises(ValueError, match="defined in a script"):
         term_from_dict({"name": "Gone", "module": "__main__", "kwargs": {}})
     with pytest.raises(ValueError, match="not an ase_sheet term"):
         term_from_dict({"name": "ndarray", "module": "numpy", "kwargs": {}})
-    # what session 3 stored (no "module") still reads back
+    # what was stored before terms named their module still reads back
     old = {"name": "RepulsivePotential", "kwargs": {"center": [0, 0, 1], "amplitude": 1.0}}
     assert type(term_from_dict(old)).__name__ == "RepulsivePotential"
 

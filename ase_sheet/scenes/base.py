@@ -18,14 +18,14 @@ has a generic default a scene may override:
 
 The record of a scene travels with its atoms: ``atoms.info["scene"]`` names the class
 (name, module, class) and ``atoms.info[scene.name]`` holds :meth:`Scene.todict`;
-:func:`scene_of` rebuilds the scene in a fresh process (importing the module).
+:func:`scene_of` rebuilds the scene in a fresh process (importing the module where
+:mod:`ase_sheet.trust` allows).
 """
 
 from __future__ import annotations
 
 import importlib
 import math
-import os
 import typing
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -36,6 +36,7 @@ from ase import Atoms
 
 from ..analysis.state import state_summary
 from ..calculator import SheetCalculator
+from ..trust import named_module, user_modules
 
 _SCENES: dict[str, type] = {}
 
@@ -62,12 +63,12 @@ def register_scene(cls: type) -> type:
 
 def load_plugins() -> None:
     """Import the modules that offer scenes: entry points of group ``ase_sheet.scenes``
-    and the modules named in ``ASE_SHEET_SCENES``."""
+    and the modules the user names (``ASE_SHEET_MODULES``, ``ASE_SHEET_SCENES``)."""
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=ENTRY_POINTS):
         ep.load()
-    for mod in filter(None, (m.strip() for m in os.environ.get("ASE_SHEET_SCENES", "").split(","))):
+    for mod in user_modules():
         importlib.import_module(mod)
 
 
@@ -77,13 +78,13 @@ def registered_scenes() -> dict[str, type]:
 
 
 def scene_class(name: str, module: str | None = None) -> type:
-    """The registered scene called ``name`` (importing ``module`` first if given)."""
+    """The registered scene called ``name``; if it is not registered yet, its
+    ``module`` is imported where :mod:`ase_sheet.trust` allows (a file never chooses
+    what code runs)."""
+    if not isinstance(name, str):
+        raise ValueError(f"a scene name must be a string, got {name!r}")
     if name not in _SCENES and module:
-        try:
-            importlib.import_module(module)
-        except ImportError as exc:
-            raise ValueError(f"scene {name!r}: cannot import its module {module!r} "
-                             f"({exc}); make it importable to rebuild the scene") from exc
+        named_module(module, f"scene {name!r}")
     if name not in _SCENES:
         known = ", ".join(sorted(_SCENES)) or "none"
         raise ValueError(f"no scene {name!r} is registered (known: {known})")
@@ -286,6 +287,12 @@ class Scene(ABC):
     def headline(self, measurements: dict) -> str:
         """The measurement a progress line shows (default: none)."""
         return ""
+
+    def estimated_nodes(self) -> float | None:
+        """The node count of this scene's sheet, from its parameters alone (no mesh is
+        built): what the CLI checks against the memory budget before any work.  None
+        (default): unknown, and only the mesh builders' own check applies."""
+        return None
 
     def coarser(self) -> Scene | None:
         """The same physical scene on a lattice of twice the spacing (a multilevel

@@ -31,6 +31,7 @@ from ase.constraints import FixCartesian
 from .. import meshes
 from ..analysis.curvature import triangle_curvatures
 from ..analysis.state import state_summary
+from ..budget import lattice_nodes
 from ..constraints import MirrorSymmetry
 from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
@@ -73,6 +74,9 @@ class DConeScene(Scene):
     @cached_property
     def mesh(self) -> Atoms:
         return meshes.disc(self.radius, spacing=self.spacing)
+
+    def estimated_nodes(self) -> float:
+        return lattice_nodes(math.pi * self.radius**2, self.spacing)
 
     def centre(self) -> int:
         return int(np.argmin(np.linalg.norm(self.mesh.positions[:, :2], axis=1)))

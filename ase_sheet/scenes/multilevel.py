@@ -115,9 +115,9 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
     atoms, coarse = multilevel_start(scene, levels, start, log=log)
     from_coarse = bool(coarse) and not coarse[-1].get("dropped")
 
-    def once(atoms, prelude):
+    def once(atoms, prelude, **again):
         prepared = prepare(atoms) if prepare is not None else None
-        result = relax(atoms, prelude=prelude, **relax_options)
+        result = relax(atoms, prelude=prelude, **{**relax_options, **again})
         return result, scene_of(atoms).check(atoms, **(check_options or {})), prepared
 
     result, check, prepared = once(atoms, None if from_coarse else "lbfgs")
@@ -127,5 +127,6 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
             log.write(f"the state relaxed from the coarser level fails the check "
                       f"({check.message}): again from the start state\n")
         atoms = scene.build(start)
-        result, check, prepared = once(atoms, "lbfgs")
+        # the first try's trajectory is this call's own: the retry replaces it
+        result, check, prepared = once(atoms, "lbfgs", overwrite=True)
     return atoms, result, check, coarse, prepared

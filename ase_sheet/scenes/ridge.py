@@ -34,6 +34,7 @@ from ase.constraints import FixAtoms
 
 from .. import meshes
 from ..analysis.state import state_summary
+from ..budget import lattice_nodes
 from ..calculator import dihedral_angles
 from ..constraints import MirrorSymmetry
 from ..lattice import Topology
@@ -83,6 +84,9 @@ class RidgeScene(Scene):
     def mesh(self) -> Atoms:
         """The flat sheet (rest state): x along the ridge, bonds along x."""
         return meshes.rectangle(self.length, self.width, spacing=self.spacing)
+
+    def estimated_nodes(self) -> float:
+        return lattice_nodes(self.length * self.width, self.spacing)
 
     def terms(self) -> list:
         return []  # the frame is a constraint, not a term

@@ -16,6 +16,7 @@ from functools import lru_cache
 import numpy as np
 from ase import Atoms
 
+from ...budget import hexagon_nodes, lattice_nodes
 from ...constraints import MirrorSymmetry
 from ...lattice import Topology, hexagonal_sheet
 from ...material import J_from_thickness
@@ -191,6 +192,14 @@ class CrescentScene(Scene):
             return tuple(r / 2**level for level in range(n))
         step = (r - float(self.tip_inner)) / (n - 1)
         return tuple(r - step * level for level in range(n))
+
+    def estimated_nodes(self) -> float:
+        """The hexagon's nodes and those each tip disc level adds (three per node of
+        the disc at the spacing before)."""
+        n = float(hexagon_nodes(self.side))
+        for level, r in enumerate(self.tip_radii):
+            n += 3 * lattice_nodes(math.pi * r * r, 0.5**level)
+        return n
 
     @property
     def tip_x0(self) -> float:
