@@ -33,7 +33,14 @@ from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
 from .outputs import OutputError, check_output, check_outputs, publish, staged, write_text
 from .relaxation import ConvergenceWarning
-from .scenes import ParameterError, hold, load_plugins, registered_scenes, scene_of
+from .scenes import (
+    ParameterError,
+    hold,
+    load_plugins,
+    registered_scenes,
+    scene_class,
+    scene_of,
+)
 from .scenes.crescent import MIN_SIDE
 from .scenes.multilevel import cold_relax, levels_of
 from .trust import UntrustedModule
@@ -207,17 +214,19 @@ def _analyze(args) -> int:
 
 
 def _export(args) -> int:
-    from .analysis.fields import write_fields
+    from .analysis.fields import EXPORT_SUFFIXES, write_fields
 
-    if not Path(args.trajectory).exists():
-        print(f"no such file: {args.trajectory}", file=sys.stderr)
-        return 2
-    try:
-        atoms = load_state(args.trajectory, args.frame)
-        out = write_fields(args.output, atoms)
-    except (StateError, ImportError) as exc:
-        print(f"ase-sheet export: {exc}", file=sys.stderr)
-        return 2
+    source = Path(args.trajectory)
+    if not source.is_file():
+        return _refused("export", f"no such file: {source}")
+    try:  # before reading anything
+        out = check_output(args.output, args.force, suffixes=EXPORT_SUFFIXES)
+        if out.exists() and out.resolve() == source.resolve():
+            raise OutputError(out, f"{out} is the file being exported: name another")
+        atoms = load_state(source, args.frame)
+        out = write_fields(out, atoms, force=args.force)
+    except (OutputError, StateError, ImportError) as exc:
+        return _refused("export", exc)
     print(f"wrote {out} ({len(atoms)} nodes; point data: energies and densities, cell "
           "data: curvatures)")
     return 0
@@ -225,12 +234,12 @@ def _export(args) -> int:
 
 def _compare(args) -> int:
     from .studies.compare import compare_stores, format_comparison
+    from .studies.store import StoreError
 
-    for url in (args.a, args.b):
-        if "://" not in url and not Path(url).exists():
-            print(f"ase-sheet compare: no such store: {url}", file=sys.stderr)
-            return 2
-    c = compare_stores(args.a, args.b)
+    try:
+        c = compare_stores(args.a, args.b)
+    except StoreError as exc:
+        return _refused("compare", exc)
     print(format_comparison(c, args.a, args.b))
     if args.energy_tol is None and args.position_tol is None:
         return 0 if c.identical() else 1
@@ -239,28 +248,79 @@ def _compare(args) -> int:
     return 0 if ok else 1
 
 
+#: Seconds to reach a Dask scheduler before the study is refused.
+DASK_TIMEOUT = 10
+
+
 def _study(args) -> int:
-    from .studies.paper import STUDIES, run
-    from .studies.report import write_report
+    from .studies.paper import STUDIES
+    from .studies.store import StoreError, StudyStore
 
     study = STUDIES[args.name](**({"side": args.side} if args.side else {}))
     out = Path(args.out or f"{args.name}_study")
     db = args.db or str(out / "study.db")
-    out.mkdir(parents=True, exist_ok=True)
+    try:  # every path, the store and the memory before any work
+        if out.exists() and not out.is_dir():
+            raise OutputError(out, f"--out {out}: a file of that name exists; name a folder")
+        if not out.parent.is_dir():
+            raise OutputError(out, f"--out {out}: its folder {out.parent} does not exist")
+        if args.report_only:
+            StudyStore(db, create=False)
+        else:
+            if "://" in db or Path(db).exists():
+                StudyStore(db)  # an existing store: readable, not locked, SQLite
+            else:
+                _check_new_store(db, out)
+            _check_study_memory(study, args.workers)
+    except (OutputError, StoreError, SheetTooLarge) as exc:
+        return _refused("study", exc)
+    out.mkdir(exist_ok=True)
+    return _run_study(args, study, out, db)
+
+
+def _check_new_store(db: str, out: Path) -> None:
+    """A store about to be made: its folder must exist, or be the report folder."""
+    from .studies.store import StoreError
+
+    folder = Path(db).parent
+    if not folder.is_dir() and folder.resolve() != out.resolve():
+        raise StoreError(f"--db {db}: its folder {folder} does not exist")
+    if Path(db).suffix not in (".db", ".json"):
+        raise StoreError(f"--db {db}: a store is an ase.db file ending in .db or .json, "
+                         "or a server URL")
+
+
+def _check_study_memory(study, workers: int | None) -> None:
+    """Every worker relaxes a sheet of the study's size at once."""
+    scene = scene_class("crescent").create(side=study.side, **study.sheet)
+    n = min(workers or os.cpu_count() or 1, len(study.all_series()))
+    require_relaxation(n * scene.estimated_nodes(), "newton",
+                       f"{n} study workers' sheets (side {study.side})")
+
+
+def _run_study(args, study, out: Path, db: str) -> int:
+    from .studies.paper import run
+    from .studies.report import write_report
+    from .studies.store import StoreError
+
     executor, cluster, client = None, None, None
     if args.dask:
         try:
             import distributed
         except ImportError:
-            print("--dask needs the optional extra: pip install 'ase_sheet[dask]'", file=sys.stderr)
-            return 2
+            return _refused("study", "--dask needs the optional extra: "
+                            "pip install 'ase_sheet[dask]'")
         if args.dask == "local":
             cluster = distributed.LocalCluster(
                 n_workers=args.workers, threads_per_worker=1, processes=True
             )
             client = distributed.Client(cluster)
         else:
-            client = distributed.Client(args.dask)
+            try:
+                client = distributed.Client(args.dask, timeout=DASK_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                return _refused("study", f"--dask {args.dask}: no scheduler answered within "
+                                f"{DASK_TIMEOUT} s ({type(exc).__name__}: {exc})")
         executor = client.get_executor()
     elif args.workers:
         from .studies.run import process_pool
@@ -273,14 +333,16 @@ def _study(args) -> int:
             print(f"study {args.name!r}: side {study.side}, results in {db}", flush=True)
             try:
                 times = run(study, db, executor=executor)
-            except RuntimeError as exc:  # a point not reached, or a store of another study
+            except StoreError as exc:  # another study's store: nothing was run
+                return _refused("study", exc)
+            except RuntimeError as exc:  # a point not reached
                 print(f"study stopped: {exc}\n(every point finished is stored in {db})",
                       file=sys.stderr)
                 return 1
             times["workers"] = (
                 f"Dask ({args.dask})" if args.dask else (args.workers or os.cpu_count())
             )
-            times_file.write_text(json.dumps(times))
+            write_text(times_file, json.dumps(times))
         elif times_file.exists():  # the last run's wall time, kept for the report
             times = json.loads(times_file.read_text())
     finally:
@@ -409,8 +471,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     """The command line, validated (argparse exits with 2 and names a bad option); a
     scene command's namespace holds the built scene (``scene_obj``) and its resolved
     parameters (e.g. the crescent's S = side / 2)."""
-    load_plugins()
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
+    try:
+        load_plugins()
+    except ValueError as exc:
+        ap.error(str(exc))
     sub = ap.add_subparsers(dest="command", required=True)
     scene_parsers = {name: _add_scene_parser(sub, cls)
                      for name, cls in sorted(registered_scenes().items())}
@@ -436,7 +501,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     st.add_argument("--report-only", action="store_true", help="only fit and draw the store")
     ex = sub.add_parser("export", help="write a sheet and its fields for ParaView (meshio)")
     ex.add_argument("trajectory")
-    ex.add_argument("output", help="file to write; the suffix picks the format (.vtu, .xdmf)")
+    ex.add_argument("output", help="file to write; the suffix picks the format (.vtu, "
+                    ".vtk, .xdmf)")
+    ex.add_argument("--force", action="store_true", help="replace an existing output")
     ex.add_argument("--frame", type=int, default=-1)
     cmp_ = sub.add_parser("compare", help="compare two study stores state by state")
     cmp_.add_argument("a", help="ase.db file or URL")

@@ -33,12 +33,12 @@ def check_output(path, force: bool = False, suffixes: Iterable[str] | None = Non
     it does not exist yet unless ``force`` (then it is replaced, once complete).
     Raises :class:`OutputError` naming the path and what is wrong."""
     p = Path(path)
+    if p.is_dir():
+        raise OutputError(p, f"{p} is a directory: name a file")
     if suffixes is not None:
         allowed = tuple(suffixes)
         if p.suffix.lower() not in allowed:
             raise OutputError(p, f"{p}: the file name must end in {' or '.join(allowed)}")
-    if p.is_dir():
-        raise OutputError(p, f"{p} is a directory: name a file")
     folder = p.parent
     if not folder.exists():
         raise OutputError(p, f"{p}: its folder {folder} does not exist")
@@ -110,6 +110,15 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def save_figure(fig, path, **options) -> Path:
+    """``fig.savefig(path, **options)`` through a temporary file (the format follows
+    the suffix)."""
+    target = Path(path)
+    with replacing(target) as tmp:
+        fig.savefig(tmp, **options)
+    return target
 
 
 def write_text(path, text: str) -> Path:

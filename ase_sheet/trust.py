@@ -45,11 +45,16 @@ def allow_modules(*names: str) -> None:
         _ALLOWED.add(name)
 
 
+def env_modules() -> list[str]:
+    """The modules the environment variables name (the CLI imports them at start)."""
+    out = [m.strip() for var in ENV for m in os.environ.get(var, "").split(",")]
+    return [m for m in out if m]
+
+
 def user_modules() -> list[str]:
     """The modules the user named: the environment variables, then
     :func:`allow_modules`."""
-    out = [m.strip() for var in ENV for m in os.environ.get(var, "").split(",")]
-    return [m for m in out if m] + sorted(_ALLOWED)
+    return env_modules() + sorted(_ALLOWED)
 
 
 def entry_point_modules() -> set[str]:

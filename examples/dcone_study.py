@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ase_sheet.outputs import save_figure
 from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.script import study_main
 from ase_sheet.studies.series import Series
@@ -186,7 +187,7 @@ def figure(res: dict, path: Path) -> None:
     c = res["convergence"]
     fig.suptitle(f"d-cone study: R = 16 a; {c['n']} states, max fmax {c['max_fmax']:.0e} k a")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 

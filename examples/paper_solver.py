@@ -36,6 +36,7 @@ import ase.db
 import numpy as np
 
 from ase_sheet.io import read_row, write_row
+from ase_sheet.outputs import save_figure
 from ase_sheet.recipes_cg import RecipesCG
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import CrescentScene, cold_relax, crescent, scene_of
@@ -435,7 +436,7 @@ def figure(results: list[dict], tols, name: str, path: Path, iterations=()) -> N
     axs[1].legend(fontsize=7)
     fig.suptitle("width exponents of the states each stop would have given")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 

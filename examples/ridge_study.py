@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ase_sheet.outputs import save_figure
 from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.script import study_main
 from ase_sheet.studies.series import Series
@@ -205,7 +206,7 @@ def figure(res: dict, path: Path) -> None:
     fig.suptitle(f"ridge study: X = {th[0]['length']:g} a; {c['n']} states, max fmax "
                  f"{c['max_fmax']:.0e} k a")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 

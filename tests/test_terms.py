@@ -121,7 +121,10 @@ def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_mod
         assert out.returncode != 0 and "'user_terms', which is not imported" in out.stderr
 
 
-def test_the_contract_is_enforced_and_bad_descriptions_are_named():
+def test_the_contract_is_enforced_and_bad_descriptions_are_named(monkeypatch):
+    from ase_sheet import trust
+
+    monkeypatch.setattr(trust, "_ALLOWED", set())
     class Half(ExternalTerm):  # no hessian_blocks, no todict
         def energy_forces(self, pos_t, forces_t, node_energies):
             return 0.0

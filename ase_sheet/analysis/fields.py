@@ -17,6 +17,7 @@ import numpy as np
 from ase import Atoms
 
 from ..lattice import Topology
+from ..outputs import check_output, replacing
 from .curvature import triangle_curvatures
 
 
@@ -56,10 +57,17 @@ def sheet_fields(atoms: Atoms) -> tuple[dict, dict]:
     return point, cell
 
 
-def write_fields(path: str | Path, atoms: Atoms) -> Path:
+#: Formats the export writes: those that keep point and cell data (meshio's readers
+#: for VTK and XDMF; XDMF inline, so that the file is one file).
+EXPORT_SUFFIXES = (".vtu", ".vtk", ".xdmf", ".xmf")
+
+
+def write_fields(path: str | Path, atoms: Atoms, force: bool = False) -> Path:
     """Write the sheet and its fields (:func:`sheet_fields`) for ParaView; the format
-    follows the suffix (``.vtu``, ``.vtk``, ``.xdmf``, any meshio writes).  Needs meshio
-    (``pip install 'ase_sheet[export]'``)."""
+    follows the suffix (:data:`EXPORT_SUFFIXES`).  Written through a temporary file; an
+    existing file is refused (:class:`~ase_sheet.outputs.OutputError`) unless
+    ``force``.  Needs meshio (``pip install 'ase_sheet[export]'``)."""
+    path = check_output(path, force, suffixes=EXPORT_SUFFIXES)
     try:
         import meshio
     except ImportError as exc:
@@ -69,8 +77,9 @@ def write_fields(path: str | Path, atoms: Atoms) -> Path:
     topo = Topology.from_atoms(atoms)
     mesh = meshio.Mesh(atoms.get_positions(), [("triangle", topo.triangles)],
                        point_data=point, cell_data={k: [v] for k, v in cell.items()})
-    path = Path(path)
-    mesh.write(path)
+    options = {"data_format": "XML"} if path.suffix.lower() in (".xdmf", ".xmf") else {}
+    with replacing(path) as tmp:
+        mesh.write(tmp, **options)
     return path
 
 

@@ -56,7 +56,10 @@ def load_state(source, frame: int = -1) -> Atoms:
     if not np.all(np.isfinite(pos)):
         bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
         raise StateError(f"{where}: positions are NaN or inf at nodes {bad[:10].tolist()}")
-    topo = Topology.from_atoms(atoms)
+    try:
+        topo = Topology.from_atoms(atoms)
+    except (ValueError, KeyError, TypeError, IndexError) as exc:  # a damaged record
+        raise StateError(f"{where}: its sheet topology record is damaged: {exc}") from exc
     with np.errstate(over="ignore", invalid="ignore"):
         length = np.linalg.norm(pos[topo.bonds[:, 1]] - pos[topo.bonds[:, 0]], axis=1)
     worst = float(np.max(length / topo.rest_lengths))

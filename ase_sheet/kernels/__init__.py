@@ -4,7 +4,15 @@ Every kernel is compiled with ``cache=True`` and allocates only scratch space ou
 its loop.  Force kernels *add* into a caller-owned ``forces`` (N, 3) array; Hessian
 kernels *add* 3x3 blocks into a CSR ``data`` array through a precomputed ``slots``
 map (see :mod:`ase_sheet.hessian`).
+
+Their compiled code is cached outside the package (:mod:`.cache`): a cache inside an
+installed package's folder outlives ``pip uninstall`` and turns the folder into an
+empty namespace package that shadows a later install.
 """
+
+from .cache import install_locator
+
+install_locator()
 
 # Compile options shared by every kernel.  ``error_model="numpy"`` drops the
 # per-division ZeroDivisionError checks; the fastmath subset lets LLVM reassociate

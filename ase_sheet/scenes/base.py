@@ -36,7 +36,7 @@ from ase import Atoms
 
 from ..analysis.state import state_summary
 from ..calculator import SheetCalculator
-from ..trust import named_module, user_modules
+from ..trust import env_modules, named_module
 
 _SCENES: dict[str, type] = {}
 
@@ -63,13 +63,18 @@ def register_scene(cls: type) -> type:
 
 def load_plugins() -> None:
     """Import the modules that offer scenes: entry points of group ``ase_sheet.scenes``
-    and the modules the user names (``ASE_SHEET_MODULES``, ``ASE_SHEET_SCENES``)."""
+    and the modules the user names (``ASE_SHEET_MODULES``, ``ASE_SHEET_SCENES``);
+    ValueError naming one that cannot be imported."""
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=ENTRY_POINTS):
         ep.load()
-    for mod in user_modules():
-        importlib.import_module(mod)
+    for mod in env_modules():
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            raise ValueError(f"ASE_SHEET_MODULES / ASE_SHEET_SCENES name {mod!r}, which "
+                             f"cannot be imported ({exc})") from exc
 
 
 def registered_scenes() -> dict[str, type]:

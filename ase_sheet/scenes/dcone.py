@@ -35,6 +35,7 @@ from ..budget import lattice_nodes
 from ..constraints import MirrorSymmetry
 from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
+from ..outputs import save_figure
 from ..terms import RingSupport
 from .base import ParameterError, Scene, SceneCheck, parameter, register_scene, scene_of
 
@@ -327,6 +328,6 @@ class DConeScene(Scene):
                      f" R_c = {d['core_radius']:.2f} a; fmax {st['fmax']:.1e}")
         fig.tight_layout()
         path = f"{stem}_dcone.png"
-        fig.savefig(path, dpi=90)
+        save_figure(fig, path, dpi=90)
         plt.close(fig)
         return [path]

@@ -39,6 +39,7 @@ from ..calculator import dihedral_angles
 from ..constraints import MirrorSymmetry
 from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
+from ..outputs import save_figure
 from .base import ParameterError, Scene, SceneCheck, parameter, register_scene
 
 
@@ -249,6 +250,6 @@ class RidgeScene(Scene):
                      f"fmax {st['fmax']:.1e}")
         fig.tight_layout()
         path = f"{stem}_ridge.png"
-        fig.savefig(path, dpi=90)
+        save_figure(fig, path, dpi=90)
         plt.close(fig)
         return [path]

@@ -68,7 +68,7 @@ def _scene_change(pa: dict, pb: dict) -> float:
 
 def compare_stores(url_a: str, url_b: str) -> Comparison:
     """State-by-state comparison of two study stores (any ase.db URLs)."""
-    a, b = StudyStore(url_a), StudyStore(url_b)
+    a, b = StudyStore(url_a, create=False), StudyStore(url_b, create=False)
     rows_a = {(r.series, r.index): r for r in a.rows()}
     rows_b = {(r.series, r.index): r for r in b.rows()}
     common = sorted(set(rows_a) & set(rows_b))

@@ -106,6 +106,11 @@ class Study:
     # a graded sheet); empty: the paper's uniform lattice
     sheet: dict = field(default_factory=dict)
 
+    def label(self) -> dict:
+        """What makes two runs the same study (a store holds one:
+        :meth:`~ase_sheet.studies.store.StudyStore.claim`)."""
+        return {"study": self.name, "side": self.side, "sheet": dict(self.sheet)}
+
     def _series(self, name: str, points: list, mode: str, value, beta=None, seed=None,
                 reference: dict | None = None) -> Series:
         return crescent_series(name, self.side, points, mode, value,
@@ -241,5 +246,5 @@ def run(study: Study, url: str, executor: Executor | None = None, log=sys.stdout
         log.write(f"{len(series)} series, {sum(len(s.points) for s in series)} points\n")
         log.flush()
     t0 = time.perf_counter()
-    run_study(series, url, executor=executor, log=log)
+    run_study(series, url, executor=executor, log=log, label=study.label())
     return {"total": time.perf_counter() - t0}

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..outputs import save_figure, write_text
 from ..scenes.crescent import LATTICE_WIDTH
 from ..scenes.crescent.measure import TIP_PROMINENCE
 from .fit import loglog_fit
@@ -243,7 +244,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
         ax.legend(fontsize=7)
         fig.tight_layout()
         path = out / f"{fname}.png"
-        fig.savefig(path, dpi=120)
+        save_figure(fig, path, dpi=120)
         plt.close(fig)
         files.append(str(path))
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
@@ -264,7 +265,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
     fig.suptitle(f"deformation angle along every series ({tag})", fontsize=9)
     fig.tight_layout()
     path = out / "beta_along_series.png"
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     files.append(str(path))
     return files
@@ -414,17 +415,17 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     """Fits, figures, report.md and results.json in ``out``; returns the results."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    store = StoreSnapshot(StudyStore(url))  # one query; everything below reads memory
+    store = StoreSnapshot(StudyStore(url, create=False))  # one query; the rest reads memory
     fitted = fits(study, store)
     chk = fits(study, store, checked=True)
     check = path_checks(study, store)
     files = figures(study, store, fitted, out / "figures")
     text = markdown(study, store, fitted, chk, check, times, files, out)
-    (out / "report.md").write_text(text)
+    write_text(out / "report.md", text)
     results = {"fits": fitted, "path_checks": check, "times": times,
                "checked_fits": chk,
                "beta_sensitivity": beta_sensitivity(study, store),
                "convergence": _convergence(study, store),
                "figures": [str(Path(f).relative_to(out)) for f in files]}
-    (out / "results.json").write_text(json.dumps(results, indent=2))
+    write_text(out / "results.json", json.dumps(results, indent=2))
     return results

@@ -18,7 +18,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, w
 from contextlib import contextmanager
 
 from .series import Series, run_series
-from .store import StudyStore
+from .store import StoreError, StudyStore
 
 
 def _run_one(series: Series, url: str, verbose: bool) -> list[int]:
@@ -86,12 +86,35 @@ def _stored(store: StudyStore, names: set[str]) -> int:
     return sum(store.db.count(series=n) for n in names)
 
 
+def claim_store(store: StudyStore, label: dict, series: list[Series]) -> None:
+    """Make ``store`` the study ``label``'s, or refuse it whole (:class:`StoreError`)
+    before any work: a store marked for another study, or an unmarked one (written
+    before stores were marked) holding a series this study does not run or a point
+    whose fixed parameters are not this study's."""
+    if store.label() is None:
+        by_name = {s.name: s for s in series}
+        for row in store.rows():
+            s = by_name.get(row.series)
+            if s is None:
+                why = f"its series {row.series!r} is not one of this study's"
+            else:
+                params = store.parameters(row)
+                bad = {k: params.get(k) for k, v in s.fixed.items() if params.get(k) != v}
+                why = bad and (f"its point {row.series}#{row.index} has {bad}, this study "
+                               f"{ {k: s.fixed[k] for k in bad} }")
+            if why:
+                raise StoreError(f"{store.url} holds another study ({why}): use a new "
+                                 "store (--db or --out) for this one")
+    store.claim(label)
+
+
 def run_study(
     series: list[Series],
     url: str = "study.db",
     executor: Executor | None = None,
     log=sys.stdout,
     poll: float = 5.0,
+    label: dict | None = None,
 ) -> dict[str, list[int]]:
     """Run every series (skipping stored points) and return their row ids by name.
 
@@ -99,13 +122,17 @@ def run_study(
     stored, so one call runs a whole study in dependency order (list order among
     the ready ones); the executor does the scheduling.  A series that fails is
     reported at once and the others run on (what they compute is stored); at the end
-    a RuntimeError lists every series that failed or never got its seed.
+    a RuntimeError lists every series that failed or never got its seed.  ``label``
+    (JSON-ready: the study's name and what makes it the same study): the store must be
+    this study's or new (:func:`claim_store`), checked before any work.
     """
     names = [s.name for s in series]
     if len(set(names)) != len(names):
         raise ValueError(f"series names must be unique: {names}")
     total = sum(len(s.points) for s in series)
     store = StudyStore(url)  # create the file before the workers race to
+    if label is not None:
+        claim_store(store, label, series)
     waiting = list(series)
     for s in waiting:
         if s.seed is not None and s.seed[0] not in names and store.find(*s.seed) is None:

@@ -14,7 +14,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ..outputs import write_text
 from .run import run_study, study_executor
+from .store import StoreError
 
 
 def study_main(argv, description: str, name: str, series: Callable, analyse: Callable,
@@ -31,18 +33,25 @@ def study_main(argv, description: str, name: str, series: Callable, analyse: Cal
                     help="run on a Dask cluster ('local': a LocalCluster of --workers)")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        ap.error(f"--out {out}: a file of that name exists; name a folder")
+    if not out.parent.is_dir():
+        ap.error(f"--out {out}: its folder {out.parent} does not exist")
+    out.mkdir(exist_ok=True)
     todo = series(args.small)
     url = str(out / "study.db")
     t0 = time.perf_counter()
-    with study_executor(args.workers, args.dask) as ex:
-        run_study(todo, url, executor=ex)
+    try:
+        with study_executor(args.workers, args.dask) as ex:
+            run_study(todo, url, executor=ex, label={"study": name})
+    except StoreError as exc:
+        ap.exit(2, f"{ap.prog}: error: {exc}\n")
     wall = time.perf_counter() - t0
     res = analyse(url, todo)
     res["wall_time"] = wall
-    (out / "results.json").write_text(json.dumps(res, indent=1))
+    write_text(out / "results.json", json.dumps(res, indent=1))
     text = report(res) + f"\nWall time of this run: {wall:.0f} s ({args.workers} workers).\n"
-    (out / "report.md").write_text(text)
+    write_text(out / "report.md", text)
     figure(res, out / f"{name}_study.png")
     print(text)
     return 0 if res["convergence"]["all_converged"] else 1

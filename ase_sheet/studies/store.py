@@ -10,6 +10,8 @@ ASE supports works (a SQLite path by default, or a server URL).
 
 from __future__ import annotations
 
+import sqlite3
+from pathlib import Path
 from typing import Any
 
 from ase import Atoms
@@ -19,20 +21,81 @@ from ..calculator import SheetCalculator
 from ..io import read_row, write_row
 from ..scenes import scene_class, scene_of
 
+#: The metadata key of the study a store belongs to (:meth:`StudyStore.claim`).
+LABEL = "ase_sheet_study"
+
+#: Seconds a store's first read waits for another process's lock before it is refused.
+LOCK_WAIT = 5.0
+
+
+class StoreError(ValueError):
+    """A store that cannot be used here (missing, not a database, locked, another
+    study's); the message names it."""
+
+
+def _check_file(url: str, create: bool) -> None:
+    """Refuse a local store path before ASE touches it: a missing folder, a directory,
+    a suffix ASE cannot open, a file that is not SQLite, a lock held elsewhere."""
+    path = Path(url)
+    if path.suffix not in (".db", ".json"):
+        raise StoreError(f"{url}: a store is an ase.db file ending in .db (SQLite) or "
+                         ".json, or a server URL")
+    if path.is_dir():
+        raise StoreError(f"{url} is a directory, not a store")
+    if not path.exists():
+        if not create:
+            raise StoreError(f"no such store: {url}")
+        if not path.parent.is_dir():
+            raise StoreError(f"{url}: its folder {path.parent} does not exist")
+        return
+    if path.suffix == ".db" and path.stat().st_size:
+        with open(path, "rb") as fd:
+            if fd.read(16) != b"SQLite format 3\x00":
+                raise StoreError(f"{url} is not an SQLite database (an ase.db store)")
+        try:  # ASE would wait 20 s for a lock and then raise: ask once, shortly
+            con = sqlite3.connect(path, timeout=LOCK_WAIT)
+            try:
+                con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+            finally:
+                con.close()
+        except sqlite3.OperationalError as exc:
+            raise StoreError(f"{url} cannot be read ({exc}): another process holds it "
+                             "(a study still running on it?)") from None
+        except sqlite3.DatabaseError as exc:
+            raise StoreError(f"{url} is not a usable SQLite database ({exc})") from None
+
 
 class StudyStore:
-    """An ase.db connection keyed by (series, index)."""
+    """An ase.db connection keyed by (series, index).  ``create``: a local store that
+    does not exist yet is made (else :class:`StoreError`)."""
 
-    def __init__(self, url: str = "study.db"):
+    def __init__(self, url: str = "study.db", create: bool = True):
         from ase.db import connect
 
         self.url = str(url)
+        if "://" not in self.url:
+            _check_file(self.url, create)
         # No ASE lock file for SQLite, which locks the database itself (ASE waits up to
         # 20 s for it): ASE's lock file outlives a writer that is killed (SIGKILL of a
         # study mid-write) and then blocks every later run forever.  A JSON store has
         # no locking of its own and keeps ASE's.
         sqlite = self.url.endswith(".db") and "://" not in self.url
         self.db = connect(self.url, use_lock_file=not sqlite)
+
+    def label(self) -> dict | None:
+        """The study this store belongs to (:meth:`claim`), or None if unmarked."""
+        return self.db.metadata.get(LABEL)
+
+    def claim(self, label: dict) -> None:
+        """Mark the store as the study ``label`` describes (JSON-ready: its name and
+        what makes two runs the same study), or refuse (:class:`StoreError`) if it is
+        marked as another's."""
+        theirs = self.label()
+        if theirs is None:
+            self.db.metadata = {**self.db.metadata, LABEL: dict(label)}
+        elif theirs != label:
+            raise StoreError(f"{self.url} belongs to the study {theirs}, not {label}: "
+                             "use a new store (--db or --out) for this one")
 
     def find(self, series: str, index: int):
         """The stored row of a point, or None."""

@@ -12,6 +12,7 @@ import numpy as np
 
 from ...analysis.state import load_state
 from ...lattice import Topology
+from ...outputs import save_figure
 from ...relaxation import convergence_of
 from .measure import (
     TIP_PROMINENCE,
@@ -140,7 +141,7 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     path = stem.with_name(stem.name + "_curvature.png")
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     files.append(str(path))
 
@@ -171,7 +172,7 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     path = stem.with_name(stem.name + "_stretching.png")
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     files.append(str(path))
 
@@ -186,7 +187,7 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     path = stem.with_name(stem.name + "_sheet.png")
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     files.append(str(path))
     return files
