@@ -5,7 +5,7 @@ building or relaxing a sheet too large for the machine would instead grow until 
 kernel kills it (``meshes.disc(1e5)``: 23 GB).  The estimates below are peaks measured
 on this package's own runs (``docs/memory.md``), taken low where sheets differ, so
 that only a sheet that cannot fit is refused; the limit is the memory the kernel says
-is available now (``MemAvailable``), or ``ASE_SHEET_MEMORY_GB`` where set (a share of
+is available now (``MemAvailable``), or ``ASE_SHEET_MEMORY_GIB`` where set (a share of
 a shared machine, or a test).
 """
 
@@ -36,16 +36,16 @@ class SheetTooLarge(MemoryError):
 
 
 def available_bytes() -> int:
-    """The memory limit in bytes: ``ASE_SHEET_MEMORY_GB`` if set, else the kernel's
+    """The memory limit in bytes: ``ASE_SHEET_MEMORY_GIB`` if set, else the kernel's
     MemAvailable (Linux), else the physical memory."""
-    given = os.environ.get("ASE_SHEET_MEMORY_GB")
+    given = os.environ.get("ASE_SHEET_MEMORY_GIB")
     if given:
         try:
             value = float(given)
         except ValueError:
             value = math.nan
         if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"ASE_SHEET_MEMORY_GB must be a positive number, got {given!r}")
+            raise ValueError(f"ASE_SHEET_MEMORY_GIB must be a positive number, got {given!r}")
         return int(value * 2**30)
     try:
         with open("/proc/meminfo") as fd:
@@ -77,7 +77,7 @@ def require(needed: float, what: str, hint: str = "") -> None:
     limit = available_bytes()
     if needed > limit:
         raise SheetTooLarge(f"{what} needs about {_gib(needed)}, more than the "
-                            f"{_gib(limit)} available (ASE_SHEET_MEMORY_GB sets the limit)"
+                            f"{_gib(limit)} available (ASE_SHEET_MEMORY_GIB sets the limit)"
                             + (f"; {hint}" if hint else ""))
 
 
