@@ -1,5 +1,5 @@
 """Command line: one subcommand per registered scene (``ase-sheet crescent``, and any
-scene a package or ``ASE_SHEET_SCENES`` offers), ``ase-sheet analyze run.traj``
+scene a package or ``ASE_SHEET_MODULES`` offers), ``ase-sheet analyze run.traj``
 (measure a state with its scene's measurements: JSON and PNG figures next to the
 file), ``ase-sheet study paper`` (the scaling study: store, fits, figures, report),
 ``ase-sheet compare a.db b.db`` (two stores state by state), ``ase-sheet export
@@ -7,12 +7,15 @@ state.traj state.vtu`` (the sheet and its fields for ParaView).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
                        [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
-                       [--start cone] [-o crescent.traj] [--quiet]
+                       [--start cone] [-o crescent.traj] [--force] [--quiet]
 
 A scene command's options come from the scene's parameters.  It writes the trajectory
 and a JSON summary next to it (``crescent.json``), prints the check, the scene's
 measurements, the energy and the convergence status; exits with 1 if the relaxation
-did not converge or the check failed (the results are still written).
+did not converge or the check failed (the results are still written).  Every command
+checks its outputs, stores and the sheet's memory before any work, and a bad path,
+store or option exits with 2 naming it (:mod:`ase_sheet.outputs`,
+:mod:`ase_sheet.budget`); outputs replace existing files only with ``--force``.
 """
 
 from __future__ import annotations

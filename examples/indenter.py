@@ -20,6 +20,7 @@ from ase.optimize import LBFGS
 
 from ase_sheet import RepulsivePotential, SheetCalculator
 from ase_sheet.meshes import disc
+from ase_sheet.outputs import OutputError, check_output, replacing
 
 
 def main(argv=None) -> dict:
@@ -30,7 +31,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--height", type=float, default=2.0, help="indenter centre above the sheet")
     ap.add_argument("--fmax", type=float, default=1e-5)
     ap.add_argument("-o", "--output", default="indenter.traj")
+    ap.add_argument("--force", action="store_true", help="replace an existing output")
     args = ap.parse_args(argv)
+    try:
+        check_output(args.output, args.force, suffixes=(".traj",))
+    except OutputError as exc:
+        ap.error(str(exc))
 
     atoms = disc(args.radius)
     r = np.linalg.norm(atoms.positions[:, :2], axis=1)
@@ -43,7 +49,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     opt = LBFGS(atoms, logfile=None, maxstep=0.2, alpha=1.0)
     # every 25th step plus the last: ASE re-encodes atoms.info (our topology) per frame
-    with Trajectory(args.output, "w", atoms) as traj:
+    with replacing(args.output) as tmp, Trajectory(tmp, "w", atoms) as traj:
         opt.attach(traj.write, interval=25)
         converged = opt.run(fmax=args.fmax, steps=20000)
         traj.write()

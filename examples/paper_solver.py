@@ -36,7 +36,7 @@ import ase.db
 import numpy as np
 
 from ase_sheet.io import read_row, write_row
-from ase_sheet.outputs import save_figure
+from ase_sheet.outputs import save_figure, write_text
 from ase_sheet.recipes_cg import RecipesCG
 from ase_sheet.relaxation import ConvergenceWarning, relax
 from ase_sheet.scenes import CrescentScene, cold_relax, crescent, scene_of
@@ -268,7 +268,7 @@ class Store:
         positions = r.pop("_positions", {})
         done.append(r)
         if self.db is None:
-            self.path.write_text(json.dumps(done, indent=1))
+            write_text(self.path, json.dumps(done, indent=1))
             return
         atoms = crescent(side=self.side, thickness=r["h"], separation=r["S"],
                          amplitude=r["A"])  # the scene and topology; positions below

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ase_sheet import crescent, relax
 from ase_sheet.analysis.state import to_json
+from ase_sheet.outputs import OutputError, check_outputs, write_text
 from ase_sheet.scenes.crescent import analyze, write_figures
 
 #: The paper's values where it gives them (Sec. IV.A; beta of the medium series).
@@ -59,18 +60,24 @@ def main(argv=None) -> dict:
     ap.add_argument("--amplitude", type=float, default=1.0, help="A (k a^10)")
     ap.add_argument("--state", default=None, help="measure this .traj instead of relaxing")
     ap.add_argument("--markdown", action="store_true", help="print the table of the docs")
+    ap.add_argument("--force", action="store_true", help="replace existing outputs")
     args = ap.parse_args(argv)
     path = args.state
+    stem = Path(path or args.output).with_suffix("")
+    try:  # before any work: the trajectory (when relaxing) and the analysis
+        check_outputs(([] if path else [args.output])
+                      + [stem.with_name(stem.name + "_analysis.json")], args.force)
+    except OutputError as exc:
+        ap.error(str(exc))
     if path is None:
         # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
         atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
-        result = relax(atoms, fmax=1e-9, trajectory=args.output)
+        result = relax(atoms, fmax=1e-9, trajectory=args.output, overwrite=args.force)
         print(f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, "
               f"{result.wall_time:.0f} s")
         path = args.output
     r = analyze(path)
-    stem = Path(path).with_suffix("")
-    stem.with_name(stem.name + "_analysis.json").write_text(to_json(r))
+    write_text(stem.with_name(stem.name + "_analysis.json"), to_json(r))
     figures = write_figures(r, stem)
     if args.markdown:
         print(markdown(r))

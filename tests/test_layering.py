@@ -1,9 +1,9 @@
-"""Layering: data flows one way, lattice -> terms -> constraints -> calculator ->
-relaxation -> analysis -> scenes -> studies -> cli.  Every import of a package module,
+"""Layering: data flows one way, outputs/budget/trust -> lattice -> terms -> constraints
+-> calculator -> relaxation -> analysis -> scenes -> studies -> cli.  Every import of a package module,
 at the top of a file or inside a function, goes to the same layer or a lower one, and
 no two modules import each other (a function-local import that hides a cycle is a
 cycle).  The package face (``__init__``, the CLI, ASE's plugin hooks) may import
-anything, lazily."""
+anything, lazily; every other module must be placed in a layer."""
 
 import ast
 from pathlib import Path
@@ -11,7 +11,9 @@ from pathlib import Path
 PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
-    {"kernels", "lattice", "material", "hessian", "io", "meshes", "refinement"},
+    {"outputs", "budget", "trust"},
+    {"kernels", "lattice", "material", "hessian", "io", "meshes", "refinement",
+     "graded_moduli"},
     {"terms"},
     {"constraints"},
     {"calculator"},
@@ -69,6 +71,8 @@ def violations(modules: dict[str, str]) -> list[str]:
         if short in FACE or name == "ase_sheet":
             continue
         here = layer(name)
+        if here is None:
+            bad.append(f"{name} is in no layer: place it in LAYERS")
         for target, line in edges:
             there = layer(target)
             if here is not None and there is not None and there > here:
@@ -108,6 +112,12 @@ def package_modules() -> dict[str, str]:
 
 def test_the_package_is_layered_without_cycles():
     assert violations(package_modules()) == []
+
+
+def test_the_check_sees_a_module_it_does_not_place():
+    mods = package_modules()
+    mods["ase_sheet.scratch"] = "from .calculator import SheetCalculator\n"
+    assert "ase_sheet.scratch is in no layer: place it in LAYERS" in violations(mods)
 
 
 def test_the_check_sees_an_upward_import_and_a_hidden_cycle():
