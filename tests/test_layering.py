@@ -1,9 +1,10 @@
-"""Layering: data flows one way, outputs/budget/trust -> lattice -> terms -> constraints
--> calculator -> relaxation -> analysis -> scenes -> studies -> cli.  Every import of a package module,
-at the top of a file or inside a function, goes to the same layer or a lower one, and
-no two modules import each other (a function-local import that hides a cycle is a
-cycle).  The package face (``__init__``, the CLI, ASE's plugin hooks) may import
-anything, lazily; every other module must be placed in a layer."""
+"""Layering: data flows one way, outputs/budget/trust -> lattice -> terms ->
+constraints -> calculator -> relaxation -> analysis -> scenes -> studies -> cli.  Every
+import of a package module, at the top of a file or inside a function, goes to the
+same layer or a lower one, and no two modules import each other (a function-local
+import that hides a cycle is a cycle).  The package face (``__init__``, the CLI,
+ASE's plugin hooks) may import anything, lazily; every other module must be placed
+in a layer."""
 
 import ast
 from pathlib import Path
