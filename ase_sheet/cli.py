@@ -7,7 +7,7 @@ state.traj state.vtu`` (the sheet and its fields for ParaView).
 
     ase-sheet crescent [--side 60 --thickness 0.102 --separation side/2]
                        [--amplitude A] [--beta B] [--method newton] [--fmax 1e-9]
-                       [--start cone] [-o crescent.traj] [--force] [--quiet]
+                       [--start cone] [-o crescent.traj] [--overwrite] [--quiet]
 
 A scene command's options come from the scene's parameters.  It writes the trajectory
 and a JSON summary next to it (``crescent.json``), prints the check, the scene's
@@ -15,7 +15,7 @@ measurements, the energy and the convergence status; exits with 1 if the relaxat
 did not converge or the check failed (the results are still written).  Every command
 checks its outputs, stores and the sheet's memory before any work, and a bad path,
 store or option exits with 2 naming it (:mod:`ase_sheet.outputs`,
-:mod:`ase_sheet.budget`); outputs replace existing files only with ``--force``.
+:mod:`ase_sheet.budget`); outputs replace existing files only with ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -54,8 +54,8 @@ def _scene(args) -> int:
     if asked), check, measure, and write the trajectory and a JSON summary."""
     scene = args.scene_obj
     try:  # before any work: a relaxation must never end on a path it cannot write
-        out = check_output(args.output, args.force, suffixes=(".traj",))
-        out, json_path = check_outputs([out, out.with_suffix(".json")], args.force)
+        out = check_output(args.output, args.overwrite, suffixes=(".traj",))
+        out, json_path = check_outputs([out, out.with_suffix(".json")], args.overwrite)
     except OutputError as exc:
         return _refused(scene.name, exc)
     nodes = scene.estimated_nodes()
@@ -104,7 +104,7 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
         atoms, result, check, coarse, (history, search_error) = cold_relax(
             scene, levels, args.start, prepare=prepare, log=log, method=args.method,
-            fmax=args.fmax, trajectory=str(out), overwrite=args.force, quiet=args.quiet)
+            fmax=args.fmax, trajectory=str(out), overwrite=args.overwrite, quiet=args.quiet)
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:
@@ -173,7 +173,7 @@ def _analyze(args) -> int:
         stem = stem.with_name(f"{stem.name}_frame{args.frame}")
     json_path = stem.with_name(stem.name + "_analysis.json")
     try:
-        check_output(json_path, args.force)
+        check_output(json_path, args.overwrite)
     except OutputError as exc:
         return _refused("analyze", exc)
     try:
@@ -197,7 +197,7 @@ def _analyze(args) -> int:
         try:
             with staged(stem.parent) as aside:
                 drawn = scene.figures(result, aside / stem.name)
-                figures = [str(f) for f in publish(drawn, stem.parent, args.force)]
+                figures = [str(f) for f in publish(drawn, stem.parent, args.overwrite)]
         except OutputError as exc:
             return _refused("analyze", exc)
     write_text(json_path, to_json(result))
@@ -223,11 +223,11 @@ def _export(args) -> int:
     if not source.is_file():
         return _refused("export", f"no such file: {source}")
     try:  # before reading anything
-        out = check_output(args.output, args.force, suffixes=EXPORT_SUFFIXES)
+        out = check_output(args.output, args.overwrite, suffixes=EXPORT_SUFFIXES)
         if out.exists() and out.resolve() == source.resolve():
             raise OutputError(out, f"{out} is the file being exported: name another")
         atoms = load_state(source, args.frame)
-        out = write_fields(out, atoms, force=args.force)
+        out = write_fields(out, atoms, overwrite=args.overwrite)
     except (OutputError, StateError, ImportError) as exc:
         return _refused("export", exc)
     print(f"wrote {out} ({len(atoms)} nodes; point data: energies and densities, cell "
@@ -447,7 +447,7 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
     c.add_argument("-o", "--output", default=f"{cls.name}.traj",
                    help=f"trajectory (.traj); the summary goes beside it as .json "
                    f"(default {cls.name}.traj)")
-    c.add_argument("--force", action="store_true",
+    c.add_argument("--overwrite", action="store_true",
                    help="replace existing outputs (each once its new file is complete)")
     c.add_argument("--quiet", action="store_true")
     c.set_defaults(scene_class=cls)
@@ -480,13 +480,17 @@ def parse_args(argv=None) -> argparse.Namespace:
     except ValueError as exc:
         ap.error(str(exc))
     sub = ap.add_subparsers(dest="command", required=True)
-    scene_parsers = {name: _add_scene_parser(sub, cls)
-                     for name, cls in sorted(registered_scenes().items())}
+    scene_parsers = {}
+    for name, cls in sorted(registered_scenes().items()):
+        try:
+            scene_parsers[name] = _add_scene_parser(sub, cls)
+        except argparse.ArgumentError as exc:  # a parameter named like a command option
+            ap.error(f"scene {name!r} ({cls.__module__}): {exc}: rename the parameter")
     z = sub.add_parser("analyze", help="measure a crescent state from a .traj (Sec. IV.A)")
     z.add_argument("trajectory")
     z.add_argument("--frame", type=int, default=-1)
     z.add_argument("--no-figures", action="store_true")
-    z.add_argument("--force", action="store_true",
+    z.add_argument("--overwrite", action="store_true",
                    help="replace an earlier analysis of this file (its JSON and figures)")
     z.add_argument("--tip-margin", type=_margin, default=4.0, help="a, left out of the beta fits")
     z.add_argument("--dent-margin", type=_margin, default=4.0, help="a, around the potentials")
@@ -506,7 +510,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ex.add_argument("trajectory")
     ex.add_argument("output", help="file to write; the suffix picks the format (.vtu, "
                     ".vtk, .xdmf)")
-    ex.add_argument("--force", action="store_true", help="replace an existing output")
+    ex.add_argument("--overwrite", action="store_true", help="replace an existing output")
     ex.add_argument("--frame", type=int, default=-1)
     cmp_ = sub.add_parser("compare", help="compare two study stores state by state")
     cmp_.add_argument("a", help="ase.db file or URL")

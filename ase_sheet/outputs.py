@@ -2,7 +2,7 @@
 
 Every file the package writes goes through here.  :func:`check_output` refuses a path
 before any work is done (a folder that is missing or not writable, a directory, an
-existing file unless ``force``); :func:`replacing` yields a temporary file beside the
+existing file unless ``overwrite``); :func:`replacing` yields a temporary file beside the
 target and renames it over the target only when the writing finished, so a run that
 is killed or fails leaves the earlier file as it was (and, when killed, a temporary
 file named ``.NAME.*.part*`` next to it).  :func:`check_outputs` also refuses two outputs
@@ -27,10 +27,10 @@ class OutputError(ValueError):
         self.path = Path(path)
 
 
-def check_output(path, force: bool = False, suffixes: Iterable[str] | None = None) -> Path:
+def check_output(path, overwrite: bool = False, suffixes: Iterable[str] | None = None) -> Path:
     """``path`` as a Path if a new result may be written there: its folder exists and is
     writable, it is not a directory, its suffix is one of ``suffixes`` (if given), and
-    it does not exist yet unless ``force`` (then it is replaced, once complete).
+    it does not exist yet unless ``overwrite`` (then it is replaced, once complete).
     Raises :class:`OutputError` naming the path and what is wrong."""
     p = Path(path)
     if p.is_dir():
@@ -46,15 +46,15 @@ def check_output(path, force: bool = False, suffixes: Iterable[str] | None = Non
         raise OutputError(p, f"{p}: {folder} is not a folder")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise OutputError(p, f"{p}: its folder {folder} is not writable")
-    if (p.exists() or p.is_symlink()) and not force:
-        raise OutputError(p, f"{p} exists; refusing to replace it (--force, or force=True, "
-                          "replaces it once the new one is complete)")
+    if (p.exists() or p.is_symlink()) and not overwrite:
+        raise OutputError(p, f"{p} exists; refusing to replace it (--overwrite, or "
+                          "overwrite=True, replaces it once the new one is complete)")
     return p
 
 
-def check_outputs(paths: Iterable, force: bool = False) -> list[Path]:
+def check_outputs(paths: Iterable, overwrite: bool = False) -> list[Path]:
     """:func:`check_output` for each path, and no two of them the same file."""
-    out = [check_output(p, force) for p in paths]
+    out = [check_output(p, overwrite) for p in paths]
     seen: dict[Path, Path] = {}
     for p in out:
         key = p.resolve()
@@ -95,11 +95,11 @@ def staged(folder) -> Iterator[Path]:
         tmp.rmdir()
 
 
-def publish(files: Iterable, folder, force: bool = False) -> list[Path]:
+def publish(files: Iterable, folder, overwrite: bool = False) -> list[Path]:
     """Move ``files`` (in a :func:`staged` folder) into ``folder`` under their names:
     all of them, once every target has passed :func:`check_output`, or none."""
     moves = [(Path(f), Path(folder) / Path(f).name) for f in files]
-    check_outputs([target for _, target in moves], force)
+    check_outputs([target for _, target in moves], overwrite)
     for src, target in moves:
         src.chmod(0o666 & ~_umask())
         os.replace(src, target)

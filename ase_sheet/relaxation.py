@@ -326,7 +326,7 @@ def relax(
         raise ValueError(f"blas_threads must be a positive int or None, got {blas_threads!r}")
     net_tol = fmax if net_tol is None else float(net_tol)
     if trajectory is not None:
-        check_output(trajectory, force=overwrite)
+        check_output(trajectory, overwrite)
     try:
         atoms.get_potential_energy()
     except (FloatingPointError, NonFinitePositions) as exc:  # bad input, not the run's

@@ -31,10 +31,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--height", type=float, default=2.0, help="indenter centre above the sheet")
     ap.add_argument("--fmax", type=float, default=1e-5)
     ap.add_argument("-o", "--output", default="indenter.traj")
-    ap.add_argument("--force", action="store_true", help="replace an existing output")
+    ap.add_argument("--overwrite", action="store_true", help="replace an existing output")
     args = ap.parse_args(argv)
     try:
-        check_output(args.output, args.force, suffixes=(".traj",))
+        check_output(args.output, args.overwrite, suffixes=(".traj",))
     except OutputError as exc:
         ap.error(str(exc))
 

@@ -60,19 +60,19 @@ def main(argv=None) -> dict:
     ap.add_argument("--amplitude", type=float, default=1.0, help="A (k a^10)")
     ap.add_argument("--state", default=None, help="measure this .traj instead of relaxing")
     ap.add_argument("--markdown", action="store_true", help="print the table of the docs")
-    ap.add_argument("--force", action="store_true", help="replace existing outputs")
+    ap.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     args = ap.parse_args(argv)
     path = args.state
     stem = Path(path or args.output).with_suffix("")
     try:  # before any work: the trajectory (when relaxing) and the analysis
         check_outputs(([] if path else [args.output])
-                      + [stem.with_name(stem.name + "_analysis.json")], args.force)
+                      + [stem.with_name(stem.name + "_analysis.json")], args.overwrite)
     except OutputError as exc:
         ap.error(str(exc))
     if path is None:
         # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
         atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
-        result = relax(atoms, fmax=1e-9, trajectory=args.output, overwrite=args.force)
+        result = relax(atoms, fmax=1e-9, trajectory=args.output, overwrite=args.overwrite)
         print(f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, "
               f"{result.wall_time:.0f} s")
         path = args.output

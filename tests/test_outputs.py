@@ -131,7 +131,7 @@ def test_a_killed_rerun_leaves_the_earlier_trajectory_intact(tmp_path):
     keep = tmp_path / "keep.traj"
     keep.write_bytes(b"a converged result")
     proc = subprocess.Popen([sys.executable, "-m", "ase_sheet.cli", "crescent", "--side", "40",
-                             "--coarse-levels", "0", "-o", str(keep), "--force", "--quiet"],
+                             "--coarse-levels", "0", "-o", str(keep), "--overwrite", "--quiet"],
                             cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         for _ in range(600):
@@ -162,7 +162,7 @@ def test_export_refuses_bad_targets_before_reading(small_crescent_run, tmp_path,
         _refused(capsys, why)
     assert existing.read_text() == "kept"
     pytest.importorskip("meshio")
-    assert main(["export", str(traj), str(existing), "--force"]) == 0
+    assert main(["export", str(traj), str(existing), "--overwrite"]) == 0
     assert existing.stat().st_size > 1000 and _leftovers(tmp_path) == []
 
 
@@ -177,7 +177,7 @@ def test_analyze_keeps_an_earlier_analysis_unless_asked(small_crescent_run, tmp_
     assert main(["analyze", str(traj), "--no-figures"]) == 2
     _refused(capsys, "c_analysis.json exists")
     assert (tmp_path / "c_analysis.json").read_text() == first
-    assert main(["analyze", str(traj), "--no-figures", "--force"]) == 0
+    assert main(["analyze", str(traj), "--no-figures", "--overwrite"]) == 0
 
 
 def test_analyze_of_a_damaged_topology_record_exits_2(small_crescent_run, tmp_path, capsys):
@@ -282,3 +282,31 @@ def test_study_paths_and_stores_exit_2(tmp_path, capsys, monkeypatch):
                  "tcp://127.0.0.1:9"]) == 2
     assert time.perf_counter() - t0 < 20
     _refused(capsys, "no scheduler answered")
+
+
+def test_a_scene_parameter_named_like_a_command_option_is_named(monkeypatch, capsys):
+    """A scene may have a parameter called ``force`` (docs/your_own_study.md's plate
+    does); one called ``overwrite`` clashes with the command's own option and the CLI
+    says which scene to fix instead of a traceback."""
+    from dataclasses import dataclass
+
+    from ase_sheet.scenes import Scene, base, parameter, register_scene
+
+    monkeypatch.setattr(base, "_SCENES", dict(base._SCENES))
+
+    @register_scene
+    @dataclass(frozen=True)
+    class Clash(Scene):
+        name = "clash"
+        overwrite: float = parameter(1.0, "a load")
+
+        def build(self, start=None):
+            raise NotImplementedError
+
+        def terms(self):
+            return []
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["clash"])
+    assert exit_.value.code == 2
+    _refused(capsys, "scene 'clash'", "--overwrite", "rename the parameter")

@@ -75,7 +75,7 @@ def test_a_module_in_the_current_folder_is_not_imported(evil_folder, capsys, mon
     assert not (evil_folder / "IMPORTED").exists() and "evil_mod" not in sys.modules
     # positive control: named by the user, the same file imports it
     monkeypatch.setenv("ASE_SHEET_MODULES", "evil_mod")
-    main(["analyze", str(path), "--no-figures", "--force"])
+    main(["analyze", str(path), "--no-figures", "--overwrite"])
     assert (evil_folder / "IMPORTED").exists()
 
 

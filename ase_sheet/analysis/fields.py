@@ -62,12 +62,12 @@ def sheet_fields(atoms: Atoms) -> tuple[dict, dict]:
 EXPORT_SUFFIXES = (".vtu", ".vtk", ".xdmf", ".xmf")
 
 
-def write_fields(path: str | Path, atoms: Atoms, force: bool = False) -> Path:
+def write_fields(path: str | Path, atoms: Atoms, overwrite: bool = False) -> Path:
     """Write the sheet and its fields (:func:`sheet_fields`) for ParaView; the format
     follows the suffix (:data:`EXPORT_SUFFIXES`).  Written through a temporary file; an
     existing file is refused (:class:`~ase_sheet.outputs.OutputError`) unless
-    ``force``.  Needs meshio (``pip install 'ase_sheet[export]'``)."""
-    path = check_output(path, force, suffixes=EXPORT_SUFFIXES)
+    ``overwrite``.  Needs meshio (``pip install 'ase_sheet[export]'``)."""
+    path = check_output(path, overwrite, suffixes=EXPORT_SUFFIXES)
     try:
         import meshio
     except ImportError as exc:
