@@ -243,6 +243,9 @@ def _compare(args) -> int:
         c = compare_stores(args.a, args.b)
     except StoreError as exc:
         return _refused("compare", exc)
+    if not (c.n_common or c.only_a or c.only_b):
+        return _refused("compare", f"{args.a} and {args.b} hold no points: nothing to "
+                        "compare")
     print(format_comparison(c, args.a, args.b))
     if args.energy_tol is None and args.position_tol is None:
         return 0 if c.identical() else 1

@@ -201,9 +201,26 @@ def test_analyze_of_a_damaged_topology_record_exits_2(small_crescent_run, tmp_pa
 def test_compare_refuses_what_is_not_a_store(small_crescent_run, tmp_path, capsys):
     junk = tmp_path / "junk.db"
     junk.write_text("not a database")
-    for a in (str(small_crescent_run[0]), str(junk), str(tmp_path / "none.db")):
+    foreign = tmp_path / "foreign.db"  # somebody's SQLite database: never written into
+    con = sqlite3.connect(foreign)
+    con.execute("CREATE TABLE t (x)")
+    con.commit()
+    con.close()
+    before = foreign.read_bytes()
+    empty = tmp_path / "empty.db"
+    empty.write_bytes(b"")
+    for a, why in ((str(small_crescent_run[0]), "ending in .db"), (str(junk), "not an SQLite"),
+                   (str(tmp_path / "none.db"), "no such store"),
+                   (str(foreign), "not an ase.db store"), (str(empty), "an empty file")):
         assert main(["compare", a, a]) == 2
-        _refused(capsys, a)
+        _refused(capsys, a, why)
+    assert foreign.read_bytes() == before and empty.read_bytes() == b""
+    fresh = str(tmp_path / "fresh.db")
+    from ase_sheet.studies.store import StudyStore
+
+    StudyStore(fresh).db.count()  # an ase.db store with no points
+    assert main(["compare", fresh, fresh]) == 2
+    _refused(capsys, "hold no points")
 
 
 def _mini_seed_store(url):

@@ -48,16 +48,25 @@ def _check_file(url: str, create: bool) -> None:
         if not path.parent.is_dir():
             raise StoreError(f"{url}: its folder {path.parent} does not exist")
         return
-    if path.suffix == ".db" and path.stat().st_size:
+    if path.stat().st_size == 0:
+        if not create:  # ASE would make it a store: a reader must not write
+            raise StoreError(f"{url} is an empty file, not a store")
+        return
+    if path.suffix == ".db":
         with open(path, "rb") as fd:
             if fd.read(16) != b"SQLite format 3\x00":
                 raise StoreError(f"{url} is not an SQLite database (an ase.db store)")
         try:  # ASE would wait 20 s for a lock and then raise: ask once, shortly
-            con = sqlite3.connect(path, timeout=LOCK_WAIT)
+            con = sqlite3.connect(path.resolve().as_uri() + "?mode=ro", uri=True,
+                                  timeout=LOCK_WAIT)
             try:
-                con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+                tables = {r[0] for r in con.execute(
+                    "SELECT name FROM sqlite_master WHERE type = 'table'")}
             finally:
                 con.close()
+            if tables and "systems" not in tables:  # ASE would add its tables to it
+                raise StoreError(f"{url} is an SQLite database but not an ase.db store "
+                                 f"(tables {sorted(tables)[:5]}): it is left untouched")
         except sqlite3.OperationalError as exc:
             raise StoreError(f"{url} cannot be read ({exc}): another process holds it "
                              "(a study still running on it?)") from None
