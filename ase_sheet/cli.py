@@ -34,6 +34,7 @@ from pathlib import Path
 from . import __version__
 from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
+from .modes import lowest_modes
 from .outputs import OutputError, check_output, check_outputs, publish, staged, write_text
 from .relaxation import ConvergenceWarning
 from .scenes import (
@@ -114,10 +115,12 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
             error = str(exc)
     clean = None if measurements is None else {
         k: v for k, v in measurements.items() if not k.startswith("_")}
+    verdict = lowest_modes(atoms) if result.converged else None
     summary = {
         "ase_sheet": __version__,
         "scene": {"name": scene.name, **scene.todict()},
         "relaxation": result.todict(),
+        "verdict": None if verdict is None else verdict.todict(),
         "coarse_levels": coarse,
         "check": check.todict(),
         "measurements": clean,
@@ -128,7 +131,9 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         "trajectory": str(out),
     }
     write_text(json_path, json.dumps(summary, indent=2))
-    status = "converged" if result.converged else f"NOT converged ({result.message})"
+    status = f"NOT converged ({result.message})"
+    if verdict is not None:  # a stationary point: which one
+        status = "converged" if verdict.kind == "minimum" else "converged, NOT to a minimum"
     before = ""
     if coarse:  # coarsest first, as they ran
         before = " after " + ", then ".join(f"{c['wall_time']:.1f} s on {c['nodes']} nodes"
@@ -140,6 +145,8 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         f"net force {max(abs(v) for v in result.net_force):.2e}, "
         f"{result.steps} steps, {result.wall_time:.1f} s{before}"
     )
+    if verdict is not None:
+        print(f"stationary point: {verdict.line()} ({verdict.wall_time:.1f} s)")
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
@@ -155,7 +162,8 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
     print(f"energy = {result.energy:.10e} k a^2 (" + ", ".join(
         f"{k} {v:.6e}" for k, v in split.items()) + ")")
     print(f"wrote {out} and {json_path}")
-    return 0 if (result.converged and check.ok and not search_error and not error) else 1
+    minimum = verdict is not None and verdict.kind == "minimum"
+    return 0 if (minimum and check.ok and not search_error and not error) else 1
 
 
 def _refused(command: str, exc: Exception) -> int:
@@ -191,6 +199,8 @@ def _analyze(args) -> int:
     options = {"tip_margin": args.tip_margin, "dent_margin": args.dent_margin}
     result = (scene.measure(atoms, **options) if scene is not None
               else state_summary(atoms))
+    verdict = lowest_modes(atoms)
+    result["verdict"] = verdict.todict()
     if args.no_figures or scene is None:
         figures = []
     else:  # drawn aside, then moved beside the file only if none replaces one unasked
@@ -207,12 +217,14 @@ def _analyze(args) -> int:
         f"state: fmax {state['fmax']:.2e}, net force {state['net_force']:.2e}, "
         f"{'converged' if flags['converged'] else 'NOT converged'} ({flags['converged_note']})"
     )
+    print(f"stationary point: {verdict.line()}")
     if scene is not None:
         print(f"{scene.name}: {scene.check(atoms).message}")
         for line in scene.describe(result):
             print(line)
     print("wrote " + ", ".join([str(json_path), *figures]))
-    ok = flags["converged"] and (scene is None or scene.ok(result))
+    ok = flags["converged"] and verdict.kind == "minimum" and (scene is None
+                                                                or scene.ok(result))
     return 0 if ok else 1
 
 

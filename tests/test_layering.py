@@ -18,7 +18,7 @@ LAYERS = [
     {"terms"},
     {"constraints"},
     {"calculator"},
-    {"newton", "relaxation", "recipes_cg"},
+    {"newton", "relaxation", "recipes_cg", "modes"},
     {"analysis"},
     {"scenes"},
     {"studies"},

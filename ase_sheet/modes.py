@@ -1,0 +1,179 @@
+"""The lowest modes of a state in the coordinates its constraints leave free, and what
+they say: a minimum, a saddle (with its index), or undetermined (and why).
+
+Vanishing forces make a stationary point, not a minimum: a flat disc compressed by a
+clamped rim is stationary and unstable.  The Hessian is reduced with the map Newton
+uses (:func:`~ase_sheet.newton.reduction_matrix`: mirror symmetry, fixed and
+constrained nodes), scaled so that its eigenvalues are curvatures per unit
+displacement of the full sheet (d^2E / |dx|^2, k units), and factored once with
+symmetric pivoting: the signs of the factor's diagonal are the inertia (Sylvester's
+law), so the number of eigenvalues below ``-tol`` is exact whatever Lanczos finds.
+The lowest eigenpairs then come from shift-invert Lanczos (ARPACK) on that factor.
+Rigid motions the constraints leave free and the energy does not resist are
+recognised and named; other eigenvalues within ``tol`` of zero leave the verdict
+undetermined.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from ase import Atoms
+
+from .newton import ReducedHessian, dissection_order, reduction_matrix
+
+#: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
+#: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free
+#: rigid motions come out at ~1e-17 of it; the standard crescent's softest mode is
+#: 7e-9 of it (docs/modes.md), real and resolved.
+RELATIVE_TOL = 1e-12
+
+RIGID_MOTIONS = ("translation x", "translation y", "translation z",
+                 "rotation about x", "rotation about y", "rotation about z")
+
+
+@dataclass
+class Verdict:
+    """What a state is (:func:`lowest_modes`).
+
+    ``kind``: "minimum", "saddle" or "undetermined"; ``index``: eigenvalues below
+    ``-tol`` (a saddle's index; exact, from the inertia); ``lowest``: the lowest
+    eigenvalues found (k, ascending, recognised zero modes included); ``zero_modes``:
+    the rigid motions left free that cost no energy; ``tol`` (k); ``note``: why, in
+    words; ``modes``: (m, N, 3) the mode shapes of ``lowest`` (unit norm), not stored.
+    """
+
+    kind: str
+    index: int
+    lowest: list
+    zero_modes: list
+    tol: float
+    note: str
+    wall_time: float
+    modes: np.ndarray | None = field(default=None, repr=False)
+
+    def todict(self) -> dict:
+        d = asdict(self)
+        d.pop("modes")
+        return d
+
+    def line(self) -> str:
+        """One line for a status report."""
+        low = ", ".join(f"{v:.3e}" for v in self.lowest[:3])
+        return f"{self.kind}{f' of index {self.index}' if self.index else ''} (lowest " \
+               f"eigenvalues {low} k; {self.note})"
+
+
+def reduced_hessian(atoms: Atoms) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """(H_r (n, n), P (3N, n)): the Hessian (k units) in the coordinates the
+    constraints leave free, dx = P dq, as Newton uses it.  NotImplementedError for a
+    constraint the reduction does not handle."""
+    P = reduction_matrix(atoms)
+    return ReducedHessian(P)(atoms.calc.get_hessian(atoms)), P
+
+
+def rigid_motions(positions: np.ndarray) -> dict[str, np.ndarray]:
+    """Name -> (N, 3) unit displacement of the six rigid motions of ``positions``."""
+    c = positions - positions.mean(axis=0)
+    out = {}
+    for k in range(3):
+        t = np.zeros_like(c)
+        t[:, k] = 1.0
+        out[RIGID_MOTIONS[k]] = t
+    for k in range(3):
+        axis = np.zeros(3)
+        axis[k] = 1.0
+        out[RIGID_MOTIONS[3 + k]] = np.cross(axis, c)
+    return {n: v / np.linalg.norm(v) for n, v in out.items() if np.linalg.norm(v) > 0}
+
+
+def _factor(A: sp.csr_matrix, perm: np.ndarray):
+    """SuperLU of A in the order ``perm`` with symmetric pivoting: (lu, negatives), the
+    count of negative pivots being A's count of negative eigenvalues; None for the
+    count when SuperLU had to pivot off the diagonal."""
+    from scipy.sparse.linalg import splu
+
+    lu = splu(A[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+              options={"SymmetricMode": True})
+    if not np.array_equal(lu.perm_r, lu.perm_c):
+        return lu, None
+    return lu, int(np.count_nonzero(lu.U.diagonal() < 0))
+
+
+def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None) -> Verdict:
+    """The verdict on ``atoms`` (its SheetCalculator's exact Hessian) from its ``k``
+    lowest eigenpairs in the constraints' reduced coordinates; ``tol`` (k): curvatures
+    within it of zero (default :data:`RELATIVE_TOL` times the largest diagonal entry).
+    Costs one factorisation of the reduced Hessian and a shift-invert Lanczos run (more
+    factorisations at a saddle, to get below its lowest eigenvalue)."""
+    from scipy.sparse.linalg import LinearOperator, eigsh
+
+    t0 = time.perf_counter()
+    try:
+        Hr, P = reduced_hessian(atoms)
+    except NotImplementedError as exc:
+        return Verdict("undetermined", 0, [], [], 0.0, str(exc), time.perf_counter() - t0)
+    M = (P.T @ P).tocsr()  # the metric of the reduced coordinates: |dx|^2 = dq^T M dq
+    m = M.diagonal()
+    if abs(M - sp.diags(m)).max() > 0 or not np.all(m > 0):
+        raise ValueError("the reduction's columns are not orthogonal: no curvatures")
+    d = 1.0 / np.sqrt(m)
+    A = (sp.diags(d) @ Hr @ sp.diags(d)).tocsr()  # eigenvalues: d^2E / |dx|^2
+    n = A.shape[0]
+    scale = float(np.abs(A.diagonal()).max()) or 1.0
+    tol = RELATIVE_TOL * scale if tol is None else float(tol)
+    Pc = P.tocsc()
+    node = Pc.indices[Pc.indptr[:-1]] // 3
+    perm = dissection_order(atoms.positions[node, :2], A)
+    iperm = np.empty_like(perm)
+    iperm[perm] = np.arange(n)
+    eye = sp.identity(n, format="csr")
+    sigma, index = -tol, None
+    for _ in range(40):  # down to a shift below the lowest eigenvalue
+        lu, negatives = _factor((A - sigma * eye).tocsr(), perm)
+        if negatives is None:
+            return Verdict("undetermined", 0, [], [], tol, "the factorisation pivoted off "
+                           "the diagonal: no inertia", time.perf_counter() - t0)
+        if index is None:
+            index = negatives  # eigenvalues below -tol
+        if negatives == 0:
+            break
+        sigma *= 10.0
+    want = int(min(max(k, index + 2), n - 1))
+    op = LinearOperator((n, n), dtype=float,
+                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
+    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op)
+    order = np.argsort(vals)
+    vals, vecs = vals[order], vecs[:, order]
+    full = (P @ (d[:, None] * vecs)).T.reshape(want, len(atoms), 3)
+    full /= np.linalg.norm(full.reshape(want, -1), axis=1)[:, None, None]
+    zero = _zero_modes(atoms, P, Hr, m, tol)
+    soft = int(np.count_nonzero(np.abs(vals) <= tol))
+    if index:
+        kind, note = "saddle", f"{index} eigenvalue(s) below -{tol:.1e} k"
+    elif soft > len(zero):
+        kind = "undetermined"
+        note = (f"{soft - len(zero)} curvature(s) within {tol:.1e} k of zero that are "
+                "no rigid motion: flat to this tolerance, not shown to be a minimum")
+    else:
+        kind = "minimum"
+        note = f"no eigenvalue below {-tol:.1e} k" + (
+            f"; free rigid motions: {', '.join(zero)}" if zero else "")
+    return Verdict(kind, int(index), [float(v) for v in vals], zero, tol, note,
+                   time.perf_counter() - t0, full)
+
+
+def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
+    """The rigid motions the reduction keeps (dx = P dq exactly) whose curvature is
+    within ``tol`` of zero."""
+    out = []
+    for name, u in rigid_motions(atoms.positions).items():
+        q = (P.T @ u.ravel()) / m  # least squares: P's columns are orthogonal
+        if np.linalg.norm(P @ q - u.ravel()) > 1e-8:
+            continue  # the constraints forbid it
+        if abs(q @ (Hr @ q)) / (q @ (m * q)) <= tol:
+            out.append(name)
+    return out

@@ -1,0 +1,99 @@
+"""Minima you can trust: vanishing forces make a stationary point, and the verdict of
+``ase_sheet.modes`` says which (the inertia of the reduced Hessian, the lowest
+eigenpairs, the rigid motions left free), checked against dense eigenvalues."""
+
+import warnings
+
+import numpy as np
+import pytest
+from ase.constraints import FixAtoms
+
+from ase_sheet import MirrorSymmetry, SheetCalculator, hexagonal_sheet, meshes, relax
+from ase_sheet.modes import lowest_modes, reduced_hessian
+
+
+def _compressed_disc(bump: float = 0.0):
+    """A disc of radius 8 whose clamped rim (r > 7) is pulled in by 2 %: flat, it is
+    stationary and unstable (it wants to buckle)."""
+    atoms = meshes.disc(8.0)
+    r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+    atoms.positions[:, :2] *= 0.98
+    atoms.positions[:, 2] = bump * np.cos(0.5 * np.pi * np.minimum(r / 7.0, 1.0)) ** 2
+    atoms.set_constraint(FixAtoms(mask=r > 7.0))
+    atoms.calc = SheetCalculator(thickness=0.1)
+    return atoms
+
+
+def test_a_flat_compressed_disc_is_a_saddle_and_a_bumped_one_buckles_to_a_minimum():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        flat = _compressed_disc()
+        res = relax(flat, quiet=True)
+        bumped = _compressed_disc(0.01)
+        res_b = relax(bumped, quiet=True)
+    assert res.converged and np.abs(flat.positions[:, 2]).max() == 0.0  # stationary
+    v = lowest_modes(flat)
+    assert v.kind == "saddle" and v.index > 0 and v.lowest[0] < -0.01
+    # its lowest mode is out of plane: the buckling direction
+    assert np.abs(v.modes[0][:, 2]).sum() > 0.99 * np.abs(v.modes[0]).sum()
+    assert res_b.converged and res_b.energy < 0.5 * res.energy
+    w = lowest_modes(bumped)
+    assert w.kind == "minimum" and w.index == 0 and w.lowest[0] > 0
+
+
+def test_the_inertia_and_the_eigenvalues_agree_with_dense_ones():
+    """On a small sheet, every case the verdict can meet: a saddle (compressed and
+    flat), a minimum with free rigid motions (a free sheet), a mirror-symmetric one."""
+    atoms = hexagonal_sheet(4)
+    rng = np.random.default_rng(3)
+    atoms.positions[:, 2] = 0.05 * rng.normal(size=len(atoms))
+    r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+    atoms.positions[:, :2] *= 0.97
+    atoms.set_constraint([FixAtoms(mask=r > 3.5)])
+    atoms.calc = SheetCalculator(thickness=0.3)
+    Hr, P = reduced_hessian(atoms)
+    d = 1.0 / np.sqrt((P.T @ P).diagonal())
+    dense = np.linalg.eigvalsh(np.diag(d) @ Hr.toarray() @ np.diag(d))
+    v = lowest_modes(atoms, k=6)
+    assert v.index == int(np.sum(dense < -v.tol)) and v.index > 0
+    np.testing.assert_allclose(v.lowest, dense[:len(v.lowest)], atol=1e-10)
+    # the mirror halves the coordinates; eigenvalues stay curvatures of the full sheet
+    sym = hexagonal_sheet(4)
+    sym.set_constraint(MirrorSymmetry.from_atoms(sym, pin="center"))
+    sym.calc = SheetCalculator(thickness=0.3)
+    full = hexagonal_sheet(4)
+    full.calc = SheetCalculator(thickness=0.3)
+    ev_full = np.linalg.eigvalsh(full.calc.get_hessian(full).toarray())
+    vs = lowest_modes(sym, k=3)
+    # each symmetric curvature is one of the full sheet's
+    assert all(np.min(np.abs(ev_full - x)) < 1e-10 for x in vs.lowest)
+
+
+def test_rigid_motions_left_free_are_named_not_taken_for_softness():
+    free = meshes.disc(4.0)
+    free.calc = SheetCalculator(thickness=0.2)
+    v = lowest_modes(free, k=8)
+    assert v.kind == "minimum" and len(v.zero_modes) == 6
+    sym = meshes.disc(4.0)
+    sym.set_constraint(MirrorSymmetry.from_atoms(sym, pin="center"))
+    sym.calc = SheetCalculator(thickness=0.2)
+    # the mirror keeps x and z translations and the rotation about y; the pin fixes x
+    assert lowest_modes(sym, k=6).zero_modes == ["translation z", "rotation about y"]
+
+
+def test_the_small_crescent_is_a_minimum(small_relaxed):
+    atoms, _ = small_relaxed
+    v = lowest_modes(atoms)
+    assert v.kind == "minimum" and v.lowest[0] > 100 * v.tol and v.zero_modes == []
+
+
+def test_a_constraint_the_reduction_does_not_handle_is_undetermined():
+    from ase.constraints import FixBondLength
+
+    atoms = hexagonal_sheet(2)
+    atoms.set_constraint(FixBondLength(0, 1))
+    atoms.calc = SheetCalculator(thickness=0.2)
+    v = lowest_modes(atoms)
+    assert v.kind == "undetermined" and "FixBondLength" in v.note
+    with pytest.raises(NotImplementedError):
+        reduced_hessian(atoms)
