@@ -34,7 +34,7 @@ from pathlib import Path
 from . import __version__
 from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
-from .modes import lowest_modes
+from .modes import lowest_modes, verdict_line
 from .outputs import OutputError, check_output, check_outputs, publish, staged, write_text
 from .relaxation import ConvergenceWarning
 from .scenes import (
@@ -115,12 +115,12 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
             error = str(exc)
     clean = None if measurements is None else {
         k: v for k, v in measurements.items() if not k.startswith("_")}
-    verdict = lowest_modes(atoms) if result.converged else None
+    verdict = result.verdict  # what relax() certified (None: the criteria were not met)
     summary = {
         "ase_sheet": __version__,
         "scene": {"name": scene.name, **scene.todict()},
         "relaxation": result.todict(),
-        "verdict": None if verdict is None else verdict.todict(),
+        "verdict": verdict,
         "coarse_levels": coarse,
         "check": check.todict(),
         "measurements": clean,
@@ -131,9 +131,7 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         "trajectory": str(out),
     }
     write_text(json_path, json.dumps(summary, indent=2))
-    status = f"NOT converged ({result.message})"
-    if verdict is not None:  # a stationary point: which one
-        status = "converged" if verdict.kind == "minimum" else "converged, NOT to a minimum"
+    status = "converged" if result.converged else f"NOT converged ({result.status})"
     before = ""
     if coarse:  # coarsest first, as they ran
         before = " after " + ", then ".join(f"{c['wall_time']:.1f} s on {c['nodes']} nodes"
@@ -146,7 +144,9 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         f"{result.steps} steps, {result.wall_time:.1f} s{before}"
     )
     if verdict is not None:
-        print(f"stationary point: {verdict.line()} ({verdict.wall_time:.1f} s)")
+        print(f"stationary point: {verdict_line(verdict)} ({verdict['wall_time']:.1f} s)")
+    elif not result.converged:
+        print(f"why: {result.message}")
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
@@ -162,8 +162,7 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
     print(f"energy = {result.energy:.10e} k a^2 (" + ", ".join(
         f"{k} {v:.6e}" for k, v in split.items()) + ")")
     print(f"wrote {out} and {json_path}")
-    minimum = verdict is not None and verdict.kind == "minimum"
-    return 0 if (minimum and check.ok and not search_error and not error) else 1
+    return 0 if (result.converged and check.ok and not search_error and not error) else 1
 
 
 def _refused(command: str, exc: Exception) -> int:

@@ -62,9 +62,14 @@ class Verdict:
 
     def line(self) -> str:
         """One line for a status report."""
-        low = ", ".join(f"{v:.3e}" for v in self.lowest[:3])
-        return f"{self.kind}{f' of index {self.index}' if self.index else ''} (lowest " \
-               f"eigenvalues {low} k; {self.note})"
+        return verdict_line(self.todict())
+
+
+def verdict_line(d: dict) -> str:
+    """One line for a status report from a :meth:`Verdict.todict`."""
+    low = ", ".join(f"{v:.3e}" for v in d["lowest"][:3])
+    index = f" of index {d['index']}" if d["index"] else ""
+    return f"{d['kind']}{index} (lowest eigenvalue(s) {low} k; {d['note']})"
 
 
 def reduced_hessian(atoms: Atoms) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -103,12 +108,14 @@ def _factor(A: sp.csr_matrix, perm: np.ndarray):
     return lu, int(np.count_nonzero(lu.U.diagonal() < 0))
 
 
-def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None) -> Verdict:
+def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
+                 order: np.ndarray | None = None) -> Verdict:
     """The verdict on ``atoms`` (its SheetCalculator's exact Hessian) from its ``k``
     lowest eigenpairs in the constraints' reduced coordinates; ``tol`` (k): curvatures
     within it of zero (default :data:`RELATIVE_TOL` times the largest diagonal entry).
     Costs one factorisation of the reduced Hessian and a shift-invert Lanczos run (more
-    factorisations at a saddle, to get below its lowest eigenvalue)."""
+    factorisations at a saddle, to get below its lowest eigenvalue).  ``order``: a
+    fill-reducing order of the reduced coordinates to reuse (SheetNewton's ``order``)."""
     from scipy.sparse.linalg import LinearOperator, eigsh
 
     t0 = time.perf_counter()
@@ -127,7 +134,8 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None) -> Verdict:
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
     Pc = P.tocsc()
     node = Pc.indices[Pc.indptr[:-1]] // 3
-    perm = dissection_order(atoms.positions[node, :2], A)
+    perm = order if order is not None and len(order) == n else dissection_order(
+        atoms.positions[node, :2], A)
     iperm = np.empty_like(perm)
     iperm[perm] = np.arange(n)
     eye = sp.identity(n, format="csr")

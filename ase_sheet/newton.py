@@ -341,6 +341,12 @@ class SheetNewton(Optimizer):
         return d
 
     # ------------------------------------------------------------- convergence
+    @property
+    def order(self) -> np.ndarray | None:
+        """The fill-reducing order of the reduced coordinates (None before the first
+        factorisation): what a later factorisation on this sheet can reuse."""
+        return self._perm
+
     def net_external_force(self) -> np.ndarray:
         """Sum of the external terms' forces plus the pin reaction (3,)."""
         return net_external_force(self.atoms)

@@ -30,6 +30,7 @@ import numpy as np
 from ase import Atoms
 
 from .calculator import NonFinitePositions
+from .modes import lowest_modes
 from .newton import SheetNewton, net_external_force
 from .outputs import check_output, replacing
 
@@ -46,8 +47,9 @@ class RelaxResult:
 
     method: str
     converged: bool
-    #: "converged", "stalled", "diverged", "degenerate", "step limit", "line search"
-    #: (SciPy CG gave up) or "not converged" (fmax reached, net force not balanced)
+    #: "converged" (a minimum, or not certified), "saddle" (forces met at a saddle),
+    #: "stalled", "diverged", "degenerate", "step limit", "line search" (SciPy CG gave
+    #: up) or "not converged" (fmax reached, net force not balanced)
     status: str
     fmax_ok: bool
     net_ok: bool
@@ -61,6 +63,11 @@ class RelaxResult:
     target_net: float
     message: str = ""
     stages: list = field(default_factory=list)
+    #: what the final state is (:class:`~ase_sheet.modes.Verdict`'s dict: minimum,
+    #: saddle, undetermined, its lowest eigenvalue), None where not certified
+    verdict: dict | None = None
+    #: how often Newton stepped off a saddle along its lowest mode and went on
+    saddle_escapes: int = 0
 
     def todict(self) -> dict:
         return asdict(self)
@@ -196,6 +203,32 @@ def convergence_of(atoms: Atoms, fmax: float | None = None, net_tol: float | Non
             "target_fmax": fmax, "target_net": net_tol, "note": note}
 
 
+#: Saddles a relaxation steps off before it reports the one it stands on.
+MAX_ESCAPES = 5
+
+
+def _step_off(atoms: Atoms, verdict) -> bool:
+    """Move ``atoms`` off a saddle along its lowest mode: the largest node by 0.05 a,
+    then less, the sign of the lower energy; False (positions kept) when neither sign
+    lowers the energy (the mode's curvature is below round-off)."""
+    mode = verdict.modes[0]
+    x0 = atoms.positions.copy()
+    e0 = atoms.get_potential_energy()
+    amplitude = 0.05 / float(np.abs(mode).max())
+    for _ in range(8):
+        trials = []
+        for sign in (1.0, -1.0):
+            atoms.positions = x0 + sign * amplitude * mode
+            trials.append((atoms.get_potential_energy(), sign))
+        e, sign = min(trials)
+        if e < e0:
+            atoms.positions = x0 + sign * amplitude * mode
+            return True
+        amplitude /= 4.0
+    atoms.positions = x0
+    return False
+
+
 def _evaluations(atoms: Atoms) -> int:
     return int(getattr(atoms.calc, "n_evaluations", 0))
 
@@ -252,7 +285,10 @@ STALL_WINDOW = {"newton": 50, "lbfgs": 2000, "fire": 5000, "cg": 2000}
 def _status(message: str, converged: bool) -> str:
     if converged:
         return "converged"
-    for word in ("diverged", "degenerate", "stalled", "step limit", "line search"):
+    if message.startswith("a saddle"):
+        return "saddle"
+    for word in ("a saddle", "diverged", "degenerate", "stalled", "step limit",
+                 "line search"):
         if word in message:
             return word
     return "not converged"
@@ -274,6 +310,8 @@ def relax(
     blas_threads: int | None = 1,
     stall_window: int | None = None,
     overwrite: bool = False,
+    certify: bool = True,
+    leave_saddles: bool = True,
     **options,
 ) -> RelaxResult:
     """Relax ``atoms`` in place and report what was reached.
@@ -295,7 +333,12 @@ def relax(
     new lowest fmax) after which a stage stops with status "stalled" (default per
     method, :data:`STALL_WINDOW`).  Extra ``options`` go to the optimiser (``maxstep``,
     ``dt``, ``max_cg``, ``refactor_on_poor_step``, ``shift_bound``; :data:`OPTIONS`); any
-    other keyword is a TypeError.
+    other keyword is a TypeError.  ``certify``: a state that meets the criteria gets a
+    verdict (:func:`~ase_sheet.modes.lowest_modes`: minimum, saddle, undetermined); a
+    saddle is not converged, and with ``leave_saddles`` (Newton) the run steps off it
+    along its lowest mode (both signs tried, the lower kept) and goes on, up to
+    :data:`MAX_ESCAPES` times (``leave_saddles=False`` stops there, as relax() did
+    before verdicts).
 
     Never raises for what happens during the run: a diverged, degenerate (a collapsed
     triangle: non-finite energy), stalled or step-limited run returns with
@@ -354,14 +397,15 @@ def relax(
         plan = [(method, fmax, steps)]
         if method == "newton" and prelude is not None and prelude_fmax > fmax:
             plan.insert(0, (prelude, prelude_fmax, None))
-        for k, (stage_method, stage_fmax, stage_steps) in enumerate(plan):
+
+        def stage(stage_method, stage_fmax, stage_steps, prelude_stage, opts):
+            """Run one optimiser; append its record to ``stages``; return why it stopped
+            early ('' if it did not) and the optimiser."""
             if stage_steps is None:
                 stage_steps = 2000 if stage_method == "newton" else 1_000_000
-            opts = options if stage_method == method else {}
             opt = make_optimizer(stage_method, atoms, net_tol=net_tol, **opts)
             progress = _Progress(atoms, stage_method, stream, log_every, t0, opt)
             opt.attach(progress)
-            prelude_stage = len(plan) > 1 and k == 0
             start = atoms.positions.copy()
             guard = _Guard(atoms, stall_window or STALL_WINDOW[stage_method],
                            uphill=prelude_stage)
@@ -391,36 +435,57 @@ def relax(
             if not why and opt.nsteps >= stage_steps:
                 why = f"step limit ({stage_steps}) reached"
             progress(force=True)
-            stages.append(
-                {
-                    "method": stage_method,
-                    "steps": int(opt.nsteps),
-                    "fmax_target": stage_fmax,
-                    "wall_time": time.perf_counter() - ts,
-                    "stopped": why or (stages_note or ""),
-                }
-            )
+            stages.append({"method": stage_method, "steps": int(opt.nsteps),
+                           "fmax_target": stage_fmax, "wall_time": time.perf_counter() - ts,
+                           "stopped": why or (stages_note or "")})
+            return why, opt
+
+        opt = None
+        for k, (stage_method, stage_fmax, stage_steps) in enumerate(plan):
+            why, opt = stage(stage_method, stage_fmax, stage_steps, len(plan) > 1 and k == 0,
+                             options if stage_method == method else {})
             if why:
                 message = f"{stage_method}: {why}"
                 break
-        forces = atoms.get_forces()
-        f = float(np.abs(forces).max())
-        net = net_external_force(atoms)
-        fmax_ok = f <= fmax
-        net_ok = float(np.abs(net).max()) <= net_tol
+
+        def criteria():
+            f = float(np.abs(atoms.get_forces()).max())
+            net = net_external_force(atoms)
+            return f, net, f <= fmax, float(np.abs(net).max()) <= net_tol
+
+        f, net, fmax_ok, net_ok = criteria()
+        verdict, escapes = None, 0
+        if certify and fmax_ok and net_ok and not message:
+            verdict = lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
+            while (leave_saddles and verdict.kind == "saddle" and method == "newton"
+                   and escapes < MAX_ESCAPES and _step_off(atoms, verdict)):
+                escapes += 1
+                stages[-1]["stopped"] = f"a saddle ({verdict.line()}): stepped off"
+                why, opt = stage("newton", fmax, steps, False, options)
+                f, net, fmax_ok, net_ok = criteria()
+                if why or not (fmax_ok and net_ok):
+                    message = f"newton: {why or 'after a saddle'}"
+                    verdict = None
+                    break
+                verdict = lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
+        saddle = verdict is not None and verdict.kind == "saddle"
+        if saddle:
+            message = f"a saddle: {verdict.line()}" + (
+                f" after {escapes} step(s) off saddles" if escapes else "")
         # the final state says how converged it is; analysis tools read this back
         atoms.info["relaxation"] = {
             "method": method,
-            "converged": bool(fmax_ok and net_ok),
+            "converged": bool(fmax_ok and net_ok and not saddle),
             "fmax": f,
             "net_force": float(np.abs(net).max()),
             "target_fmax": fmax,
             "target_net": net_tol,
+            "verdict": None if verdict is None else verdict.todict(),
         }
         if traj is not None:
             atoms.get_potential_energies()  # so the last frame carries per-node energies
             traj.write()
-    converged = fmax_ok and net_ok
+    converged = fmax_ok and net_ok and not saddle
     if not converged and not message:
         message = (
             f"the optimiser stopped with fmax {f:.1e} but the external forces do not balance"
@@ -443,6 +508,8 @@ def relax(
         target_net=net_tol,
         message=message,
         stages=stages,
+        verdict=None if verdict is None else verdict.todict(),
+        saddle_escapes=escapes,
     )
     if not converged:
         warnings.warn(

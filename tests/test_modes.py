@@ -24,21 +24,46 @@ def _compressed_disc(bump: float = 0.0):
     return atoms
 
 
-def test_a_flat_compressed_disc_is_a_saddle_and_a_bumped_one_buckles_to_a_minimum():
+def _annulus():
+    """An annulus whose inner rim is pulled in by 10 % (hoop compression, both rims
+    clamped): flat, it is stationary and wants to wrinkle."""
+    atoms = meshes.annulus(4.0, 12.0)
+    r = np.linalg.norm(atoms.positions[:, :2], axis=1)
+    atoms.positions[r < 4.5, :2] *= 0.9
+    atoms.set_constraint(FixAtoms(mask=(r < 4.5) | (r > 11.5)))
+    atoms.calc = SheetCalculator(thickness=0.1)
+    return atoms
+
+
+@pytest.mark.parametrize("build", [_compressed_disc, _annulus])
+def test_a_flat_compressed_sheet_is_a_saddle_and_newton_leaves_it(build):
+    """Relaxed as before verdicts (``leave_saddles=False``) the flat state meets every
+    force criterion and used to be called converged; now it is a saddle, and by
+    default Newton steps off it along its lowest mode to a buckled minimum."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        flat = _compressed_disc()
-        res = relax(flat, quiet=True)
-        bumped = _compressed_disc(0.01)
-        res_b = relax(bumped, quiet=True)
-    assert res.converged and np.abs(flat.positions[:, 2]).max() == 0.0  # stationary
-    v = lowest_modes(flat)
-    assert v.kind == "saddle" and v.index > 0 and v.lowest[0] < -0.01
-    # its lowest mode is out of plane: the buckling direction
+        flat = build()
+        stay = relax(flat, quiet=True, leave_saddles=False)
+        sheet = build()
+        left = relax(sheet, quiet=True)
+    assert stay.fmax_ok and stay.net_ok and np.abs(flat.positions[:, 2]).max() == 0.0
+    assert not stay.converged and stay.status == "saddle"
+    assert stay.verdict["kind"] == "saddle" and stay.verdict["lowest"][0] < -0.01
+    assert flat.info["relaxation"]["converged"] is False  # what analyze reads back
+    v = lowest_modes(flat)  # its lowest mode is out of plane: the buckling direction
+    assert v.index == stay.verdict["index"] > 0
     assert np.abs(v.modes[0][:, 2]).sum() > 0.99 * np.abs(v.modes[0]).sum()
-    assert res_b.converged and res_b.energy < 0.5 * res.energy
-    w = lowest_modes(bumped)
-    assert w.kind == "minimum" and w.index == 0 and w.lowest[0] > 0
+    assert left.converged and left.saddle_escapes >= 1 and left.energy < stay.energy
+    assert left.verdict["kind"] == "minimum" and left.verdict["lowest"][0] > 0
+    assert np.abs(sheet.positions[:, 2]).max() > 0.1  # buckled
+    assert lowest_modes(sheet).kind == "minimum"
+
+
+def test_a_bumped_start_buckles_without_a_saddle():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = relax(_compressed_disc(0.01), quiet=True)
+    assert res.converged and res.saddle_escapes == 0 and res.verdict["kind"] == "minimum"
 
 
 def test_the_inertia_and_the_eigenvalues_agree_with_dense_ones():

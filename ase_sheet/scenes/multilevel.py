@@ -73,8 +73,9 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
         t0 = time.perf_counter()
         atoms = level.build(start) if depth == 0 else level.prolong(atoms)
         options = {**COARSE_OPTIONS, **level.coarse_options}
+        # a coarse state is a start, not a result: no verdict
         result = relax(atoms, fmax=fmax, net_tol=fmax, log=log, quiet=log is None,
-                       prelude="lbfgs" if depth == 0 else None, **options)
+                       prelude="lbfgs" if depth == 0 else None, certify=False, **options)
         check = level.check(atoms)
         report.append({
             "level": levels - depth, "nodes": len(atoms), "status": result.status,
