@@ -280,6 +280,8 @@ def _convergence(study: Study, store: StudyStore) -> dict:
         "max_fmax": float(max(r.fmax_reached for r in rows)),
         "all_converged": all(bool(r.converged) for r in rows),
         "not_converged": [f"{r.series}#{r.index}" for r in rows if not r.converged],
+        "verdicts": {k or "not certified": sum(1 for r in rows if r.get("verdict") == k)
+                     for k in ("minimum", "saddle", "undetermined", None)},
     }
 
 
@@ -306,6 +308,9 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         f"(largest reached: {conv['max_fmax']:.1e}; "
         f"{'all' if conv['all_converged'] else 'NOT all'} {conv['n']} states converged"
         + (f"; not: {', '.join(conv['not_converged'])}" if conv.get("not_converged") else "")
+        + "; stationary points: " + ", ".join(
+            f"{n} {k}" for k, n in conv.get("verdicts", {}).items() if n)
+        + ", from the inertia of each state's reduced Hessian, `ase_sheet.modes`"
         + ").  Slopes are log-log least-squares fits with 95 % confidence intervals "
         "(Student t with n - 2 degrees of freedom, given as dof: with few points the "
         "interval is wide because t is large, 12.7 at 1 dof, 4.3 at 2); "
@@ -387,8 +392,9 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
                 f"{k} {'yes' if v else 'NO'}" for k, v in tips.items()) + "."]
         L.append("")
     L += ["## Points", "", "| series | h | S | A | beta | width | " +
-          " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | wall s |",
-          "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|"]
+          " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | lowest eig. (k) | "
+          "wall s |",
+          "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|---|"]
     for r in store.rows():
         m = r.data["measurements"]
         sided = m.get("flags", {}).get("crescent_line_one_sided", {})
@@ -398,12 +404,22 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         L.append(f"| {r.series}#{r.index} | {r.thickness:.4g} | {r.separation:.4g} | "
                  f"{r.amplitude:.4g} | {m.get('beta', {}).get('beta', float('nan')):.4f} | "
                  f"{m.get('width', {}).get('width', float('nan')):.3f}{tipless} | {rc} | "
-                 f"{r.fmax_reached:.1e} | {r.wall_time:.1f} |")
+                 f"{r.fmax_reached:.1e} | {_lowest(r)} | {r.wall_time:.1f} |")
     L += ["", "†: not one-sided (the crescent line's chosen points lie on both sides of the "
           "tip); (no tip): no sharp curvature peak on the line, not a crescent.  Both are "
           "left out of the checked fits.", "", "## Figures", ""]
     L += [f"![{Path(f).stem}]({Path(f).relative_to(out)})" for f in files]
     return "\n".join(L) + "\n"
+
+
+def _lowest(row) -> str:
+    """A point's lowest reduced eigenvalue and, unless a minimum, its verdict."""
+    kind = row.get("verdict")
+    if kind is None:
+        return "not certified"
+    low = row.get("lowest_eigenvalue")
+    text = "n/a" if low is None else f"{low:.2e}"
+    return text if kind == "minimum" else f"{text} ({kind.upper()})"
 
 
 def _choices(store: StudyStore) -> list[str]:

@@ -150,6 +150,11 @@ class StudyStore:
             "fmax_reached": float(relax["fmax"]),
             "code_version": __version__,
         })
+        verdict = relax.get("verdict")
+        if verdict:  # what the state is: a minimum, a saddle, undetermined
+            kvp["verdict"] = verdict["kind"]
+            if verdict["lowest"]:
+                kvp["lowest_eigenvalue"] = float(verdict["lowest"][0])
         kvp.update(scene.record(measurements))
         clean = {k: v for k, v in measurements.items() if not k.startswith("_")}
         rec = atoms.info["scene"]
