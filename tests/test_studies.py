@@ -357,7 +357,7 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
 
     calls = []
 
-    def fake_relax(atoms, fmax, options):
+    def fake_relax(atoms, fmax, options, certify=True):
         h = atoms.info["crescent"]["thickness"]
         ok = abs(math.log(h / atoms.info["reached_h"])) <= 0.07
         calls.append((round(atoms.info["reached_h"], 5), round(h, 5), ok))

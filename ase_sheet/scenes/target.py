@@ -54,7 +54,8 @@ def hold(
     for _ in range(max_iter):
         scene = scene.replace(**{name: x})
         scene.apply(atoms)
-        res = relax(atoms, fmax=fmax, quiet=True, **relax_options)
+        # a trial is not a result: no verdict (the caller's final relaxation gives it)
+        res = relax(atoms, fmax=fmax, quiet=True, **{"certify": False, **relax_options})
         check = scene.check(atoms, **opts)
         if not check.ok and not check.branch:
             raise RuntimeError(f"hold {quantity}: at {name} = {x:.4g}: {check.message}")

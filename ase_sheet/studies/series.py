@@ -200,10 +200,10 @@ def _params(atoms: Atoms) -> dict:
     return scene_of(atoms).todict()
 
 
-def _relax(atoms: Atoms, fmax: float, options: dict):
+def _relax(atoms: Atoms, fmax: float, options: dict, certify: bool = True):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        result = relax(atoms, fmax=fmax, quiet=True)
+        result = relax(atoms, fmax=fmax, quiet=True, certify=certify)
     return result, scene_of(atoms).check(atoms, **options)
 
 
@@ -215,13 +215,15 @@ def advance(
     depth: int = 4,
     log=None,
     options: dict | None = None,
+    certify: bool = True,
 ) -> tuple[Atoms, dict]:
     """Relax ``previous``'s scene moved to the parameters ``target``, starting from
     ``start`` positions (default: ``previous``'s).  A failed step (not converged, or
     the scene's check fails; ``options`` go to the check) is retried from
     ``previous``, then split at its midpoint, up to ``depth`` times.  Returns the new
     atoms and the relax record (``substeps``: relaxations used; ``failure`` if it
-    failed)."""
+    failed).  ``certify``: give the state reached its verdict (off where a search
+    relaxes it again: :func:`_solve`)."""
     t0 = time.perf_counter()
     options = dict(options or {})
     subs = 0
@@ -231,7 +233,7 @@ def advance(
         atoms.info = {k: v for k, v in previous.info.items() if k != "relaxation"}
         atoms.positions = pos
         scene0.replace(**{k: float(v) for k, v in target.items()}).apply(atoms)
-        result, check = _relax(atoms, fmax, options)
+        result, check = _relax(atoms, fmax, options, certify)
         subs += 1
         if result.converged and check.ok:
             rec = dict(result.todict(), substeps=subs, wall_time=time.perf_counter() - t0)
@@ -248,10 +250,12 @@ def advance(
     if log:
         log.write(f"  step failed ({why}); splitting at "
                   + " ".join(f"{k}={v:.4g}" for k, v in mid.items()) + "\n")
-    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log, options=options)
+    half, r1 = advance(previous, mid, fmax, depth=depth - 1, log=log, options=options,
+                       certify=False)  # a midpoint is a start, not a result
     if "failure" in r1:
         return half, r1
-    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log, options=options)
+    atoms, r2 = advance(half, target, fmax, depth=depth - 1, log=log, options=options,
+                        certify=certify)
     r2["substeps"] += subs + r1["substeps"]
     r2["wall_time"] = time.perf_counter() - t0
     return atoms, r2
@@ -355,7 +359,7 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             atoms, rec = _reach(series, prev, dict(point), predicted, log)
         elif ref_value is None:  # the reference point: solve value_ref from the seed
             guess = dict(point) if prev is None else dict(point, **{d: _params(prev)[d]})
-            atoms, rec = _reach(series, prev, guess, predicted, log)
+            atoms, rec = _reach(series, prev, guess, predicted, log, certify=False)
             if "failure" not in rec:
                 rec, history = _solve(series, atoms, None)
                 slope = _slope(series, history)
@@ -372,7 +376,8 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
             elif prev is not None:  # the parent's (or seed's) value, moved by the rule
                 q = _params(prev)
                 val = q[d] * series.rule_value(point, 1) / series.rule_value(q, 1)
-            atoms, rec = _reach(series, prev, dict(point, **{d: val}), predicted, log)
+            atoms, rec = _reach(series, prev, dict(point, **{d: val}), predicted, log,
+                                certify=False)  # _solve's last relaxation certifies
             if "failure" not in rec:
                 t_reach = rec["wall_time"]
                 rec, history = _solve(series, atoms, slope)
@@ -434,11 +439,11 @@ def _row_parameters(row) -> dict:
     return row.data["measurements"]["scene"]  # stored before the scene record existed
 
 
-def _reach(series, prev, target, predicted, log):
+def _reach(series, prev, target, predicted, log, certify: bool = True):
     if prev is None:
         return _cold(series, target)
     return advance(prev, target, series.fmax, start=predicted, log=log,
-                   options=series.analysis)
+                   options=series.analysis, certify=certify)
 
 
 def _report(log, series, i, atoms, measurements, rec, n_done, total, t0) -> None:
