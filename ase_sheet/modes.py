@@ -17,6 +17,7 @@ undetermined.
 from __future__ import annotations
 
 import time
+import zlib
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -134,8 +135,7 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
     Pc = P.tocsc()
     node = Pc.indices[Pc.indptr[:-1]] // 3
-    perm = order if order is not None and len(order) == n else dissection_order(
-        atoms.positions[node, :2], A)
+    perm = order if order is not None and len(order) == n else _order(atoms, node, A)
     iperm = np.empty_like(perm)
     iperm[perm] = np.arange(n)
     eye = sp.identity(n, format="csr")
@@ -153,7 +153,8 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     want = int(min(max(k, index + 2), n - 1))
     op = LinearOperator((n, n), dtype=float,
                         matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
-    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op)
+    v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
+    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
     order = np.argsort(vals)
     vals, vecs = vals[order], vecs[:, order]
     full = (P @ (d[:, None] * vecs)).T.reshape(want, len(atoms), 3)
@@ -172,6 +173,23 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
             f"; free rigid motions: {', '.join(zero)}" if zero else "")
     return Verdict(kind, int(index), [float(v) for v in vals], zero, tol, note,
                    time.perf_counter() - t0, full)
+
+
+#: Fill-reducing orders by the reduced Hessian's pattern (the sheet and its
+#: constraints): a study certifies every point on one sheet, and the order takes 0.2 s
+#: at side 60, as long as the factorisation.  Any order gives the same inertia and
+#: eigenvalues, so one from a neighbouring state's positions is only as fast or slower.
+_ORDERS: dict = {}
+
+
+def _order(atoms: Atoms, node: np.ndarray, A: sp.csr_matrix) -> np.ndarray:
+    key = (A.shape, A.nnz, zlib.crc32(A.indptr), zlib.crc32(A.indices))
+    perm = _ORDERS.get(key)
+    if perm is None:
+        perm = _ORDERS[key] = dissection_order(atoms.positions[node, :2], A)
+        while len(_ORDERS) > 2:
+            del _ORDERS[next(iter(_ORDERS))]
+    return perm
 
 
 def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
