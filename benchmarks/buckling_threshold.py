@@ -1,7 +1,7 @@
 """Euler buckling of a clamped strip, read from the lowest eigenvalue crossing zero,
 against beam theory with the lattice's moduli (``ase_sheet.material``).
 
-    python benchmarks/buckling_threshold.py [--lengths 20 40 80] [--width 4]
+    python benchmarks/buckling_threshold.py [--lengths 40 80 160] [--widths 4 8 16 32]
 
 A strip of length L and width W (lattice units) with two rows clamped at each end is
 compressed by moving its ends together (every node's x scaled by 1 - strain, the
@@ -27,7 +27,12 @@ import numpy as np
 from ase.constraints import FixAtoms
 
 from ase_sheet import SheetCalculator, meshes, relax
-from ase_sheet.material import bending_modulus, gaussian_modulus, young_modulus_2d
+from ase_sheet.material import (
+    BENDING_POISSON_RATIO,
+    bending_modulus,
+    gaussian_modulus,
+    young_modulus_2d,
+)
 from ase_sheet.modes import lowest_modes
 
 THICKNESS = 0.5  # a: J = k h^2 / 8 = 0.03125
@@ -65,28 +70,30 @@ def threshold(length: float, width: float, guess: float, rounds: int = 18) -> fl
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--lengths", type=float, nargs="+", default=[20.0, 40.0, 80.0])
-    ap.add_argument("--width", type=float, default=4.0)
+    ap.add_argument("--lengths", type=float, nargs="+", default=[40.0, 80.0, 160.0])
+    ap.add_argument("--widths", type=float, nargs="+", default=[4.0, 8.0, 16.0, 32.0])
     args = ap.parse_args(argv)
     J = THICKNESS**2 / 8
     kappa, Y = bending_modulus(J), young_modulus_2d(1.0)
     nu_b = 1.0 + gaussian_modulus(J) / kappa  # kappa_G = -(1 - nu_b) kappa
-    print(f"h = {THICKNESS} a, W = {args.width:g} a, kappa = {kappa:.5f} k, Y_2D = {Y:.5f} "
-          f"k/a^2, bending Poisson ratio {nu_b:.4f}")
+    assert abs(nu_b - BENDING_POISSON_RATIO) < 1e-12
+    print(f"h = {THICKNESS} a, kappa = {kappa:.5f} k, Y_2D = {Y:.5f} k/a^2, bending "
+          f"Poisson ratio {nu_b:.4f}")
     print("")
-    print("| L (a) | L_eff (a) | nodes | strain_c measured | narrow-beam theory | ratio | "
-          "wide-plate theory | ratio | s |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for L in args.lengths:
-        t0 = time.perf_counter()
-        atoms, L_eff = strip(L, args.width, 0.0)
-        narrow = 4 * math.pi**2 * kappa * (1 - nu_b**2) / (Y * L_eff**2)
-        wide = 4 * math.pi**2 * kappa / (Y * L_eff**2)
-        eps = threshold(L, args.width, narrow)
-        print(f"| {L:g} | {L_eff:.3f} | {len(atoms)} | {eps:.5e} | {narrow:.5e} | "
-              f"{eps / narrow:.4f} | {wide:.5e} | {eps / wide:.4f} | "
-              f"{time.perf_counter() - t0:.1f} |")
-        sys.stdout.flush()
+    print("| W (a) | L (a) | L_eff (a) | nodes | strain_c measured | narrow-beam theory | "
+          "ratio | wide-plate theory | ratio | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for W in args.widths:
+        for L in args.lengths:
+            t0 = time.perf_counter()
+            atoms, L_eff = strip(L, W, 0.0)
+            narrow = 4 * math.pi**2 * kappa * (1 - nu_b**2) / (Y * L_eff**2)
+            wide = 4 * math.pi**2 * kappa / (Y * L_eff**2)
+            eps = threshold(L, W, narrow)
+            print(f"| {W:g} | {L:g} | {L_eff:.3f} | {len(atoms)} | {eps:.5e} | {narrow:.5e} | "
+                  f"{eps / narrow:.4f} | {wide:.5e} | {eps / wide:.4f} | "
+                  f"{time.perf_counter() - t0:.1f} |")
+            sys.stdout.flush()
     return 0
 
 

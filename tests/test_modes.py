@@ -122,3 +122,26 @@ def test_a_constraint_the_reduction_does_not_handle_is_undetermined():
     assert v.kind == "undetermined" and "FixBondLength" in v.note
     with pytest.raises(NotImplementedError):
         reduced_hessian(atoms)
+
+
+@pytest.mark.slow
+def test_the_euler_threshold_of_a_clamped_strip_is_the_narrow_beam_value():
+    """The strain where the lowest curvature crosses zero, against beam theory with the
+    lattice's moduli (benchmarks/buckling_threshold.py, docs/modes.md): 0.991 of the
+    narrow-beam value at W = 32, L = 80 (measured); the wide-plate value is 0.881, so a
+    2 % tolerance tells the two apart.  ~5 s."""
+    import math
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+    from buckling_threshold import THICKNESS, strip, threshold
+
+    from ase_sheet.material import BENDING_POISSON_RATIO, bending_modulus, young_modulus_2d
+
+    _, L_eff = strip(80.0, 32.0, 0.0)
+    kappa = bending_modulus(THICKNESS**2 / 8)
+    narrow_d = 1 - BENDING_POISSON_RATIO**2  # 8/9: the wide plate's is 1
+    narrow = 4 * math.pi**2 * kappa * narrow_d / (young_modulus_2d(1.0) * L_eff**2)
+    ratio = threshold(80.0, 32.0, narrow, rounds=11) / narrow
+    assert abs(ratio - 1) < 0.02 and abs(ratio * narrow_d - 1) > 0.08
