@@ -32,6 +32,7 @@ from pathlib import Path
 # scenes (and with them the calculator, relaxation and state loading) anyway: these
 # are not worth hiding in functions.  The studies stay lazy.
 from . import __version__
+from .analysis.mode_shapes import write_mode_shapes
 from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
 from .modes import lowest_modes, verdict_line
@@ -179,8 +180,9 @@ def _analyze(args) -> int:
     if args.frame != -1:
         stem = stem.with_name(f"{stem.name}_frame{args.frame}")
     json_path = stem.with_name(stem.name + "_analysis.json")
+    modes_path = stem.with_name(stem.name + "_modes.traj")
     try:
-        check_output(json_path, args.overwrite)
+        check_outputs([json_path, *([modes_path] if args.modes else [])], args.overwrite)
     except OutputError as exc:
         return _refused("analyze", exc)
     try:
@@ -198,7 +200,7 @@ def _analyze(args) -> int:
     options = {"tip_margin": args.tip_margin, "dent_margin": args.dent_margin}
     result = (scene.measure(atoms, **options) if scene is not None
               else state_summary(atoms))
-    verdict = lowest_modes(atoms)
+    verdict = lowest_modes(atoms, k=max(args.modes, 4))
     result["verdict"] = verdict.todict()
     if args.no_figures or scene is None:
         figures = []
@@ -209,6 +211,9 @@ def _analyze(args) -> int:
                 figures = [str(f) for f in publish(drawn, stem.parent, args.overwrite)]
         except OutputError as exc:
             return _refused("analyze", exc)
+    if args.modes and verdict.modes is not None:
+        verdict.modes, verdict.lowest = verdict.modes[:args.modes], verdict.lowest[:args.modes]
+        figures.append(str(write_mode_shapes(modes_path, atoms, verdict, args.overwrite)))
     write_text(json_path, to_json(result))
     flags = result["flags"]
     state = result["state"]
@@ -506,6 +511,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     z.add_argument("--no-figures", action="store_true")
     z.add_argument("--overwrite", action="store_true",
                    help="replace an earlier analysis of this file (its JSON and figures)")
+    z.add_argument("--modes", type=_levels, default=0, metavar="K",
+                   help="also write the K lowest mode shapes as NAME_modes.traj (frame 0 "
+                   "the state, then the state moved along each mode)")
     z.add_argument("--tip-margin", type=_margin, default=4.0, help="a, left out of the beta fits")
     z.add_argument("--dent-margin", type=_margin, default=4.0, help="a, around the potentials")
     st = sub.add_parser("study", help="run a stored, resumable study and write its report")

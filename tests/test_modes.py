@@ -145,3 +145,22 @@ def test_the_euler_threshold_of_a_clamped_strip_is_the_narrow_beam_value():
     narrow = 4 * math.pi**2 * kappa * narrow_d / (young_modulus_2d(1.0) * L_eff**2)
     ratio = threshold(80.0, 32.0, narrow, rounds=11) / narrow
     assert abs(ratio - 1) < 0.02 and abs(ratio * narrow_d - 1) > 0.08
+
+
+def test_mode_shapes_are_written_for_ase_and_paraview(tmp_path):
+    import ase.io
+
+    from ase_sheet.analysis.mode_shapes import AMPLITUDE, write_mode_shapes
+
+    flat = _compressed_disc()
+    v = lowest_modes(flat, k=3)
+    path = write_mode_shapes(tmp_path / "m.traj", flat, v)
+    frames = ase.io.read(path, ":")
+    assert len(frames) == 4 and frames[1].info["eigenvalue"] == pytest.approx(v.lowest[0])
+    moved = np.abs(frames[1].positions - flat.positions).max()
+    assert moved == pytest.approx(AMPLITUDE) and frames[1].positions[:, 2].any()
+    with pytest.raises(ValueError, match="exists"):
+        write_mode_shapes(path, flat, v)
+    meshio = pytest.importorskip("meshio")
+    mesh = meshio.read(write_mode_shapes(tmp_path / "m.vtu", flat, v))
+    np.testing.assert_allclose(mesh.point_data["mode_0"], v.modes[0], atol=1e-12)
