@@ -150,7 +150,7 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
         if negatives == 0:
             break
         sigma *= 10.0
-    want = int(min(max(k, index + 2), n - 1))
+    want = int(min(max(k, 2), n - 1))  # sigma is below them all: these are the lowest
     op = LinearOperator((n, n), dtype=float,
                         matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
     v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random

@@ -156,7 +156,8 @@ def test_mode_shapes_are_written_for_ase_and_paraview(tmp_path):
     v = lowest_modes(flat, k=3)
     path = write_mode_shapes(tmp_path / "m.traj", flat, v)
     frames = ase.io.read(path, ":")
-    assert len(frames) == 4 and frames[1].info["eigenvalue"] == pytest.approx(v.lowest[0])
+    assert len(v.modes) == 3 and len(frames) == 4
+    assert frames[1].info["eigenvalue"] == pytest.approx(v.lowest[0])
     moved = np.abs(frames[1].positions - flat.positions).max()
     assert moved == pytest.approx(AMPLITUDE) and frames[1].positions[:, 2].any()
     with pytest.raises(ValueError, match="exists"):
