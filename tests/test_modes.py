@@ -165,3 +165,28 @@ def test_mode_shapes_are_written_for_ase_and_paraview(tmp_path):
     meshio = pytest.importorskip("meshio")
     mesh = meshio.read(write_mode_shapes(tmp_path / "m.vtu", flat, v))
     np.testing.assert_allclose(mesh.point_data["mode_0"], v.modes[0], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_the_branch_search_lists_every_start_certified(tmp_path):
+    """examples/branches.py on a two-point series of the small scene: the published
+    state, both cold starts, the lowest mode both ways and continuation from the other
+    point, each certified; the published state is one of the minima it lists."""
+    from ase_sheet.studies.paper import crescent_series
+    from ase_sheet.studies.series import run_series
+    from ase_sheet.studies.store import StudyStore
+    from examples.branches import table
+
+    points = [{"thickness": h, "separation": 10.0} for h in (0.102, 0.113)]
+    series = crescent_series("x/rule", 20, points, "rule", 0.003,
+                             {"thickness": 0.102, "separation": 10.0})
+    store = StudyStore(str(tmp_path / "s.db"))
+    run_series(series, store, log=None)
+    lines = table(store, "x/rule#1", 1e-9, None)
+    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| start")]
+    labels = [r.split(" | ")[0][2:] for r in rows]
+    assert labels == ["published", "cold, cone", "cold, dents", "lowest mode +",
+                      "lowest mode -", "continued from below (#0)"]
+    assert "| published | converged | minimum |" in rows[0] and "| A |" in rows[0]
+    assert all("| minimum |" in r for r in rows if "| converged |" in r)
+    assert any("distinct minim" in ln for ln in lines)
