@@ -101,11 +101,11 @@ def table(store: StudyStore, point: str, fmax: float, log) -> list[str]:
         width = m.get("width", {}).get("width", float("nan"))
         if reference is None:
             reference = result.energy
+        v = result.verdict or {}
         same, image = _match(found, atoms)
-        if same is None and result.converged:
+        if same is None and result.converged and v.get("kind") == "minimum":
             found.append(atoms.positions.copy())
             same = len(found) - 1
-        v = result.verdict or {}
         low = v.get("lowest") or [float("nan")]
         rows.append(f"| {label} | {result.status} | {v.get('kind', '-')} | {low[0]:.3e} | "
                     f"{(result.energy - reference) / abs(reference):+.3e} | {beta:.4f} | "
