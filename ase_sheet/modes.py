@@ -127,7 +127,8 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     M = (P.T @ P).tocsr()  # the metric of the reduced coordinates: |dx|^2 = dq^T M dq
     m = M.diagonal()
     if abs(M - sp.diags(m)).max() > 0 or not np.all(m > 0):
-        raise ValueError("the reduction's columns are not orthogonal: no curvatures")
+        return Verdict("undetermined", 0, [], [], 0.0, "the reduction's columns are not "
+                       "orthogonal: no curvatures", time.perf_counter() - t0)
     d = 1.0 / np.sqrt(m)
     A = (sp.diags(d) @ Hr @ sp.diags(d)).tocsr()  # eigenvalues: d^2E / |dx|^2
     n = A.shape[0]

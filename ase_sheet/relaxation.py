@@ -287,8 +287,7 @@ def _status(message: str, converged: bool) -> str:
         return "converged"
     if message.startswith("a saddle"):
         return "saddle"
-    for word in ("a saddle", "diverged", "degenerate", "stalled", "step limit",
-                 "line search"):
+    for word in ("diverged", "degenerate", "stalled", "step limit", "line search"):
         if word in message:
             return word
     return "not converged"
@@ -455,7 +454,8 @@ def relax(
 
         f, net, fmax_ok, net_ok = criteria()
         verdict, escapes = None, 0
-        if certify and fmax_ok and net_ok and not message:
+        if certify and fmax_ok and net_ok and not message and hasattr(atoms.calc,
+                                                                       "get_hessian"):
             verdict = lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
             while (leave_saddles and verdict.kind == "saddle" and method == "newton"
                    and escapes < MAX_ESCAPES and _step_off(atoms, verdict)):
