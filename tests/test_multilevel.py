@@ -108,9 +108,10 @@ def test_coarse_levels_relax_with_the_generic_and_the_scene_options(monkeypatch)
     assert seen[0]["shift_bound"] is True and seen[0]["refactor_on_poor_step"] is False
 
 
-def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys):
+def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys, tmp_path, monkeypatch):
     from ase_sheet.cli import main
 
+    monkeypatch.chdir(tmp_path)  # not beside a crescent.traj of the README's main job
     assert main(["crescent", "--side", "60", "--coarse-levels", "3", "--quiet"]) == 2
     assert "--coarse-levels" in capsys.readouterr().err
 
