@@ -11,7 +11,7 @@ from ase import Atoms
 
 from ..lattice import Topology
 from ..outputs import check_output, replacing
-from .fields import EXPORT_SUFFIXES
+from .fields import EXPORT_SUFFIXES, write_mesh
 
 #: How far a ``.traj`` frame moves the state along its mode: the largest node by this (a).
 AMPLITUDE = 0.5
@@ -48,7 +48,4 @@ def write_mode_shapes(path, atoms: Atoms, verdict, overwrite: bool = False) -> P
     point = {f"mode_{i}": np.asarray(m) for i, m in enumerate(modes)}
     mesh = meshio.Mesh(atoms.get_positions(), [("triangle", topo.triangles)],
                        point_data=point)
-    options = {"data_format": "XML"} if suffix in (".xdmf", ".xmf") else {}
-    with replacing(path) as tmp:
-        mesh.write(tmp, **options)
-    return path
+    return write_mesh(path, mesh)
