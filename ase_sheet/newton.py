@@ -341,6 +341,11 @@ class SheetNewton(Optimizer):
         return d
 
     # ------------------------------------------------------------- convergence
+    def release(self) -> None:
+        """Drop the factorisation and the matrix it factored (their memory); a later
+        step factors again."""
+        self._lu = self._M = None
+
     @property
     def order(self) -> np.ndarray | None:
         """The fill-reducing order of the reduced coordinates (None before the first

@@ -203,6 +203,15 @@ def convergence_of(atoms: Atoms, fmax: float | None = None, net_tol: float | Non
             "target_fmax": fmax, "target_net": net_tol, "note": note}
 
 
+def _certify(atoms: Atoms, opt):
+    """The verdict on ``atoms``, reusing the optimiser's fill-reducing order; the
+    optimiser's own factor is released first, so that two factorisations of a large
+    sheet are never held at once."""
+    if isinstance(opt, SheetNewton):
+        opt.release()
+    return lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
+
+
 #: Saddles a relaxation steps off before it reports the one it stands on.
 MAX_ESCAPES = 5
 
@@ -456,7 +465,7 @@ def relax(
         verdict, escapes = None, 0
         if certify and fmax_ok and net_ok and not message and hasattr(atoms.calc,
                                                                        "get_hessian"):
-            verdict = lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
+            verdict = _certify(atoms, opt)
             while (leave_saddles and verdict.kind == "saddle" and method == "newton"
                    and escapes < MAX_ESCAPES and _step_off(atoms, verdict)):
                 escapes += 1
@@ -467,7 +476,7 @@ def relax(
                     message = f"newton: {why or 'after a saddle'}"
                     verdict = None
                     break
-                verdict = lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
+                verdict = _certify(atoms, opt)
         saddle = verdict is not None and verdict.kind == "saddle"
         if saddle:
             message = f"a saddle: {verdict.line()}" + (
