@@ -30,8 +30,10 @@ from pathlib import Path
 
 # parse_args builds one subcommand per registered scene, so every command imports the
 # scenes (and with them the calculator, relaxation and state loading) anyway: these
-# are not worth hiding in functions.  The studies stay lazy.
+# are not worth hiding in functions.  The studies stay lazy, but for the store's
+# checks (4 ms: nothing the scenes have not imported).
 from . import __version__
+from .analysis.fields import EXPORT_SUFFIXES, write_fields
 from .analysis.mode_shapes import write_mode_shapes
 from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
@@ -48,6 +50,7 @@ from .scenes import (
 )
 from .scenes.crescent import MIN_SIDE
 from .scenes.multilevel import cold_relax, levels_of
+from .studies.store import StoreError, check_store
 from .trust import UntrustedModule
 
 
@@ -233,8 +236,6 @@ def _analyze(args) -> int:
 
 
 def _export(args) -> int:
-    from .analysis.fields import EXPORT_SUFFIXES, write_fields
-
     source = Path(args.trajectory)
     if not source.is_file():
         return _refused("export", f"no such file: {source}")
@@ -253,7 +254,6 @@ def _export(args) -> int:
 
 def _compare(args) -> int:
     from .studies.compare import compare_stores, format_comparison
-    from .studies.store import StoreError
 
     try:
         c = compare_stores(args.a, args.b)
@@ -276,7 +276,6 @@ DASK_TIMEOUT = 10
 
 def _study(args) -> int:
     from .studies.paper import STUDIES
-    from .studies.store import StoreError, StudyStore
 
     study = STUDIES[args.name](**({"side": args.side} if args.side else {}))
     out = Path(args.out or f"{args.name}_study")
@@ -286,30 +285,13 @@ def _study(args) -> int:
             raise OutputError(out, f"--out {out}: a file of that name exists; name a folder")
         if not out.parent.is_dir():
             raise OutputError(out, f"--out {out}: its folder {out.parent} does not exist")
-        if args.report_only:
-            StudyStore(db, create=False)
-        else:
-            if "://" in db or Path(db).exists():
-                StudyStore(db)  # an existing store: readable, not locked, SQLite
-            else:
-                _check_new_store(db, out)
+        check_store(db, create=not args.report_only, folder=out)
+        if not args.report_only:
             _check_study_memory(study, args.workers)
     except (OutputError, StoreError, SheetTooLarge) as exc:
         return _refused("study", exc)
     out.mkdir(exist_ok=True)
     return _run_study(args, study, out, db)
-
-
-def _check_new_store(db: str, out: Path) -> None:
-    """A store about to be made: its folder must exist, or be the report folder."""
-    from .studies.store import StoreError
-
-    folder = Path(db).parent
-    if not folder.is_dir() and folder.resolve() != out.resolve():
-        raise StoreError(f"--db {db}: its folder {folder} does not exist")
-    if Path(db).suffix not in (".db", ".json"):
-        raise StoreError(f"--db {db}: a store is an ase.db file ending in .db or .json, "
-                         "or a server URL")
 
 
 def _check_study_memory(study, workers: int | None) -> None:
@@ -323,7 +305,6 @@ def _check_study_memory(study, workers: int | None) -> None:
 def _run_study(args, study, out: Path, db: str) -> int:
     from .studies.paper import run
     from .studies.report import write_report
-    from .studies.store import StoreError
 
     executor, cluster, client = None, None, None
     if args.dask:

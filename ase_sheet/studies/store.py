@@ -33,9 +33,13 @@ class StoreError(ValueError):
     study's); the message names it."""
 
 
-def _check_file(url: str, create: bool) -> None:
-    """Refuse a local store path before ASE touches it: a missing folder, a directory,
-    a suffix ASE cannot open, a file that is not SQLite, a lock held elsewhere."""
+def check_store(url: str, create: bool = True, folder=None) -> None:
+    """Refuse a store before ASE touches it (:class:`StoreError`): a local path in a
+    missing folder (``folder``: one that will be made first, accepted), a directory,
+    a suffix ASE cannot open, a file that is not SQLite or not an ase.db store, a lock
+    held elsewhere; a missing store unless ``create``.  Server URLs pass."""
+    if "://" in url:
+        return
     path = Path(url)
     if path.suffix not in (".db", ".json"):
         raise StoreError(f"{url}: a store is an ase.db file ending in .db (SQLite) or "
@@ -45,7 +49,8 @@ def _check_file(url: str, create: bool) -> None:
     if not path.exists():
         if not create:
             raise StoreError(f"no such store: {url}")
-        if not path.parent.is_dir():
+        made = folder is not None and path.parent.resolve() == Path(folder).resolve()
+        if not path.parent.is_dir() and not made:
             raise StoreError(f"{url}: its folder {path.parent} does not exist")
         return
     if path.stat().st_size == 0:
@@ -82,8 +87,7 @@ class StudyStore:
         from ase.db import connect
 
         self.url = str(url)
-        if "://" not in self.url:
-            _check_file(self.url, create)
+        check_store(self.url, create)
         # No ASE lock file for SQLite, which locks the database itself (ASE waits up to
         # 20 s for it): ASE's lock file outlives a writer that is killed (SIGKILL of a
         # study mid-write) and then blocks every later run forever.  A JSON store has
