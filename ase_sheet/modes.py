@@ -28,7 +28,7 @@ from .newton import ReducedHessian, dissection_order, reduction_matrix
 
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
 #: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free
-#: rigid motions come out at ~1e-17 of it; the standard crescent's softest mode is
+#: rigid motions come out at ~1e-16 of it; the standard crescent's softest mode is
 #: 7e-9 of it (docs/modes.md), real and resolved.
 RELATIVE_TOL = 1e-12
 
@@ -117,8 +117,6 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     Costs one factorisation of the reduced Hessian and a shift-invert Lanczos run (more
     factorisations at a saddle, to get below its lowest eigenvalue).  ``order``: a
     fill-reducing order of the reduced coordinates to reuse (SheetNewton's ``order``)."""
-    from scipy.sparse.linalg import LinearOperator, eigsh
-
     t0 = time.perf_counter()
     try:
         Hr, P = reduced_hessian(atoms)
@@ -132,35 +130,25 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     d = 1.0 / np.sqrt(m)
     A = (sp.diags(d) @ Hr @ sp.diags(d)).tocsr()  # eigenvalues: d^2E / |dx|^2
     n = A.shape[0]
+    if n == 0:
+        return Verdict("minimum", 0, [], [], 0.0, "no free coordinates",
+                       time.perf_counter() - t0)
     scale = float(np.abs(A.diagonal()).max()) or 1.0
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
-    Pc = P.tocsc()
-    node = Pc.indices[Pc.indptr[:-1]] // 3
-    perm = order if order is not None and len(order) == n else _order(atoms, node, A)
-    iperm = np.empty_like(perm)
-    iperm[perm] = np.arange(n)
-    eye = sp.identity(n, format="csr")
-    sigma, index = -tol, None
-    for _ in range(40):  # down to a shift below the lowest eigenvalue
-        lu, negatives = _factor((A - sigma * eye).tocsr(), perm)
-        if negatives is None:
+    zero = _zero_modes(atoms, P, Hr, m, tol)
+    # past the free rigid motions, so that a soft mode beyond them is seen
+    want = int(min(max(k, 2, len(zero) + 1), n))
+    if n <= DENSE:
+        w, V = np.linalg.eigh(A.toarray())
+        index, vals, vecs = int(np.count_nonzero(w < -tol)), w[:want], V[:, :want]
+    else:
+        index, vals, vecs = _lowest_sparse(atoms, P, A, tol, min(want, n - 1), order)
+        if index is None:
             return Verdict("undetermined", 0, [], [], tol, "the factorisation pivoted off "
                            "the diagonal: no inertia", time.perf_counter() - t0)
-        if index is None:
-            index = negatives  # eigenvalues below -tol
-        if negatives == 0:
-            break
-        sigma *= 10.0
-    want = int(min(max(k, 2), n - 1))  # sigma is below them all: these are the lowest
-    op = LinearOperator((n, n), dtype=float,
-                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
-    v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
-    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
-    order = np.argsort(vals)
-    vals, vecs = vals[order], vecs[:, order]
+    want = len(vals)
     full = (P @ (d[:, None] * vecs)).T.reshape(want, len(atoms), 3)
     full /= np.linalg.norm(full.reshape(want, -1), axis=1)[:, None, None]
-    zero = _zero_modes(atoms, P, Hr, m, tol)
     soft = int(np.count_nonzero(np.abs(vals) <= tol))
     if index:
         kind, note = "saddle", f"{index} eigenvalue(s) below -{tol:.1e} k"
@@ -174,6 +162,42 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
             f"; free rigid motions: {', '.join(zero)}" if zero else "")
     return Verdict(kind, int(index), [float(v) for v in vals], zero, tol, note,
                    time.perf_counter() - t0, full)
+
+
+#: Up to this many reduced coordinates the eigenvalues are found densely (exact, and
+#: ARPACK needs k < n).
+DENSE = 60
+
+
+def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order):
+    """(index, the ``want`` lowest eigenvalues, their vectors) of ``A``: the index from
+    the inertia of A + tol I, then shifts down to below the lowest eigenvalue and
+    shift-invert Lanczos there; index None when SuperLU pivoted off the diagonal."""
+    from scipy.sparse.linalg import LinearOperator, eigsh
+
+    n = A.shape[0]
+    Pc = P.tocsc()
+    node = Pc.indices[Pc.indptr[:-1]] // 3
+    perm = order if order is not None and len(order) == n else _order(atoms, node, A)
+    iperm = np.empty_like(perm)
+    iperm[perm] = np.arange(n)
+    eye = sp.identity(n, format="csr")
+    sigma, index = -tol, None
+    for _ in range(40):  # down to a shift below the lowest eigenvalue
+        lu, negatives = _factor((A - sigma * eye).tocsr(), perm)
+        if negatives is None:
+            return None, None, None
+        if index is None:
+            index = negatives  # eigenvalues below -tol
+        if negatives == 0:
+            break
+        sigma *= 10.0
+    op = LinearOperator((n, n), dtype=float,
+                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
+    v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
+    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
+    order = np.argsort(vals)
+    return index, vals[order], vecs[:, order]
 
 
 #: Fill-reducing orders by the reduced Hessian's pattern (the sheet and its

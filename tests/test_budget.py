@@ -52,6 +52,7 @@ def test_newton_and_first_order_estimates_grow_as_measured():
                                   ["study", "mini", "--side", "100000"]])
 def test_commands_refuse_within_a_second(args, capsys, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("ASE_SHEET_MEMORY_GIB", "16")  # the verdicts whatever the machine
     t0 = time.perf_counter()
     assert main(args) == 2
     assert time.perf_counter() - t0 < 1.0
@@ -63,5 +64,5 @@ def test_commands_refuse_within_a_second(args, capsys, monkeypatch, tmp_path):
 def test_a_newton_refusal_says_what_would_fit(capsys, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("ASE_SHEET_MEMORY_GIB", "4")
-    assert main(["crescent", "--side", "300"]) == 2  # ~10 GiB with Newton, 0.8 with CG
+    assert main(["crescent", "--side", "300"]) == 2  # 12.4 GiB with Newton, 0.76 with CG
     assert "a first-order method (cg, lbfgs, fire) needs about" in capsys.readouterr().err

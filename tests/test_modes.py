@@ -190,3 +190,20 @@ def test_the_branch_search_lists_every_start_certified(tmp_path):
     assert "| published | converged | minimum |" in rows[0] and "| A |" in rows[0]
     assert all("| minimum |" in r for r in rows if "| converged |" in r)
     assert any("distinct minim" in ln for ln in lines)
+
+
+def test_the_dense_and_the_sparse_paths_agree(monkeypatch):
+    """Below ``DENSE`` coordinates the eigenvalues are dense (ARPACK needs k < n); the
+    two paths give the same index and curvatures on the same compressed sheet."""
+    from ase_sheet import modes
+
+    atoms = hexagonal_sheet(2)  # 19 nodes, 57 coordinates, free
+    atoms.positions[:, :2] *= 0.95
+    atoms.positions[:, 2] = 0.02 * np.cos(atoms.positions[:, 0])
+    atoms.calc = SheetCalculator(thickness=0.3)
+    dense = lowest_modes(atoms, k=8)
+    monkeypatch.setattr(modes, "DENSE", 0)
+    sparse = lowest_modes(atoms, k=8)
+    assert dense.index == sparse.index and dense.zero_modes == sparse.zero_modes
+    np.testing.assert_allclose(dense.lowest, sparse.lowest, atol=1e-10)
+    assert dense.index > 0 and len(dense.lowest) == 8  # negatives found by both paths
