@@ -19,12 +19,14 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "MirrorSymmetry": ".constraints",
-    "hexagonal_sheet": ".lattice",
-    "sheet_from_triangles": ".lattice",
-    "Topology": ".lattice",
+    "hexagonal_sheet": ".mesh.lattice",
+    "sheet_from_triangles": ".mesh.lattice",
+    "Topology": ".mesh.lattice",
     "SheetCalculator": ".calculator",
-    "reference_shape": ".calculator",
-    "dihedral_angles": ".calculator",
+    "reference_shape": ".bonded.rest_angles",
+    "dihedral_angles": ".bonded.rest_angles",
+    "BondedTerm": ".bonded.base",
+    "register_bonded": ".bonded.registry",
     "RepulsivePotential": ".terms",
     "ExternalTerm": ".terms",
     "register_term": ".terms",
@@ -34,7 +36,7 @@ _LAZY = {
     "BodyForce": ".terms",
     "PairSpring": ".terms",
     "material": ".material",
-    "meshes": ".meshes",
+    "meshes": ".mesh.shapes",
     "relax": ".relaxation",
     "RelaxResult": ".relaxation",
     "SheetNewton": ".newton",
@@ -43,13 +45,19 @@ _LAZY = {
     "register_scene": ".scenes",
 }
 
+_MODULES = {"material", "meshes"}  # names that are modules, not attributes of one
+
 __all__ = ["__version__", *_LAZY]
 
 if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
-    from . import material, meshes  # noqa: F401
-    from .calculator import SheetCalculator, dihedral_angles, reference_shape  # noqa: F401
+    from . import material  # noqa: F401
+    from .bonded.base import BondedTerm  # noqa: F401
+    from .bonded.registry import register_bonded  # noqa: F401
+    from .bonded.rest_angles import dihedral_angles, reference_shape  # noqa: F401
+    from .calculator import SheetCalculator  # noqa: F401
     from .constraints import MirrorSymmetry  # noqa: F401
-    from .lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401
+    from .mesh import shapes as meshes  # noqa: F401
+    from .mesh.lattice import Topology, hexagonal_sheet, sheet_from_triangles  # noqa: F401
     from .newton import SheetNewton  # noqa: F401
     from .relaxation import RelaxResult, relax  # noqa: F401
     from .scenes import Scene, crescent, register_scene  # noqa: F401
@@ -70,6 +78,6 @@ def __getattr__(name: str):
     if mod is None:
         raise AttributeError(f"module 'ase_sheet' has no attribute {name!r}")
     module = import_module(mod, __name__)
-    value = module if name == mod.lstrip(".") else getattr(module, name)
+    value = module if name in _MODULES else getattr(module, name)
     globals()[name] = value
     return value

@@ -12,7 +12,7 @@ from typing import Any
 
 from ase import Atoms
 
-from .lattice import INFO_KEY, Topology
+from .mesh.lattice import INFO_KEY, Topology
 
 
 def write_row(db, atoms: Atoms, data: dict | None = None, **key_value_pairs: Any) -> int:

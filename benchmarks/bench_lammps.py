@@ -114,8 +114,8 @@ class Lammps:
     """The scene in a LAMMPS instance (one process, one thread)."""
 
     def __init__(self, atoms, pin: int | None):
-        from ase_sheet.lattice import Topology
         from ase_sheet.material import J_from_thickness
+        from ase_sheet.mesh.lattice import Topology
 
         lammps = load_lammps()
         calc = atoms.calc

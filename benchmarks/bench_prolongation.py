@@ -25,8 +25,8 @@ import time
 import numpy as np
 from _out import Lines
 
-from ase_sheet.lattice import Topology
-from ase_sheet.meshes import interpolate
+from ase_sheet.mesh.lattice import Topology
+from ase_sheet.mesh.shapes import interpolate
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import cold_relax
 from ase_sheet.scenes.crescent import CrescentScene

@@ -24,7 +24,7 @@ import warnings
 
 import numpy as np
 
-from ase_sheet.lattice import rest_positions
+from ase_sheet.mesh.lattice import rest_positions
 from ase_sheet.modes import lowest_modes
 from ase_sheet.outputs import check_output, write_text
 from ase_sheet.relaxation import ConvergenceWarning, relax

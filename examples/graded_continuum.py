@@ -7,7 +7,7 @@ Sheets: hexagons of side ``--side`` (a = 1) at uniform spacing a, a/2, a/4; the 
 r < ``--radius`` refined once ("graded"), and again inside r < radius/2 ("graded
 twice", a/4 there); and, as the control, the once-graded mesh with springs on every
 bond and J on every hinge ("springs only": the model before the closure treatment of
-:mod:`ase_sheet.graded_moduli`).  Every sheet has k = 1 and J = 1 (the Seung-Nelson
+:mod:`ase_sheet.bonded.closure`).  Every sheet has k = 1 and J = 1 (the Seung-Nelson
 moduli of an equilateral lattice do not depend on its spacing).  Printed, one table:
 
 * bending energy of isometric shapes: cylinders of radius R about y and about x, a
@@ -33,10 +33,9 @@ import argparse
 import numpy as np
 
 from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet
-from ase_sheet.graded_moduli import CLOSURE_KEY
-from ase_sheet.lattice import INFO_KEY
-from ase_sheet.meshes import boundary_nodes
-from ase_sheet.refinement import area_weights, refine
+from ase_sheet.mesh.lattice import INFO_KEY
+from ase_sheet.mesh.refinement import CLOSURE_KEY, area_weights, refine
+from ase_sheet.mesh.shapes import boundary_nodes
 
 STRAIN = np.array([[1e-3, 0.4e-3], [0.4e-3, -0.5e-3]])
 MODULI_STRAIN = 1e-4
@@ -141,9 +140,9 @@ def pushed(sheet, per_area: bool) -> float:
 def fit_hinge_weights(side: int, radius: float) -> dict:
     """{discrete-shells weight of a hinge type: the weight that makes the interior
     bending of both cylinders and the cap (R = 20) equal the uniform a/2 sheet's}."""
-    from ase_sheet.calculator import dihedral_angles
-    from ase_sheet.graded_moduli import graded_moduli
-    from ase_sheet.lattice import Topology
+    from ase_sheet.bonded.closure import graded_moduli
+    from ase_sheet.bonded.rest_angles import dihedral_angles
+    from ase_sheet.mesh.lattice import Topology
 
     s = sheets(side, radius)
     graded, fine = s["graded"], s["uniform a/2"]

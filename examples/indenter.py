@@ -1,7 +1,7 @@
 """A clamped circular sheet pressed by one repulsive indenter (not the crescent).
 
 Shows the calculator serving other membrane work as it is: a disc cut from the
-triangular lattice (``ase_sheet.meshes.disc``), its rim clamped with ASE's
+triangular lattice (``ase_sheet.mesh.shapes.disc``), its rim clamped with ASE's
 ``FixAtoms``, a ``RepulsivePotential`` above the centre, relaxed with ASE's LBFGS and
 written to ``indenter.traj`` (every 25th step and the final state).  Lattice units (a = 1, k = 1).
 
@@ -19,7 +19,7 @@ from ase.io.trajectory import Trajectory
 from ase.optimize import LBFGS
 
 from ase_sheet import RepulsivePotential, SheetCalculator
-from ase_sheet.meshes import disc
+from ase_sheet.mesh.shapes import disc
 from ase_sheet.outputs import OutputError, check_output, replacing
 
 

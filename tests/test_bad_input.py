@@ -14,7 +14,7 @@ from ase_sheet import (
     meshes,
     relax,
 )
-from ase_sheet.calculator import TermError
+from ase_sheet.terms import TermError
 
 
 class _Bad(ExternalTerm):

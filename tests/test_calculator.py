@@ -7,7 +7,7 @@ import pytest
 from ase.io.jsonio import encode
 
 from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet, sheet_from_triangles
-from ase_sheet.lattice import Topology
+from ase_sheet.mesh.lattice import Topology
 
 
 def test_hexagonal_sheet_geometry():
@@ -238,8 +238,8 @@ def test_the_block_wise_hessian_pattern_is_the_entry_wise_one(graded):
     """build_pattern lays the CSR out block by block; it must be exactly the row-major
     pattern of every entry's key sorted, slots included (a hexagon, and a sheet with a
     red-green refined disc: irregular degrees)."""
-    from ase_sheet.hessian import build_pattern
-    from ase_sheet.refinement import refine
+    from ase_sheet.bonded.pattern import build_pattern
+    from ase_sheet.mesh.refinement import refine
 
     sheet = hexagonal_sheet(8)
     if graded:

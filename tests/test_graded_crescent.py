@@ -6,7 +6,7 @@ import pytest
 from ase.io import read, write
 
 from ase_sheet.analysis.state import load_state
-from ase_sheet.refinement import local_spacing
+from ase_sheet.mesh.refinement import local_spacing
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import ParameterError
 from ase_sheet.scenes.base import scene_of
@@ -46,8 +46,8 @@ def test_prolongation_onto_the_graded_sheet_is_quadratic_and_symmetric(
     above the relaxed graded state's by a fraction of a linear start's excess (0.26
     measured; Newton 8 steps against 15)."""
     from ase_sheet.constraints import MirrorSymmetry
-    from ase_sheet.lattice import Topology
-    from ase_sheet.meshes import interpolate
+    from ase_sheet.mesh.lattice import Topology
+    from ase_sheet.mesh.shapes import interpolate
 
     uniform = load_state(_small_relaxed_state[0])
     scene, relaxed, _, _ = graded_small

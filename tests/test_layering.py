@@ -1,4 +1,4 @@
-"""Layering: data flows one way, outputs/budget/trust -> lattice -> terms ->
+"""Layering: data flows one way, outputs/budget/trust -> kernels/mesh -> bonded/terms ->
 constraints -> calculator -> relaxation -> analysis -> scenes -> studies -> cli.  Every
 import of a package module, at the top of a file or inside a function, goes to the
 same layer or a lower one, and no two modules import each other (a function-local
@@ -13,9 +13,8 @@ PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
     {"outputs", "budget", "trust"},
-    {"kernels", "lattice", "material", "hessian", "io", "meshes", "refinement",
-     "graded_moduli"},
-    {"terms"},
+    {"kernels", "mesh", "material", "io"},
+    {"bonded", "terms"},
     {"constraints"},
     {"calculator"},
     {"newton", "relaxation", "recipes_cg", "modes"},

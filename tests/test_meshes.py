@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from ase_sheet import SheetCalculator, hexagonal_sheet, sheet_from_triangles
-from ase_sheet.lattice import Topology
-from ase_sheet.meshes import annulus, boundary_edges, boundary_nodes, cut, disc, rectangle
+from ase_sheet.mesh.lattice import Topology
+from ase_sheet.mesh.shapes import annulus, boundary_edges, boundary_nodes, cut, disc, rectangle
 
 
 def euler(atoms) -> int:
@@ -148,7 +148,7 @@ def test_boat_is_a_sheet_with_two_cone_points_and_relaxes_to_a_ridge():
     (Euler 1) whose only interior nodes with five triangles are the two apexes, every
     bond at the lattice length; relaxed, its stretching gathers on the ridge between
     the apexes (Lobkovsky et al. 1995)."""
-    from ase_sheet.meshes import boat
+    from ase_sheet.mesh.shapes import boat
     from ase_sheet.relaxation import relax
 
     sheet = boat(24.0, 12.0, 8.0)

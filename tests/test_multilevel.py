@@ -118,7 +118,7 @@ def test_the_cli_refuses_more_levels_than_the_scene_offers(capsys, tmp_path, mon
 
 def test_interpolate_is_exact_for_linear_fields_and_second_order_otherwise():
     from ase_sheet import meshes
-    from ase_sheet.lattice import Topology
+    from ase_sheet.mesh.lattice import Topology
 
     coarse, fine = meshes.disc(10, 1.0), meshes.disc(10, 0.5)
     tri = Topology.from_atoms(coarse).triangles
@@ -141,7 +141,7 @@ def test_quadratic_interpolation_is_exact_for_quadratics_and_third_order_otherwi
     """order 2 reproduces any quadratic (where order 1 errs by 1e-2, the control) and
     keeps a node's own value; a cubic's error falls about 8x per halved spacing."""
     from ase_sheet import meshes
-    from ase_sheet.lattice import Topology
+    from ase_sheet.mesh.lattice import Topology
 
     fine = meshes.disc(10, 0.5)
     fx, fy = fine.positions[:, 0], fine.positions[:, 1]

@@ -6,7 +6,7 @@ import pytest
 from ase.constraints import FixAtoms
 
 from ase_sheet import RepulsivePotential, SheetCalculator
-from ase_sheet.meshes import disc
+from ase_sheet.mesh.shapes import disc
 from ase_sheet.recipes_cg import RecipesCG, brent, mnbrak
 from ase_sheet.relaxation import relax
 

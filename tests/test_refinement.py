@@ -5,9 +5,9 @@ import pytest
 from ase.io import read, write
 
 from ase_sheet import MirrorSymmetry, SheetCalculator, hexagonal_sheet
-from ase_sheet.lattice import Topology
-from ase_sheet.meshes import interpolate
-from ase_sheet.refinement import local_spacing, refine
+from ase_sheet.mesh.lattice import Topology
+from ase_sheet.mesh.refinement import local_spacing, refine
+from ase_sheet.mesh.shapes import interpolate
 
 
 def _disc(r):
@@ -105,7 +105,7 @@ def test_a_state_carried_onto_the_refined_sheet_keeps_a_linear_shape():
 
 
 def test_area_weights_are_one_inside_a_uniform_sheet_and_sum_to_its_area():
-    from ase_sheet.refinement import area_weights
+    from ase_sheet.mesh.refinement import area_weights
 
     sheet = hexagonal_sheet(12)
     w = area_weights(sheet)
@@ -133,7 +133,7 @@ def test_a_potential_per_area_pushes_a_graded_sheet_as_the_uniform_one():
     changes neither its total force nor its energy (6e-6 and 2e-4 measured, at 2 a
     from the centre); without them the twice-refined sheet is pushed 16x harder
     (negative control)."""
-    from ase_sheet.refinement import area_weights
+    from ase_sheet.mesh.refinement import area_weights
 
     uniform = hexagonal_sheet(12)
     graded = refine(refine(hexagonal_sheet(12), _disc(7.0)), _disc(4.0))
@@ -182,7 +182,7 @@ def test_weighted_potential_derivatives_and_the_unweighted_path(rng):
 def test_weights_travel_with_the_state(tmp_path):
     from ase_sheet import RepulsivePotential
     from ase_sheet.analysis.state import load_state
-    from ase_sheet.refinement import area_weights
+    from ase_sheet.mesh.refinement import area_weights
 
     g = refine(hexagonal_sheet(6), _disc(3.0))
     g.calc = SheetCalculator(k=1.0, J=0.01, potentials=[
@@ -201,7 +201,7 @@ def test_weights_are_stored_packed_bit_exact_and_the_list_form_still_reads():
     import json
 
     from ase_sheet import RepulsivePotential
-    from ase_sheet.refinement import area_weights
+    from ase_sheet.mesh.refinement import area_weights
     from ase_sheet.terms import PACKED, term_from_dict, unpack_array
 
     w = area_weights(refine(refine(hexagonal_sheet(20), _disc(8.0)), _disc(4.0)))

@@ -5,7 +5,7 @@ import pytest
 from ase.io import read, write
 
 from ase_sheet import SheetCalculator, dihedral_angles, meshes, reference_shape, relax
-from ase_sheet.lattice import Topology
+from ase_sheet.mesh.lattice import Topology
 
 
 def _fd(atoms, fn, h=1e-5):

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from ase import Atoms
 
-from ..lattice import Topology
+from ..mesh.lattice import Topology
 
 
 @dataclass

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
-from ..lattice import Topology
+from ..mesh.lattice import Topology
 from ..outputs import check_output, replacing
 from .curvature import triangle_curvatures
 

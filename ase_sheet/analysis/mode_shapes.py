@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
-from ..lattice import Topology
+from ..mesh.lattice import Topology
 from ..outputs import check_output, replacing
 from .fields import EXPORT_SUFFIXES, write_mesh
 

@@ -13,7 +13,7 @@ import numpy as np
 from ase import Atoms
 
 from ..calculator import SheetCalculator
-from ..lattice import INFO_KEY, Topology
+from ..mesh.lattice import INFO_KEY, Topology
 from ..relaxation import convergence_of
 
 

@@ -3,7 +3,7 @@
 Every kernel is compiled with ``cache=True`` and allocates only scratch space outside
 its loop.  Force kernels *add* into a caller-owned ``forces`` (N, 3) array; Hessian
 kernels *add* 3x3 blocks into a CSR ``data`` array through a precomputed ``slots``
-map (see :mod:`ase_sheet.hessian`).
+map (see :mod:`ase_sheet.bonded.pattern`).
 
 Their compiled code is cached outside the package (:mod:`.cache`): a cache inside an
 installed package's folder outlives ``pip uninstall`` and turns the folder into an

@@ -1,7 +1,7 @@
 """The lattice's membrane energy on a graded sheet's closure triangles.
 
 E_T = (k A_T / sqrt3) sum_d (|g_d| - 1)^2 with g_d = F u_d = sum_i c[d, i] r_i:
-eq. (1) of :mod:`ase_sheet.graded_moduli` (the energy density of the Seung–Nelson
+eq. (1) of :mod:`ase_sheet.bonded.closure` (the energy density of the Seung–Nelson
 springs, Seung & Nelson 1988).  Each g_d is a "spring" between weighted combinations
 of the triangle's three nodes, so its gradient and Hessian are a spring's, spread by
 the coefficients c.

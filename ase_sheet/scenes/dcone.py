@@ -28,13 +28,13 @@ import numpy as np
 from ase import Atoms
 from ase.constraints import FixCartesian
 
-from .. import meshes
 from ..analysis.curvature import triangle_curvatures
 from ..analysis.state import state_summary
 from ..budget import lattice_nodes
 from ..constraints import MirrorSymmetry
-from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
+from ..mesh import shapes
+from ..mesh.lattice import Topology
 from ..outputs import save_figure
 from ..terms import RingSupport
 from .base import ParameterError, Scene, SceneCheck, parameter, register_scene, scene_of
@@ -74,7 +74,7 @@ class DConeScene(Scene):
 
     @cached_property
     def mesh(self) -> Atoms:
-        return meshes.disc(self.radius, spacing=self.spacing)
+        return shapes.disc(self.radius, spacing=self.spacing)
 
     def estimated_nodes(self) -> float:
         return lattice_nodes(math.pi * self.radius**2, self.spacing)
@@ -140,14 +140,14 @@ class DConeScene(Scene):
 
     def prolong(self, coarse: Atoms) -> Atoms:
         """This disc with ``coarse``'s shape (a state of :meth:`coarser`) interpolated
-        linearly at its nodes (:func:`~ase_sheet.meshes.interpolate`), mirror-symmetric,
+        linearly at its nodes (:func:`~ase_sheet.mesh.shapes.interpolate`), mirror-symmetric,
         the centre at -depth."""
         flat = scene_of(coarse).mesh
         atoms = self.build()
         # through the constraints: an image node takes its master's mirror image (the
         # extrapolation beyond the coarse disc's edge need not be symmetric), the
         # centre and the pin keep their held coordinates
-        atoms.set_positions(meshes.interpolate(
+        atoms.set_positions(shapes.interpolate(
             flat.positions, Topology.from_atoms(flat).triangles, coarse.positions,
             self.mesh.positions))
         return atoms

@@ -11,7 +11,7 @@ small) the ridge's energy is E ~ kappa alpha^(7/3) (X/h)^(1/3), its bending ener
 times its stretching energy, and its width and sag scale as h^(1/3) X^(2/3).
 
 Why this and not the "boat" of the Science paper (two 60-degree wedges cut out and
-joined, :func:`ase_sheet.meshes.boat`): with free edges the boat's ridge is one
+joined, :func:`ase_sheet.mesh.shapes.boat`): with free edges the boat's ridge is one
 feature among the cones' bending around each vertex and the free edges' curl, so its
 energy cannot be read off a sheet of a few thousand nodes; the frame leaves only the
 ridge (and the vertices' cores).
@@ -32,13 +32,13 @@ import numpy as np
 from ase import Atoms
 from ase.constraints import FixAtoms
 
-from .. import meshes
 from ..analysis.state import state_summary
+from ..bonded.rest_angles import dihedral_angles
 from ..budget import lattice_nodes
-from ..calculator import dihedral_angles
 from ..constraints import MirrorSymmetry
-from ..lattice import Topology
 from ..material import J_from_thickness, bending_modulus
+from ..mesh import shapes
+from ..mesh.lattice import Topology
 from ..outputs import save_figure
 from .base import ParameterError, Scene, SceneCheck, parameter, register_scene
 
@@ -84,7 +84,7 @@ class RidgeScene(Scene):
     @cached_property
     def mesh(self) -> Atoms:
         """The flat sheet (rest state): x along the ridge, bonds along x."""
-        return meshes.rectangle(self.length, self.width, spacing=self.spacing)
+        return shapes.rectangle(self.length, self.width, spacing=self.spacing)
 
     def estimated_nodes(self) -> float:
         return lattice_nodes(self.length * self.width, self.spacing)
@@ -99,7 +99,7 @@ class RidgeScene(Scene):
             raise ValueError(f"ridge: start must be 'fold', got {start!r}")
         atoms = self.mesh.copy()
         atoms.positions = fold(self.mesh.positions, self.angle)
-        atoms.set_constraint([FixAtoms(meshes.boundary_nodes(atoms)),
+        atoms.set_constraint([FixAtoms(shapes.boundary_nodes(atoms)),
                               MirrorSymmetry.from_atoms(self.mesh)])
         self.apply(atoms)
         return atoms
@@ -117,7 +117,7 @@ class RidgeScene(Scene):
         flat = self.mesh.positions
         if len(atoms) != len(flat):
             raise ValueError(f"ridge: {len(atoms)} atoms, the scene's sheet has {len(flat)}")
-        frame = meshes.boundary_nodes(self.mesh)
+        frame = shapes.boundary_nodes(self.mesh)
         p = atoms.positions
         off = frame[np.abs(flat[frame, 1]) > 1e-9 * self.spacing]
         present = 2.0 * float(np.median(np.arctan2(p[off, 2], np.abs(p[off, 1]))))

@@ -14,9 +14,8 @@ import numpy as np
 from ase import Atoms
 
 from ...analysis.curvature import triangle_curvatures
-from ...graded_moduli import closure_triangles
-from ...lattice import Topology, rest_positions
-from ...refinement import area_weights
+from ...mesh.lattice import Topology, rest_positions
+from ...mesh.refinement import area_weights, closure_triangles
 
 #: +1 where the potential pushes +z, -1 for -z, in the paper's order 1..6 (Sec. III).
 PUSH = (-1, +1, -1, +1, -1, +1)
@@ -160,7 +159,7 @@ def closure_nodes(atoms: Atoms) -> np.ndarray:
 
 def node_areas(atoms: Atoms) -> np.ndarray | None:
     """(N,) each node's share of the flat area in units of a lattice node's,
-    sqrt3/2 a^2 (:func:`~ase_sheet.refinement.area_weights`) on a graded sheet; None on
+    sqrt3/2 a^2 (:func:`~ase_sheet.mesh.refinement.area_weights`) on a graded sheet; None on
     a hexagonal one (every interior node the same: measured per node, as the paper)."""
     desc = atoms.info.get("ase_sheet", {})
     if desc.get("lattice") == "hexagonal":

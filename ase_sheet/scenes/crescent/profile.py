@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from ase import Atoms
 
-from ...lattice import Topology, rest_positions
+from ...mesh.lattice import Topology, rest_positions
 
 
 def symmetry_line(atoms: Atoms) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ...analysis.state import load_state
-from ...lattice import Topology
+from ...mesh.lattice import Topology
 from ...outputs import save_figure
 from ...relaxation import convergence_of
 from .measure import (

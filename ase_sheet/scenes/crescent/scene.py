@@ -18,10 +18,10 @@ from ase import Atoms
 
 from ...budget import hexagon_nodes, lattice_nodes
 from ...constraints import MirrorSymmetry
-from ...lattice import Topology, hexagonal_sheet
 from ...material import J_from_thickness
-from ...meshes import interpolate
-from ...refinement import area_weights, refine
+from ...mesh.lattice import Topology, hexagonal_sheet
+from ...mesh.refinement import area_weights, refine
+from ...mesh.shapes import interpolate
 from ...terms import RepulsivePotential
 from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene, scene_of
 from ..target import hold
@@ -242,7 +242,7 @@ class CrescentScene(Scene):
 
     def terms(self) -> list:
         """The six RepulsivePotential terms, in the paper's order; per area on a graded
-        sheet (node weights :func:`~ase_sheet.refinement.area_weights`), so that refining
+        sheet (node weights :func:`~ase_sheet.mesh.refinement.area_weights`), so that refining
         changes no physics."""
         w = area_weights(self.sheet()) if self.tip_radius else None
         return [
@@ -312,7 +312,7 @@ class CrescentScene(Scene):
         """This scene's sheet with the positions of ``coarse`` (a state of
         :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
         (:func:`~.transfer.prolong`), lengths doubled, or quadratically
-        (:func:`~ase_sheet.meshes.interpolate` order 2) where the coarse lattice
+        (:func:`~ase_sheet.mesh.shapes.interpolate` order 2) where the coarse lattice
         resolves the crescent (width >= LATTICE_WIDTH spacings); from or onto a graded
         sheet (the same side, or half it), quadratically; the mirror pin as
         ``coarse``'s."""

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from ase import Atoms
 
-from ...lattice import rest_positions
+from ...mesh.lattice import rest_positions
 from ..base import scene_of
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from ase import Atoms
 
-from .budget import hexagon_nodes, require_build
+from ..budget import hexagon_nodes, require_build
 
 INFO_KEY = "ase_sheet"
 _SQRT3 = np.sqrt(3.0)
@@ -387,3 +387,17 @@ def _orient(tri: np.ndarray, n: int) -> np.ndarray:
                     seen[u] = True
                     queue.append(u)
     return tri
+
+
+def same_sheet(desc: dict | None, ref: dict) -> bool:
+    """True when descriptor ``desc`` names the same sheet as ``ref`` (cheap: the
+    hexagonal lattice by its side and spacing, a general sheet by its triangles)."""
+    if desc is None:
+        return False
+    if desc is ref:
+        return True
+    if desc.get("lattice") != ref.get("lattice"):
+        return False
+    if desc.get("lattice") == "hexagonal":
+        return desc["side"] == ref["side"] and desc["spacing"] == ref["spacing"]
+    return np.array_equal(desc["triangles"], ref["triangles"])

@@ -6,10 +6,9 @@ import pytest
 from ase.io import read, write
 
 from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet
-from ase_sheet.graded_moduli import CLOSURE_KEY, RED_GREEN
-from ase_sheet.lattice import INFO_KEY, sheet_from_triangles
-from ase_sheet.meshes import boundary_nodes
-from ase_sheet.refinement import area_weights, refine
+from ase_sheet.mesh.lattice import INFO_KEY, sheet_from_triangles
+from ase_sheet.mesh.refinement import CLOSURE_KEY, RED_GREEN, area_weights, refine
+from ase_sheet.mesh.shapes import boundary_nodes
 
 STRAIN = np.array([[0.1, 0.04], [0.04, -0.05]])  # 10 %: far beyond linear elasticity
 
@@ -89,7 +88,7 @@ def test_one_thickness_bends_every_level_as_the_continuum():
     assert density == pytest.approx(kappa / (2 * R * R), rel=0.015)
     # the control: the springs-only mesh with J/4 on hinges between fine triangles
     c = _springs_only(a)
-    from ase_sheet.lattice import Topology
+    from ase_sheet.mesh.lattice import Topology
     topo = Topology.from_atoms(c)
     fine = (topo.rest_lengths < 0.75)
     ends = topo.hinges[:, :2]
@@ -111,7 +110,7 @@ def test_graded_sheets_keep_their_treatment_through_a_trajectory(tmp_path):
 
 def test_what_a_graded_sheet_refuses():
     sheet = refine(hexagonal_sheet(4), _disc(2.0))
-    from ase_sheet.lattice import Topology
+    from ase_sheet.mesh.lattice import Topology
     nb = Topology.from_atoms(sheet).n_bonds
     for kwargs, match in (({"k": np.ones(nb), "J": 1.0}, "k is one number"),
                           ({"J": 1.0, "rest_lengths": np.ones(nb)}, "rest_lengths")):

@@ -12,7 +12,7 @@ Regions are chosen by triangle: a boolean mask (T,), triangle indices, or a
 predicate called with the (T, 2) triangle centroids.  A predicate symmetric in y keeps
 the sheet mirror-symmetric about y = 0 (red and green splits are geometric), so
 :class:`~ase_sheet.MirrorSymmetry` applies.  The result is a general sheet
-(:func:`~ase_sheet.lattice.sheet_from_triangles`): its triangles and rest lengths
+(:func:`~ase_sheet.mesh.lattice.sheet_from_triangles`): its triangles and rest lengths
 travel with the atoms through ``.traj`` and ``ase.db``.  Lattice units throughout.
 
 Red-green closure: Bank, Sherman & Weiser (1983), "Refinement algorithms and data
@@ -26,9 +26,34 @@ from collections.abc import Callable
 import numpy as np
 from ase import Atoms
 
-from .budget import require_build
-from .graded_moduli import CLOSURE_KEY, RED_GREEN
+from ..budget import require_build
 from .lattice import INFO_KEY, Topology, bond_indices, sheet_from_triangles
+
+#: A graded sheet's descriptor says ``{CLOSURE_KEY: RED_GREEN}`` (set by :func:`refine`).
+CLOSURE_KEY = "closure"
+RED_GREEN = "red-green"
+SHAPE_TOL = 1e-9  #: relative: rest sides of a graded sheet are midpoints of exact bonds
+
+
+def is_graded(topo: Topology) -> bool:
+    """True for a sheet made by :func:`~ase_sheet.mesh.refinement.refine`."""
+    return topo.descriptor.get(CLOSURE_KEY) == RED_GREEN
+
+
+def triangle_sides(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
+    """((T, 3) rest lengths, (T, 3) bond indices) of sides (ab, bc, ca) of each
+    triangle (a, b, c)."""
+    tri = topo.triangles
+    idx = bond_indices(topo.bonds, topo.n_nodes, tri, np.roll(tri, -1, axis=1))
+    return topo.rest_lengths[idx], idx
+
+
+def closure_triangles(topo: Topology) -> np.ndarray:
+    """Indices of the triangles that are not equilateral at rest (a graded sheet's
+    closure triangles)."""
+    sides, _ = triangle_sides(topo)
+    return np.flatnonzero(np.ptp(sides, axis=1) > SHAPE_TOL * sides.max(axis=1))
+
 
 #: Triangles whose angles differ from 60 degrees by more than this (rad) are closure
 #: (green) triangles: refine() refuses to split them again.
@@ -72,7 +97,7 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     """A new flat sheet: ``sheet``'s triangles in ``where`` refined red, the rest
     closed conformingly (module docstring).  ``sheet`` must be flat and at rest (a
     reference mesh, not a relaxed state: carry a state over with
-    :func:`~ase_sheet.meshes.interpolate`).  Raises ValueError when a chosen or a
+    :func:`~ase_sheet.mesh.shapes.interpolate`).  Raises ValueError when a chosen or a
     closing triangle is a closure triangle of an earlier level."""
     topo = Topology.from_atoms(sheet)
     p = sheet.get_positions()

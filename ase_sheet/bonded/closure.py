@@ -1,9 +1,9 @@
-"""The Seung–Nelson continuum on a red-green graded sheet (issue 14, item 2).
+"""The Seung–Nelson continuum on a red-green graded sheet.
 
 On the equilateral lattice the spring and hinge constants do not depend on the spacing
 (Y2D = 2k/sqrt3, nu = 1/3, kappa = sqrt3 J / 2; Seung & Nelson 1988), so the red
 triangles of every level keep k and J.  The green (closure) triangles of
-:func:`~ase_sheet.refinement.refine` are 30-60-90 halves of a lattice triangle, and
+:func:`~ase_sheet.mesh.refinement.refine` are 30-60-90 halves of a lattice triangle, and
 springs on them are not that continuum (a uniform strain leaves forces at the
 transition).  Here:
 
@@ -28,21 +28,18 @@ graded when its descriptor says ``"closure": "red-green"`` (set by ``refine``).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
-from .lattice import Topology, bond_indices
+from ..kernels.membrane import membrane_energy_forces, membrane_hessian
+from ..mesh.lattice import Topology, bond_indices
+from ..mesh.refinement import SHAPE_TOL, closure_triangles, is_graded, triangle_sides
+from .base import BondedTerm, Bonding
+from .pattern import block_slots
 
-CLOSURE_KEY = "closure"
-RED_GREEN = "red-green"
 _SQRT3 = np.sqrt(3.0)
-_SHAPE_TOL = 1e-9  # relative: rest sides are midpoints of exact lattice bonds
-
-
-def is_graded(topo: Topology) -> bool:
-    """True for a sheet made by :func:`~ase_sheet.refinement.refine`."""
-    return topo.descriptor.get(CLOSURE_KEY) == RED_GREEN
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,21 +61,6 @@ class GradedModuli:
     hinge_weight: np.ndarray
 
 
-def triangle_sides(topo: Topology) -> tuple[np.ndarray, np.ndarray]:
-    """((T, 3) rest lengths, (T, 3) bond indices) of sides (ab, bc, ca) of each
-    triangle (a, b, c)."""
-    tri = topo.triangles
-    idx = bond_indices(topo.bonds, topo.n_nodes, tri, np.roll(tri, -1, axis=1))
-    return topo.rest_lengths[idx], idx
-
-
-def closure_triangles(topo: Topology) -> np.ndarray:
-    """Indices of the triangles that are not equilateral at rest (a graded sheet's
-    closure triangles)."""
-    sides, _ = triangle_sides(topo)
-    return np.flatnonzero(np.ptp(sides, axis=1) > _SHAPE_TOL * sides.max(axis=1))
-
-
 def _heron(s: np.ndarray) -> np.ndarray:
     a, b, c = np.sort(s, axis=1)[:, ::-1].T  # a >= b >= c: Kahan's stable form
     return 0.25 * np.sqrt((a + (b + c)) * (c - (a - b)) * (c + (a - b)) * (a + (b - c)))
@@ -96,8 +78,8 @@ def graded_moduli(topo: Topology) -> GradedModuli:
     # of uv: |um| = L/2 (lattice direction), |mw| = L sqrt3/2, |wu| = L (lattice direction)
     srt = np.sort(s, axis=1)
     L = srt[:, 2]
-    ok = (np.abs(srt[:, 0] - 0.5 * L) <= _SHAPE_TOL * L) & (
-        np.abs(srt[:, 1] - 0.5 * _SQRT3 * L) <= _SHAPE_TOL * L)
+    ok = (np.abs(srt[:, 0] - 0.5 * L) <= SHAPE_TOL * L) & (
+        np.abs(srt[:, 1] - 0.5 * _SQRT3 * L) <= SHAPE_TOL * L)
     if not ok.all():
         t = int(green[np.flatnonzero(~ok)[0]])
         raise ValueError(
@@ -139,3 +121,72 @@ def graded_moduli(topo: Topology) -> GradedModuli:
         hinge_weight=hinge_weight,
     )
 
+
+
+_GRADED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SLOTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _graded_of(topo: Topology) -> GradedModuli:
+    """graded_moduli(topo), once per topology (a study builds a calculator per point)."""
+    gm = _GRADED.get(topo)
+    if gm is None:
+        gm = _GRADED[topo] = graded_moduli(topo)
+    return gm
+
+
+class ClosureMembrane(BondedTerm):
+    """A graded sheet's continuum: bond shares of k and discrete-shells hinge weights
+    for every term (``prepare``), the lattice's membrane (1) on the closure triangles."""
+
+    energies = ("stretching",)
+
+    def __init__(self, bonding: Bonding, gm: GradedModuli):
+        self.gm = gm
+        self.k = float(bonding.lattice_k[0])
+        self.topology = bonding.topology
+
+    @classmethod
+    def prepare(cls, bonding: Bonding) -> None:
+        topo = bonding.topology
+        if not is_graded(topo):
+            return
+        if bonding.lattice_k.size != 1:
+            raise ValueError("on a graded sheet k is one number (the lattice's spring "
+                             "constant): the closure triangles' membrane is built from it")
+        if bonding.parameters.get("rest_lengths") is not None:
+            raise ValueError("a graded sheet's membrane is built from its flat rest "
+                             "lengths: rest_lengths cannot be replaced on it")
+        gm = _graded_of(topo)
+        bonding.k = bonding.lattice_k[0] * gm.bond_share
+        if bonding.J.size == 1:
+            bonding.J = bonding.J[0] * gm.hinge_weight
+        bonding.J_flat = bonding.J
+        bonding.rescaled = True
+
+    @classmethod
+    def build(cls, bonding: Bonding) -> ClosureMembrane | None:
+        if not is_graded(bonding.topology):
+            return None
+        gm = _graded_of(bonding.topology)
+        return cls(bonding, gm) if len(gm.triangles) else None
+
+    def energy_forces(self, pos, forces, parts, want):
+        gm = self.gm
+        return (membrane_energy_forces(pos, gm.triangles, gm.coefficients, gm.areas,
+                                       self.k, forces, parts[0], want),)
+
+    def hessian_values(self, pos, pattern, data):
+        gm = self.gm
+        membrane_hessian(pos, gm.triangles, gm.coefficients, gm.areas, self.k,
+                         self._slots(pattern), data)
+
+    def _slots(self, pattern) -> np.ndarray:
+        """(9 G, 9) Hessian slots of the closure triangles' node-pair blocks, once per
+        topology."""
+        slots = _SLOTS.get(self.topology)
+        if slots is None:
+            tri = self.gm.triangles
+            slots = _SLOTS[self.topology] = block_slots(
+                pattern, np.repeat(tri, 3, axis=1).ravel(), np.tile(tri, (1, 3)).ravel())
+        return slots

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .lattice import Topology
+from ..mesh.lattice import Topology
 
 
 @dataclass(frozen=True, eq=False)

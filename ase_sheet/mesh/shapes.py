@@ -16,7 +16,7 @@ import math
 import numpy as np
 from ase import Atoms
 
-from .budget import hexagon_nodes, require_build
+from ..budget import hexagon_nodes, require_build
 from .lattice import Topology, hexagonal_sheet, sheet_from_triangles
 
 

@@ -1,0 +1,153 @@
+"""Contact penalties: a wall, a spherical indenter and a ring support (stiffness/2 gap^2)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ExternalTerm, _checked_positive, _checked_vector
+
+
+class _Penalty(ExternalTerm):
+    """One-sided harmonic contact: U = stiffness/2 * sum_i max(0, g_i)^2 for a gap
+    function g (penetration depth, length units) of each node; subclasses give g, its
+    gradient and its Hessian per node."""
+
+    def __init__(self, stiffness: float):
+        self._k = _checked_positive("stiffness", stiffness)
+
+    stiffness = property(lambda self: self._k, doc="energy / length^2")
+
+    def _gap(self, pos: np.ndarray):
+        """(g (N,), dg/dr (N, 3)) for positions (N, 3)."""
+        raise NotImplementedError
+
+    def _gap_hessian(self, pos: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """d2g/dr2 (M, 3, 3) at the active nodes (zero for flat gaps)."""
+        return np.zeros((int(active.sum()), 3, 3))
+
+    def contact_forces(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) the magnitude of the contact force on each node (stiffness times the
+        penetration; 0 where a node does not touch), force units."""
+        g, _ = self._gap(np.asarray(positions, dtype=float))
+        return self._k * np.maximum(g, 0.0)
+
+    def energy_forces(self, pos_t, forces_t, node_energies):
+        g, dg = self._gap(pos_t.T)
+        on = g > 0
+        gp = np.where(on, g, 0.0)
+        forces_t -= (self._k * gp)[None, :] * dg.T
+        e = 0.5 * self._k * gp * gp
+        if node_energies is not None:
+            node_energies += e
+        return float(e.sum())
+
+    def hessian_blocks(self, positions, blocks):
+        g, dg = self._gap(positions)
+        on = g > 0
+        if not on.any():
+            return
+        d = dg[on]
+        blocks[on] += self._k * (d[:, :, None] * d[:, None, :]
+                                 + g[on, None, None] * self._gap_hessian(positions, on))
+
+
+class PlaneWall(_Penalty):
+    """A flat wall through ``point`` (3,) with unit ``normal`` (3,) pointing to the
+    allowed side: nodes behind it are pushed out, U = stiffness/2 * sum max(0,
+    -(r - point).n)^2 (stiffness in energy / length^2).  A floor or a clamping plane."""
+
+    def __init__(self, point, normal, stiffness: float = 10.0):
+        super().__init__(stiffness)
+        self._p = _checked_vector("point", point)
+        self._n = _checked_vector("normal", normal, unit=True)
+
+    point = property(lambda self: self._p, doc="(3,) a point of the wall")
+    normal = property(lambda self: self._n, doc="(3,) unit normal, to the allowed side")
+
+    def _gap(self, pos):
+        g = -(pos - self._p) @ self._n
+        return g, np.broadcast_to(-self._n, pos.shape)
+
+    def todict(self):
+        return self.term_dict(point=self._p.tolist(), normal=self._n.tolist(),
+                              stiffness=self._k)
+
+
+class SphereIndenter(_Penalty):
+    """A rigid sphere (``center`` (3,), ``radius``) that nodes cannot enter:
+    U = stiffness/2 * sum max(0, radius - |r - center|)^2.  Displacement control: move
+    ``center`` (``calc.set(potentials=...)``) and read the force it exerts on the
+    sheet from ``calc.get_term_forces()`` (the sheet pushes back with minus that)."""
+
+    def __init__(self, center, radius: float, stiffness: float = 10.0):
+        super().__init__(stiffness)
+        self._c = _checked_vector("center", center)
+        self._r = _checked_positive("radius", radius)
+
+    center = property(lambda self: self._c, doc="(3,) sphere centre, length units")
+    radius = property(lambda self: self._r, doc="sphere radius, length units")
+
+    def _gap(self, pos):
+        q = pos - self._c
+        dist = np.linalg.norm(q, axis=1)
+        safe = np.maximum(dist, 1e-300)
+        return self._r - dist, -q / safe[:, None]
+
+    def _gap_hessian(self, pos, active):
+        q = pos[active] - self._c
+        dist = np.linalg.norm(q, axis=1)
+        u = q / dist[:, None]
+        # d2(-|q|)/dq2 = -(I - u u^T) / |q|
+        return -(np.eye(3) - u[:, :, None] * u[:, None, :]) / dist[:, None, None]
+
+    def todict(self):
+        return self.term_dict(center=self._c.tolist(), radius=self._r, stiffness=self._k)
+
+
+class RingSupport(_Penalty):
+    """A circular rim (``center`` (3,), ``radius`` in the plane normal to z, the
+    support's edge a tube of radius ``tube``) that nodes rest on:
+    U = stiffness/2 * sum max(0, tube - rho_i)^2 with rho the distance of a node from
+    the circle.  The d-cone's support (a sheet pushed into a ring)."""
+
+    def __init__(self, center, radius: float, tube: float = 0.5, stiffness: float = 10.0):
+        super().__init__(stiffness)
+        self._c = _checked_vector("center", center)
+        self._R = _checked_positive("radius", radius)
+        self._a = _checked_positive("tube", tube)
+
+    center = property(lambda self: self._c, doc="(3,) ring centre, length units")
+    radius = property(lambda self: self._R, doc="ring radius, length units")
+    tube = property(lambda self: self._a, doc="radius of the rim's cross-section")
+
+    def _geometry(self, pos):
+        q = pos - self._c
+        s = q.copy()
+        s[:, 2] = 0.0
+        rs = np.linalg.norm(s, axis=1)
+        axis = rs < 1e-12 * self._R
+        # on the axis every point of the circle is nearest: take any (the x one), so
+        # that rho = sqrt(R^2 + z^2) and not |z| (the circle is not at its centre)
+        shat = np.where(axis[:, None], np.array([1.0, 0.0, 0.0]),
+                        s / np.where(axis, 1.0, rs)[:, None])
+        rs = np.where(axis, 1e-300, rs)
+        d = q - self._R * shat  # from the nearest point of the circle to the node
+        rho = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        return d, rho, shat, rs
+
+    def _gap(self, pos):
+        d, rho, _, _ = self._geometry(pos)
+        return self._a - rho, -d / rho[:, None]
+
+    def _gap_hessian(self, pos, active):
+        d, rho, shat, rs = self._geometry(pos[active])
+        dhat = d / rho[:, None]
+        pxy = np.diag([1.0, 1.0, 0.0])
+        # dd/dr = I - (R/|s|) (P_xy - s^ s^T); d2rho/dr2 = (dd/dr - d^ d^T) / rho
+        dd = np.eye(3) - (self._R / rs)[:, None, None] * (
+            pxy - shat[:, :, None] * shat[:, None, :])
+        return -(dd - dhat[:, :, None] * dhat[:, None, :]) / rho[:, None, None]
+
+    def todict(self):
+        return self.term_dict(center=self._c.tolist(), radius=self._R, tube=self._a,
+                              stiffness=self._k)

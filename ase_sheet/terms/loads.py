@@ -1,0 +1,92 @@
+"""Loads and ties: a uniform force on every node, springs between chosen node pairs."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ExternalTerm, _checked_positive, _checked_vector, node_block_triplets
+
+
+class BodyForce(ExternalTerm):
+    """The same force ``force`` (3,) on every node (gravity, a uniform pressure on a
+    nearly flat sheet): U = -force . sum_i r_i; energy / length."""
+
+    def __init__(self, force):
+        self._f = _checked_vector("force", force)
+
+    force = property(lambda self: self._f, doc="(3,) force per node")
+
+    def energy_forces(self, pos_t, forces_t, node_energies):
+        forces_t += self._f[:, None]
+        e = -(self._f @ pos_t)
+        if node_energies is not None:
+            node_energies += e
+        return float(e.sum())
+
+    def hessian_blocks(self, positions, blocks):
+        pass  # linear in the positions
+
+    def todict(self):
+        return self.term_dict(force=self._f.tolist())
+
+
+class PairSpring(ExternalTerm):
+    """Harmonic springs between chosen node pairs: U = stiffness/2 sum_p (|r_j - r_i| -
+    rest_p)^2 over ``pairs`` (P, 2), with ``rest`` scalar or (P,) (length units).  A
+    tether, a soft join of two cut edges, or a pull between two clamps; it couples the
+    nodes of each pair (:meth:`hessian_couplings`).  Its net force on the sheet is
+    zero: it is internal."""
+
+    def __init__(self, pairs, rest, stiffness: float = 1.0):
+        self._p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        if len(self._p) == 0 or np.any(self._p < 0) or np.any(self._p[:, 0] == self._p[:, 1]):
+            raise ValueError("pairs must be (P, 2) node indices >= 0, two different nodes each")
+        self._L = np.broadcast_to(np.asarray(rest, dtype=float), (len(self._p),)).copy()
+        if not np.all(np.isfinite(self._L)) or np.any(self._L < 0):
+            raise ValueError(f"rest must be finite lengths >= 0, got {rest!r}")
+        self._k = _checked_positive("stiffness", stiffness)
+
+    pairs = property(lambda self: self._p.copy(), doc="(P, 2) node pairs")
+
+    def check_nodes(self, n_nodes: int) -> None:
+        if self._p.max() >= n_nodes:
+            raise ValueError(f"PairSpring joins node {int(self._p.max())}, beyond this sheet's "
+                             f"{n_nodes} nodes")
+
+    def _stretch(self, pos):
+        d = pos[self._p[:, 1]] - pos[self._p[:, 0]]
+        L = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
+        return d, L, L - self._L
+
+    def energy_forces(self, pos_t, forces_t, node_energies):
+        d, L, x = self._stretch(pos_t.T)
+        f = (self._k * x / L)[:, None] * d  # on node i; minus that on node j
+        np.add.at(forces_t.T, self._p[:, 0], f)
+        np.add.at(forces_t.T, self._p[:, 1], -f)
+        e = 0.5 * self._k * x * x
+        if node_energies is not None:
+            np.add.at(node_energies, self._p[:, 0], 0.5 * e)
+            np.add.at(node_energies, self._p[:, 1], 0.5 * e)
+        return float(e.sum())
+
+    def _blocks(self, positions):
+        d, L, x = self._stretch(positions)
+        u = d / L[:, None]
+        uu = u[:, :, None] * u[:, None, :]
+        return self._k * (uu + (x / L)[:, None, None] * (np.eye(3) - uu))
+
+    def hessian_blocks(self, positions, blocks):
+        K = self._blocks(positions)
+        np.add.at(blocks, self._p[:, 0], K)
+        np.add.at(blocks, self._p[:, 1], K)
+
+    def hessian_couplings(self, positions):
+        K = self._blocks(positions)
+        i, j = self._p[:, 0], self._p[:, 1]
+        r1, c1, v1 = node_block_triplets(i, j, -K)
+        r2, c2, v2 = node_block_triplets(j, i, -K)
+        return np.concatenate([r1, r2]), np.concatenate([c1, c2]), np.concatenate([v1, v2])
+
+    def todict(self):
+        return self.term_dict(pairs=self._p.tolist(), rest=self._L.tolist(),
+                              stiffness=self._k)
