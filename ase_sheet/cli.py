@@ -37,9 +37,10 @@ from .analysis.fields import EXPORT_SUFFIXES, write_fields
 from .analysis.mode_shapes import write_mode_shapes
 from .analysis.state import StateError, load_state, state_summary, to_json
 from .budget import SheetTooLarge, require_relaxation
+from .convergence import DEFAULT_FMAX
 from .modes import lowest_modes, verdict_line
 from .outputs import OutputError, check_output, check_outputs, publish, staged, write_text
-from .relaxation import ConvergenceWarning
+from .relaxation import METHODS, ConvergenceWarning, Recording
 from .scenes import (
     ParameterError,
     hold,
@@ -109,7 +110,7 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
         atoms, result, check, coarse, (history, search_error) = cold_relax(
             scene, levels, args.start, prepare=prepare, log=log, method=args.method,
-            fmax=args.fmax, trajectory=str(out), overwrite=args.overwrite, quiet=args.quiet)
+            fmax=args.fmax, trajectory=Recording(str(out), overwrite=args.overwrite))
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:
@@ -442,8 +443,8 @@ def _add_scene_parser(sub, cls) -> argparse.ArgumentParser:
                    "the same physical scene on coarser lattices; default: as many as "
                    f"the scene offers, up to {cls.coarse_levels}; 0: the start state "
                    "itself)")
-    c.add_argument("--method", default="newton", choices=["newton", "cg", "lbfgs", "fire"])
-    c.add_argument("--fmax", type=_positive, default=1e-9, help="force tolerance (k a)")
+    c.add_argument("--method", default="newton", choices=list(METHODS))
+    c.add_argument("--fmax", type=_positive, default=DEFAULT_FMAX, help="force tolerance (k a)")
     c.add_argument("-o", "--output", default=f"{cls.name}.traj",
                    help=f"trajectory (.traj); the summary goes beside it as .json "
                    f"(default {cls.name}.traj)")

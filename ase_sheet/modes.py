@@ -3,7 +3,7 @@ they say: a minimum, a saddle (with its index), or undetermined (and why).
 
 Vanishing forces make a stationary point, not a minimum: a flat disc compressed by a
 clamped rim is stationary and unstable.  The Hessian is reduced with the map Newton
-uses (:func:`~ase_sheet.newton.reduction_matrix`: mirror symmetry, fixed and
+uses (:func:`~ase_sheet.linalg.reduction_matrix`: mirror symmetry, fixed and
 constrained nodes), scaled so that its eigenvalues are curvatures per unit
 displacement of the full sheet (d^2E / |dx|^2, k units), and factored once with
 symmetric pivoting: the signs of the factor's diagonal are the inertia (Sylvester's
@@ -24,7 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 from ase import Atoms
 
-from .newton import ReducedHessian, dissection_order, reduction_matrix
+from .linalg import ReducedHessian, dissection_order, reduction_matrix
 
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
 #: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free

@@ -121,7 +121,7 @@ def main(argv=None) -> int:
 
     standard = CrescentScene.create()
     t = time.perf_counter()
-    base, res, check, _, _ = cold_relax(standard, fmax=1e-9, log=None, quiet=True)
+    base, res, check, _, _ = cold_relax(standard, fmax=1e-9, log=None)
     cold = time.perf_counter() - t
     if not check.ok:
         raise SystemExit(f"the standard scene's cold start failed its check: {check.message}")
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
     def fine(label: str, scene, scale: float = 1.0, source=None):
         t = time.perf_counter()
         atoms = scene.prolong(base if source is None else source)
-        r = relax(atoms, fmax=1e-9, prelude=None, quiet=True)
+        r = relax(atoms, fmax=1e-9, prelude=None, log=None)
         wall = time.perf_counter() - t
         rows.append(_row(label, scene, atoms, r, wall, scale))
         print(f"{label}: {wall:.1f} s, {r.steps} steps, {r.status}", file=sys.stderr)

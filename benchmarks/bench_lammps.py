@@ -334,14 +334,14 @@ def main(argv=None) -> int:
         ref = crescent(**scene)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            relax(ref, fmax=1e-10, quiet=True)
+            relax(ref, fmax=1e-10, log=None)
     cont = ref.copy()
     cont.calc = ref.calc
     cont.info = dict(ref.info)
     set_amplitude(cont, 1.1 * cont.info["crescent"]["amplitude"])
     x0 = cont.positions.copy()
     t = time.perf_counter()
-    res = relax(cont, fmax=1e-10, quiet=True)
+    res = relax(cont, fmax=1e-10, log=None)
     t_newton = time.perf_counter() - t
     e_ref = res.energy
     say()

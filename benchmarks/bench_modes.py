@@ -34,7 +34,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            atoms, result, *_ = cold_relax(scene, log=None, quiet=True)
+            atoms, result, *_ = cold_relax(scene, log=None)
         t_relax = time.perf_counter() - t0
         times, v = [], None
         for _ in range(3):

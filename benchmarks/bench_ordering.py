@@ -24,7 +24,8 @@ import scipy.sparse as sp
 from _out import Lines
 from scipy.sparse.linalg import splu
 
-from ase_sheet.newton import SheetNewton, dissection_order
+from ase_sheet.linalg import dissection_order
+from ase_sheet.newton import SheetNewton
 from ase_sheet.scenes import DConeScene
 from ase_sheet.scenes.crescent import CrescentScene
 from ase_sheet.scenes.multilevel import levels_of

@@ -48,7 +48,7 @@ def job(path: str | None, limit: bool, side: int = 60) -> tuple[float, int]:
         set_scene(atoms, H, s["separation"], s["amplitude"] * (H / s["thickness"]) ** 2)
     atoms.get_forces()  # kernels compiled and loaded before the clock starts
     t = time.perf_counter()
-    res = relax(atoms, fmax=1e-9, quiet=True, blas_threads=1 if limit else None)
+    res = relax(atoms, fmax=1e-9, log=None, blas_threads=1 if limit else None)
     wall = time.perf_counter() - t
     if not res.converged:
         raise RuntimeError(f"benchmark point did not converge: {res.message}")
@@ -90,7 +90,7 @@ def main() -> None:
 
             atoms = crescent(side=args.side)
             print("relaxing the standard scene from cold (~2 min at side 60) ...", flush=True)
-            relax(atoms, fmax=1e-9, quiet=True)
+            relax(atoms, fmax=1e-9, log=None)
             path = os.path.join(tmp, "start.traj")
             write(path, atoms)
         rows = []

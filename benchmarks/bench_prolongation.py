@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     standard = CrescentScene.create()
     t = time.perf_counter()
-    base, res, check, _, _ = cold_relax(standard, fmax=1e-9, log=None, quiet=True)
+    base, res, check, _, _ = cold_relax(standard, fmax=1e-9, log=None)
     if not check.ok:
         raise SystemExit(f"the standard scene's cold start failed its check: {check.message}")
     print(f"standard scene cold: {time.perf_counter() - t:.1f} s", file=sys.stderr)
@@ -77,7 +77,7 @@ def main(argv=None) -> int:
                                                 order=order))
             e0 = atoms.get_potential_energy()
             t = time.perf_counter()
-            r = relax(atoms, fmax=1e-9, prelude=None, quiet=True)
+            r = relax(atoms, fmax=1e-9, prelude=None, log=None)
             states[order] = (atoms, e0, r, time.perf_counter() - t)
             print(f"{spec} order {order}: {r.steps} steps, {r.status}", file=sys.stderr)
         for order, (atoms, e0, r, wall) in states.items():

@@ -50,7 +50,7 @@ class Budget(Exception):
 def run(method: str, atoms, budget: float, e_ref: float | None, fmax: float = 1e-10) -> dict:
     from ase.optimize.sciopt import Converged, OptimizerConvergenceError
 
-    from ase_sheet.newton import net_external_force
+    from ase_sheet.convergence import net_external_force
     from ase_sheet.relaxation import make_optimizer
 
     calls0 = atoms.calc.n_evaluations
@@ -166,7 +166,7 @@ def cold_runs(args) -> tuple:
     """Time the cold ``args.paths``: (scene, chain, phase rows, totals per path)."""
     from threadpoolctl import threadpool_limits
 
-    from ase_sheet.newton import net_external_force
+    from ase_sheet.convergence import net_external_force
     from ase_sheet.scenes import multilevel, scene_class
     from ase_sheet.scenes.multilevel import COARSE_FMAX, levels_of
 

@@ -116,14 +116,14 @@ def methods_axis(args, say) -> None:
         warnings.simplefilter("ignore", ConvergenceWarning)
         start = crescent(side=args.side)
         if args.start == "continuation":
-            relax(start, fmax=1e-10, quiet=True)
+            relax(start, fmax=1e-10, log=None)
             set_amplitude(start, 1.1)
         x0 = start.positions.copy()
         ref = start.copy()
         ref.calc = start.calc
         ref.info = dict(start.info)
         t = time.perf_counter()
-        res = relax(ref, fmax=1e-11, quiet=True)
+        res = relax(ref, fmax=1e-11, log=None)
     say(f"reference: SheetNewton to fmax {res.fmax:.1e} (net {max(map(abs, res.net_force)):.1e}), "
         f"{time.perf_counter() - t:.1f} s, E = {res.energy:.12e}")
     qref = measure(ref)
@@ -212,7 +212,7 @@ def lattice_axis(args, say) -> None:
                 atoms = similar_scene(states[near], side / near)
                 find_amplitude(atoms, beta, tol=1e-3, fmax=1e-9,
                                beta_options={"tip_margin": m, "dent_margin": m})
-            res = relax(atoms, fmax=1e-9, quiet=True)
+            res = relax(atoms, fmax=1e-9, log=None)
         wall = time.perf_counter() - t
         r = analyze(atoms, tip_margin=m, dent_margin=m)
         if beta is None:

@@ -42,7 +42,7 @@ def main(argv=None) -> int:
         atoms = crescent()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            relax(atoms, fmax=1e-10, quiet=True)
+            relax(atoms, fmax=1e-10, log=None)
     calc = atoms.calc
     prm = dict(calc.parameters)
     bare = SheetCalculator.from_parameters({**prm, "potentials": []})

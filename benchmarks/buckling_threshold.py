@@ -50,7 +50,7 @@ def strip(length: float, width: float, strain: float):
     atoms.calc = SheetCalculator(thickness=THICKNESS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        relax(atoms, fmax=1e-10, quiet=True, certify=False)
+        relax(atoms, fmax=1e-10, log=None, certify=False)
     assert np.abs(atoms.positions[:, 2]).max() == 0.0  # still flat: stationary
     return atoms, inner
 

@@ -27,7 +27,7 @@ def _relax(atoms, **kw):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return relax(atoms, quiet=True, **kw)
+        return relax(atoms, log=None, **kw)
 
 
 def _sees(res, atoms) -> str:

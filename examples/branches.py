@@ -40,7 +40,7 @@ SAME = 1e-3
 def _relaxed(atoms, fmax: float):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return relax(atoms, fmax=fmax, quiet=True)
+        return relax(atoms, fmax=fmax, log=None)
 
 
 def starts(store: StudyStore, series: str, index: int, fmax: float):
@@ -54,7 +54,7 @@ def starts(store: StudyStore, series: str, index: int, fmax: float):
     for start in scene.starts:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            atoms, result, *_ = cold_relax(scene, start=start, fmax=fmax, quiet=True)
+            atoms, result, *_ = cold_relax(scene, start=start, fmax=fmax, log=None)
         yield f"cold, {start}", atoms, result
     mode = lowest_modes(published, k=1).modes[0]
     for sign in (1.0, -1.0):

@@ -33,7 +33,7 @@ def measure(atoms, beta: float | None, margin: float) -> dict:
         if beta is not None:
             opts = {"tip_margin": margin, "dent_margin": margin}
             amp, _ = find_amplitude(atoms, beta, log=sys.stdout, beta_options=opts)
-    result = relax(atoms, fmax=1e-9, quiet=True)
+    result = relax(atoms, fmax=1e-9, log=None)
     r = analyze(atoms, dent_margin=margin, tip_margin=margin)
     scene = atoms.info["crescent"]
     if "measurement_error" in r["flags"] or not r["flags"]["crescent_found"]:

@@ -38,7 +38,7 @@ def minima(store: StudyStore, series: str, index: int):
     scene_of(published).apply(continued)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        relax(continued, fmax=1e-9, quiet=True)
+        relax(continued, fmax=1e-9, log=None)
     return published, continued
 
 

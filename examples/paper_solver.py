@@ -111,10 +111,10 @@ def neighbour_starts(pts: list[dict], side: int, log=print) -> dict:
             if atoms is None:
                 scene = CrescentScene.create(side=side, thickness=p["h"], separation=p["S"],
                                              amplitude=p["A"])
-                atoms, result, *_ = cold_relax(scene, fmax=1e-9, quiet=True)
+                atoms, result, *_ = cold_relax(scene, fmax=1e-9, log=None)
             else:
                 set_scene(atoms, thickness=p["h"], separation=p["S"], amplitude=p["A"])
-                result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
+                result = relax(atoms, fmax=1e-9, log=None, prelude=None)
             if not result.converged:  # a start must be a minimum, or the sweep says why not
                 raise RuntimeError(f"continuation {sweep}: h {p['h']:g} S {p['S']:g} did not "
                                    f"converge ({result.status}: {result.message})")
@@ -207,7 +207,7 @@ def run_point(p: dict, side: int, budget: float, iterations: int | None = None,
                            "iterations": its}
             positions[key] = pos
         # the converged reference: Newton from the last CG state
-        ref = relax(atoms, fmax=1e-9, quiet=True)
+        ref = relax(atoms, fmax=1e-9, log=None)
         positions["newton"] = atoms.positions.copy()
         out = {**p, "solver": solver, "start": start, "cg_wall": wall, "states": states,
                "newton": {**measure(atoms), "converged": ref.converged},

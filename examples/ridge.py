@@ -30,7 +30,7 @@ def main(argv=None) -> dict:
     scene = RidgeScene(length=args.length, width=args.length, angle=args.angle,
                        thickness=args.thickness, spacing=args.spacing)
     # from the scene's coarser meshes where it has them (docs/cold_start.md)
-    atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, quiet=True)
+    atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, log=None)
     m = scene.measure(atoms)
     print(f"ridge X = {args.length:g} a, h = {args.thickness:g} a, alpha = {args.angle:g}: "
           f"{len(atoms)} nodes, {res.status} in {res.steps} steps, {res.wall_time:.1f} s, "

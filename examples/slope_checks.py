@@ -57,7 +57,7 @@ def fine_seed(store: StudyStore, coarse_seed, side: int, margin: float,
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
         _, history = find_amplitude(atoms, beta, tol=0.001, fmax=1e-9, log=sys.stdout,
                                     beta_options=opts)
-        result = relax(atoms, fmax=1e-9, quiet=True)  # already there: one evaluation
+        result = relax(atoms, fmax=1e-9, log=None)  # already there: one evaluation
     rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
     store.save(atoms, "fine/seed", 0, analyze(atoms, **opts), rec, history, "hold")
 

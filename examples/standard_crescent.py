@@ -18,6 +18,7 @@ from pathlib import Path
 from ase_sheet import crescent, relax
 from ase_sheet.analysis.state import to_json
 from ase_sheet.outputs import OutputError, check_outputs, write_text
+from ase_sheet.relaxation import Recording
 from ase_sheet.scenes.crescent import analyze, write_figures
 
 #: The paper's values where it gives them (Sec. IV.A; beta of the medium series).
@@ -72,7 +73,8 @@ def main(argv=None) -> dict:
     if path is None:
         # default: side 60, h = 0.102, S = 30, A = 1 (beta ~ 2.74)
         atoms = crescent(side=args.side, separation=args.separation, amplitude=args.amplitude)
-        result = relax(atoms, fmax=1e-9, trajectory=args.output, overwrite=args.overwrite)
+        rec = Recording(args.output, overwrite=args.overwrite)
+        result = relax(atoms, fmax=1e-9, trajectory=rec)
         print(f"relaxed: converged {result.converged}, fmax {result.fmax:.1e}, "
               f"{result.wall_time:.0f} s")
         path = args.output

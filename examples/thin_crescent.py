@@ -40,7 +40,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     scene = CrescentScene.create()
     t = time.perf_counter()
-    atoms, result, check, _, _ = cold_relax(scene, fmax=1e-9, quiet=True)
+    atoms, result, check, _, _ = cold_relax(scene, fmax=1e-9, log=None)
     chain = [(scene.thickness, scene.amplitude, result, time.perf_counter() - t,
               scene.measure(atoms))]
     h = scene.thickness
@@ -49,7 +49,7 @@ def main(argv=None) -> dict:
         scene = scene.replace(thickness=h, amplitude=scaled_amplitude(h, scene.separation))
         scene.apply(atoms)
         t = time.perf_counter()
-        result = relax(atoms, fmax=1e-9, prelude=None, quiet=True)
+        result = relax(atoms, fmax=1e-9, prelude=None, log=None)
         m = scene.measure(atoms)
         chain.append((h, scene.amplitude, result, time.perf_counter() - t, m))
         print(f"h {h:.4f}: {result.status}, {result.steps} steps, "

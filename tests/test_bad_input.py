@@ -48,7 +48,7 @@ def test_non_finite_forces_of_a_term_raise_naming_it(value):
     with pytest.raises(TermError, match=r"term 1 \(_Bad\) returned non-finite forces"):
         atoms.get_forces()
     with pytest.raises(TermError, match=r"term 1 \(_Bad\)"):
-        relax(atoms, quiet=True)  # at once: never a degenerate step or a status
+        relax(atoms, log=None)  # at once: never a degenerate step or a status
     hess = _sheet(_BadHessian(value))
     assert np.isfinite(hess.get_forces()).all()
     with pytest.raises(TermError, match=r"term 1 \(_BadHessian\) returned a non-finite Hess"):
@@ -71,11 +71,11 @@ def test_a_finite_term_is_the_control():
 @pytest.mark.parametrize("fmax", [np.inf, np.nan, 0.0, -1.0, "1e-9", True])
 def test_fmax_must_be_a_finite_positive_number(fmax):
     with pytest.raises(ValueError, match="fmax must be a finite number > 0"):
-        relax(_sheet(), fmax=fmax, quiet=True)
+        relax(_sheet(), fmax=fmax, log=None)
 
 
 def test_an_infinite_net_tolerance_still_leaves_the_net_force_out():
-    assert relax(_sheet(), fmax=1e-8, net_tol=np.inf, quiet=True).fmax <= 1e-8
+    assert relax(_sheet(), fmax=1e-8, net_tol=np.inf, log=None).fmax <= 1e-8
 
 
 @pytest.mark.parametrize("spacing", [0, -1, np.nan, "1"])

@@ -86,7 +86,7 @@ def test_two_starts_reach_the_same_state(small_relaxed):
     atoms, _ = small_relaxed
     other = crescent(**SMALL, cone=dict(slope=0.08, dent=1.0))
     assert not np.allclose(other.positions, crescent(**SMALL).positions)
-    r2 = relax(other, fmax=1e-9, quiet=True)
+    r2 = relax(other, fmax=1e-9, log=None)
     assert r2.converged
     same, de, dx = same_state(atoms, other)
     assert same, (de, dx)
@@ -108,7 +108,7 @@ def test_same_state_tells_neighbouring_minima_apart(small_relaxed):
     assert not same and dx > 0.1
     near = crescent(**{**SMALL, "amplitude": 1.01 * SMALL["amplitude"]})
     near.positions = atoms.positions
-    assert relax(near, fmax=1e-9, quiet=True).converged
+    assert relax(near, fmax=1e-9, log=None).converged
     same, de, dx = same_state(atoms, near)
     assert not same and 1e-4 < de < 1e-2, de
 
@@ -132,7 +132,7 @@ def test_escaped_sheet_is_detected():
 def test_non_convergence_is_a_status_and_a_warning():
     atoms = crescent(**SMALL)
     with pytest.warns(ConvergenceWarning, match="did not converge"):
-        r = relax(atoms, method="lbfgs", fmax=1e-9, steps=5, quiet=True)
+        r = relax(atoms, method="lbfgs", fmax=1e-9, steps=5, log=None)
     assert not r.converged and not r.fmax_ok
     assert "step limit" in r.message
 
@@ -140,21 +140,21 @@ def test_non_convergence_is_a_status_and_a_warning():
 def test_relax_holds_blas_to_its_threads_while_it_runs(monkeypatch):
     from threadpoolctl import threadpool_info, threadpool_limits
 
-    import ase_sheet.relaxation as rel
+    import ase_sheet.relaxation.run as rel
 
     seen = []
-    run = rel._run
+    run = rel.run_stage
 
     def spy(opt, fmax, steps):
         seen.append({p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"})
         return run(opt, fmax, steps)
 
-    monkeypatch.setattr(rel, "_run", spy)
+    monkeypatch.setattr(rel, "run_stage", spy)
     with threadpool_limits(limits=2, user_api="blas"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
-            relax(crescent(**SMALL), method="lbfgs", steps=3, quiet=True)
-            relax(crescent(**SMALL), method="lbfgs", steps=3, quiet=True, blas_threads=None)
+            relax(crescent(**SMALL), method="lbfgs", steps=3, log=None)
+            relax(crescent(**SMALL), method="lbfgs", steps=3, log=None, blas_threads=None)
         after = {p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"}
     assert seen == [{1}, {2}] and after == {2}
     with pytest.raises(ValueError, match="blas_threads"):
@@ -170,7 +170,7 @@ def test_fmax_alone_is_not_convergence(small_relaxed):
     atoms = crescent(**SMALL)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        r = relax(atoms, method="cg", fmax=1e-4, quiet=True)
+        r = relax(atoms, method="cg", fmax=1e-4, log=None)
     assert r.fmax_ok and r.fmax <= 1e-4
     assert not r.net_ok and not r.converged and r.status == "not converged"
     assert "do not balance" in r.message
@@ -196,8 +196,8 @@ def test_newton_and_cg_agree_on_a_clamped_disc():
         return atoms
 
     a, b = make(), make()
-    ra = relax(a, fmax=1e-10, quiet=True, prelude=None)
-    rb = relax(b, method="cg", fmax=1e-8, net_tol=np.inf, quiet=True)
+    ra = relax(a, fmax=1e-10, log=None, prelude=None)
+    rb = relax(b, method="cg", fmax=1e-8, net_tol=np.inf, log=None)
     assert ra.converged and rb.fmax_ok
     assert rb.energy == pytest.approx(ra.energy, rel=1e-8)
 
@@ -206,10 +206,10 @@ def test_newton_and_cg_agree_on_a_clamped_disc():
 def test_cg_run_long_reaches_the_newton_state(small_relaxed):
     atoms, r = small_relaxed
     other = crescent(**SMALL)
-    relax(other, method="lbfgs", fmax=1e-4, quiet=True)
+    relax(other, method="lbfgs", fmax=1e-4, log=None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        rc = relax(other, method="cg", fmax=1e-8, quiet=True)
+        rc = relax(other, method="cg", fmax=1e-8, log=None)
     assert rc.energy == pytest.approx(r["energy"], rel=1e-6)
 
 

@@ -78,7 +78,7 @@ def test_depth_continuation_moves_the_centre_and_lowers_the_force(dcone):
     shallow = scene.replace(depth=1.2)
     shallow.apply(a)
     assert a.positions[scene.centre(), 2] == -1.2
-    assert relax(a, fmax=1e-9, quiet=True).converged
+    assert relax(a, fmax=1e-9, log=None).converged
     assert scene_of(a).depth == 1.2
     assert 0 < shallow.measure(a)["dcone"]["force"] < m["dcone"]["force"]
 

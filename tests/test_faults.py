@@ -14,7 +14,8 @@ from ase.constraints import FixAtoms
 from ase_sheet import RepulsivePotential, SheetCalculator, hexagonal_sheet
 from ase_sheet.analysis.state import StateError
 from ase_sheet.cli import main, parse_args
-from ase_sheet.relaxation import ConvergenceWarning, convergence_of, relax
+from ase_sheet.convergence import convergence_of
+from ase_sheet.relaxation import ConvergenceWarning, Log, Prelude, relax
 from ase_sheet.scenes.crescent import analyze
 
 
@@ -131,14 +132,14 @@ def test_bad_values_get_clear_messages():
                      (dict(net_tol=-1.0), "net_tol"), (dict(steps=-1), "steps"),
                      (dict(steps=2.5), "steps"), (dict(prelude="bfgs"), "prelude")):
         with pytest.raises(ValueError, match=what):
-            relax(sheet, quiet=True, **kw)
+            relax(sheet, log=None, **kw)
 
 
 # ----------------------------------------------------------------- stalls, degeneracy
 def test_a_run_without_progress_stops_as_stalled(small_relaxed):
     atoms, _ = small_relaxed
     with pytest.warns(ConvergenceWarning, match="stalled"):
-        r = relax(atoms, method="lbfgs", fmax=1e-20, stall_window=30, quiet=True)
+        r = relax(atoms, method="lbfgs", fmax=1e-20, stall_window=30, log=None)
     assert r.status == "stalled" and not r.converged
     assert r.steps < 200  # not the 10^6-step limit
 
@@ -150,13 +151,13 @@ def test_coincident_nodes_are_named():
     with pytest.raises(FloatingPointError, match=r"coincident nodes \[\[5, 6\]\]"):
         atoms.get_potential_energy()
     with pytest.raises(ValueError, match=r"start state is degenerate.*\[\[5, 6\]\]"):
-        relax(atoms, quiet=True)
+        relax(atoms, log=None)
 
 
 def _relax_broken_at(monkeypatch, step: int, damage):
     """relax() (L-BFGS) on a bent side-4 sheet whose optimiser applies ``damage`` to
     the positions (N, 3) after its ``step``-th step: a run meeting a bad state."""
-    import ase_sheet.relaxation as rel
+    import ase_sheet.relaxation.run as rel
 
     make = rel.make_optimizer
 
@@ -178,7 +179,7 @@ def _relax_broken_at(monkeypatch, step: int, damage):
     atoms = hexagonal_sheet(4)
     atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
     atoms.calc = SheetCalculator(thickness=0.1)
-    return atoms, relax(atoms, method="lbfgs", fmax=1e-9, quiet=True)
+    return atoms, relax(atoms, method="lbfgs", fmax=1e-9, log=None)
 
 
 def test_a_triangle_collapsing_during_relax_is_a_status(monkeypatch):
@@ -269,7 +270,7 @@ def test_newton_converges_in_a_few_steps_at_any_small_deflection():
         atoms.calc = SheetCalculator(thickness=0.1)
         f0 = np.abs(atoms.get_forces()).max()
         res = relax(atoms, fmax=max(1e-7 * f0, 1e-13), net_tol=np.inf, prelude=None,
-                    quiet=True)
+                    log=None)
         assert res.converged and res.steps <= 8, (d, res.steps, res.message)
         stiffness[d] = res.energy / d**2
     linear = [stiffness[d] for d in (1e-6, 1e-5, 1e-4, 1e-3)]
@@ -346,10 +347,10 @@ def test_a_prelude_that_goes_uphill_is_abandoned_for_newton_from_the_start():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        climb = relax(fresh(), method="lbfgs", fmax=1e-6, steps=300, quiet=True)
+        climb = relax(fresh(), method="lbfgs", fmax=1e-6, steps=300, log=None)
     assert climb.energy > 1.0  # the failure mode is real (start energy ~1e-29)
-    alone = relax(fresh(), prelude=None, quiet=True)
-    guarded = relax(fresh(), prelude_fmax=1e-7, quiet=True)  # make the prelude run
+    alone = relax(fresh(), prelude=None, log=None)
+    guarded = relax(fresh(), prelude=Prelude(fmax=1e-7), log=None)  # make the prelude run
     assert guarded.converged and guarded.stages[0]["stopped"].startswith("uphill")
     assert guarded.energy == pytest.approx(alone.energy, rel=1e-10) and alone.energy < 0
 
@@ -364,7 +365,7 @@ def test_progress_lines_count_the_steps_the_status_reports(small_relaxed):
     atoms, _ = small_relaxed
     atoms.positions[:, 2] += 0.05 * np.cos(atoms.positions[:, 0] / 3.0)
     log = io.StringIO()
-    result = relax(atoms, fmax=1e-8, log=log, log_every=0.0)
+    result = relax(atoms, fmax=1e-8, log=Log(log, every=0.0))
     assert result.converged
     lines = log.getvalue().splitlines()
     for stage in result.stages:

@@ -44,10 +44,10 @@ def standard():
     # side 60, h = 0.102, S = 30, A = 1, as the main job relaxes it
     atoms, coarse = multilevel_start(CrescentScene.create(), 2)
     assert [c["nodes"] for c in coarse] == [2791, 3937] and all(c["ok"] for c in coarse)
-    result = relax(atoms, fmax=1e-9, quiet=True, prelude=None)
+    result = relax(atoms, fmax=1e-9, log=None, prelude=None)
     assert result.converged
     # measured where they no longer depend on the path (see the module docstring)
-    relax(atoms, fmax=1e-11, quiet=True, prelude=None)
+    relax(atoms, fmax=1e-11, log=None, prelude=None)
     return atoms, result, analyze(atoms)
 
 
@@ -85,9 +85,9 @@ def test_the_graded_standard_scene_reproduces_its_published_numbers(standard):
     scene = CrescentScene.create(tip_radius=14.0)
     graded = scene.prolong(atoms)
     assert len(graded) == GRADED["nodes"]
-    result = relax(graded, fmax=1e-9, quiet=True, prelude=None)
+    result = relax(graded, fmax=1e-9, log=None, prelude=None)
     assert result.converged
-    relax(graded, fmax=1e-11, quiet=True, prelude=None)
+    relax(graded, fmax=1e-11, log=None, prelude=None)
     m = scene.measure(graded, row_spacing=0.5)
     assert m["flags"]["sharp_tip"] and m["flags"]["lattice_resolved"]
     assert graded.get_potential_energy() == pytest.approx(GRADED["energy"], rel=1e-9)

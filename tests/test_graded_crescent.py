@@ -21,7 +21,7 @@ def graded_small(_small_relaxed_state, tmp_path_factory):
     atoms = load_state(_small_relaxed_state[0])
     scene = scene_of(atoms).replace(tip_radius=4.0)
     graded = scene.prolong(atoms)
-    res = relax(graded, fmax=1e-9, prelude=None, quiet=True)
+    res = relax(graded, fmax=1e-9, prelude=None, log=None)
     path = tmp_path_factory.mktemp("graded") / "g.traj"
     write(path, graded)
     return scene, graded, res, path

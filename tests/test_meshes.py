@@ -162,7 +162,7 @@ def test_boat_is_a_sheet_with_two_cone_points_and_relaxes_to_a_ridge():
     np.testing.assert_allclose(np.sort(sheet.positions[apexes, 0]), [-half, half], atol=1e-12)
     assert np.all(degree[interior] >= 5) and len(apexes) == 2
     sheet.calc = SheetCalculator(thickness=0.1)
-    r = relax(sheet, fmax=1e-8, quiet=True)
+    r = relax(sheet, fmax=1e-8, log=None)
     assert r.converged
     stretch = sheet.calc.get_node_energies(sheet)["stretching"]
     top = sheet.positions[np.argsort(stretch)[-4:]]
@@ -190,7 +190,7 @@ def test_analyze_measures_a_sheet_without_a_scene_generically(tmp_path, capsys):
     atoms.calc = SheetCalculator(thickness=0.5, potentials=[
         BodyForce((0, 0, -1e-3)), PlaneWall((0, 0, -0.2), (0, 0, 1), stiffness=5.0)])
     path = tmp_path / "disc.traj"
-    assert relax(atoms, fmax=1e-9, trajectory=str(path), quiet=True).converged
+    assert relax(atoms, fmax=1e-9, trajectory=str(path), log=None).converged
     assert main(["analyze", str(path)]) == 0
     out = capsys.readouterr().out
     assert "generic measurements only" in out and "converged" in out

@@ -37,15 +37,15 @@ def _annulus():
 
 @pytest.mark.parametrize("build", [_compressed_disc, _annulus])
 def test_a_flat_compressed_sheet_is_a_saddle_and_newton_leaves_it(build):
-    """Relaxed as before verdicts (``leave_saddles=False``) the flat state meets every
+    """Relaxed as before verdicts (``certify="verdict"``) the flat state meets every
     force criterion and used to be called converged; now it is a saddle, and by
     default Newton steps off it along its lowest mode to a buckled minimum."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         flat = build()
-        stay = relax(flat, quiet=True, leave_saddles=False)
+        stay = relax(flat, log=None, certify="verdict")
         sheet = build()
-        left = relax(sheet, quiet=True)
+        left = relax(sheet, log=None)
     assert stay.fmax_ok and stay.net_ok and np.abs(flat.positions[:, 2]).max() == 0.0
     assert not stay.converged and stay.status == "saddle"
     assert stay.verdict["kind"] == "saddle" and stay.verdict["lowest"][0] < -0.01
@@ -62,7 +62,7 @@ def test_a_flat_compressed_sheet_is_a_saddle_and_newton_leaves_it(build):
 def test_a_bumped_start_buckles_without_a_saddle():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = relax(_compressed_disc(0.01), quiet=True)
+        res = relax(_compressed_disc(0.01), log=None)
     assert res.converged and res.saddle_escapes == 0 and res.verdict["kind"] == "minimum"
 
 

@@ -12,8 +12,9 @@ import scipy.sparse as sp
 from ase.constraints import FixAtoms, FixCartesian, FixCom, FixedLine, FixedPlane
 from ase.optimize import LBFGS
 
-from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet
-from ase_sheet.newton import ReducedHessian, SheetNewton, reduction_matrix
+from ase_sheet import MirrorSymmetry, RepulsivePotential, SheetCalculator, hexagonal_sheet, linalg
+from ase_sheet.linalg import ReducedHessian, reduction_matrix
+from ase_sheet.newton import SheetNewton
 
 N = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)  # a mirror-invariant oblique direction
 
@@ -164,9 +165,9 @@ def test_refactor_on_poor_step_is_an_option_of_relax_and_sheet_newton():
         counts[flag] = opt.factorizations
     assert counts[False] < counts[True]
     atoms = scene.build()
-    assert relax(atoms, fmax=1e-3, quiet=True, refactor_on_poor_step=False).fmax_ok
+    assert relax(atoms, fmax=1e-3, log=None, refactor_on_poor_step=False).fmax_ok
     with pytest.raises(TypeError, match="unknown option"):
-        relax(scene.build(), quiet=True, refactor=False)
+        relax(scene.build(), log=None, refactor=False)
 
 
 def test_a_retry_with_a_smaller_radius_replays_the_cg_iterations_bit_for_bit():
@@ -231,15 +232,15 @@ def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
 
     bounded = factor()
     assert bounded.shifts_skipped >= 2
-    true_ritz = newton._lowest_ritz_value
-    monkeypatch.setattr(newton, "_lowest_ritz_value", lambda H: 0.0)
+    true_ritz = linalg._lowest_ritz_value
+    monkeypatch.setattr(linalg, "_lowest_ritz_value", lambda H: 0.0)
     ramp = factor()
     assert ramp.shifts_skipped == 0
     assert ramp.factorizations == bounded.factorizations + bounded.shifts_skipped
     assert ramp.sigma == bounded.sigma > 0
     assert np.array_equal(ramp._lu.U.data, bounded._lu.U.data)
-    monkeypatch.setattr(newton, "_lowest_ritz_value", lambda H: 100.0 * true_ritz(H))
+    monkeypatch.setattr(linalg, "_lowest_ritz_value", lambda H: 100.0 * true_ritz(H))
     assert factor().sigma > bounded.sigma
-    monkeypatch.setattr(newton, "_lowest_ritz_value", true_ritz)
+    monkeypatch.setattr(linalg, "_lowest_ritz_value", true_ritz)
     default = factor(bound=False)  # off by default: the plain ramp
     assert default.shifts_skipped == 0 and default.sigma == bounded.sigma

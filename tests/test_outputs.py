@@ -17,6 +17,7 @@ from conftest import SMALL_ARGS
 from ase_sheet import ExternalTerm, SheetCalculator, hexagonal_sheet, relax
 from ase_sheet.cli import main
 from ase_sheet.outputs import OutputError, check_outputs, replacing
+from ase_sheet.relaxation import Recording
 
 
 @pytest.fixture
@@ -97,14 +98,14 @@ def test_a_failed_run_leaves_the_earlier_trajectory_intact(tmp_path):
     atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
     atoms.calc = SheetCalculator(thickness=0.1, potentials=[_FailsLater(5)])
     with pytest.raises(OutputError, match="exists"):  # unasked: refused at once
-        relax(atoms, trajectory=str(keep), quiet=True)
+        relax(atoms, trajectory=str(keep), log=None)
     with pytest.raises(_Boom):
-        relax(atoms, trajectory=str(keep), overwrite=True, quiet=True)
+        relax(atoms, trajectory=Recording(str(keep), overwrite=True), log=None)
     assert keep.read_bytes() == b"the earlier result"
     assert _leftovers(tmp_path) == []  # the temporary file went with the failure
     # the control: a run that completes replaces the file with its frames
     atoms.calc = SheetCalculator(thickness=0.1)
-    assert relax(atoms, trajectory=str(keep), overwrite=True, quiet=True).converged
+    assert relax(atoms, trajectory=Recording(str(keep), overwrite=True), log=None).converged
     assert keep.read_bytes() != b"the earlier result" and _leftovers(tmp_path) == []
 
 

@@ -36,7 +36,7 @@ def sheet():
 
 def test_the_ftol_stop_and_a_tight_run_reach_newtons_minimum():
     ref = sheet()
-    e_ref = relax(ref, fmax=1e-10, prelude=None, quiet=True).energy
+    e_ref = relax(ref, fmax=1e-10, prelude=None, log=None).energy
     loose, tight = sheet(), sheet()
     a = RecipesCG(loose, ftol=1e-4, logfile=None)
     assert a.run(fmax=0, steps=5000) and a.ftol_met

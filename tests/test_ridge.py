@@ -16,11 +16,11 @@ def thick_and_thin():
     """X = 24, alpha = 1 at h = 0.05, then continued to h = 0.025 (X/h 480, 960)."""
     scene = RidgeScene(**SMALL, thickness=0.05)
     atoms = scene.build()
-    assert relax(atoms, fmax=1e-9, quiet=True).converged
+    assert relax(atoms, fmax=1e-9, log=None).converged
     m1 = scene.measure(atoms)
     thin = scene.replace(thickness=0.025)
     thin.apply(atoms)
-    assert relax(atoms, fmax=1e-9, quiet=True).converged
+    assert relax(atoms, fmax=1e-9, log=None).converged
     return (scene, m1), (thin, thin.measure(atoms), atoms)
 
 
@@ -69,13 +69,13 @@ def test_angle_continuation_reaches_the_cold_state():
     put at the new angle however the predictor moved it)."""
     cold = RidgeScene(**SMALL, thickness=0.05)
     a = cold.build()
-    relax(a, fmax=1e-10, quiet=True)
+    relax(a, fmax=1e-10, log=None)
     warm = cold.replace(angle=0.7)
     b = warm.build()
-    relax(b, fmax=1e-10, quiet=True)
+    relax(b, fmax=1e-10, log=None)
     b.positions += 0.01 * np.sin(b.positions)  # a predictor's error, frame included
     cold.apply(b)
-    relax(b, fmax=1e-10, quiet=True)
+    relax(b, fmax=1e-10, log=None)
     assert b.get_potential_energy() == pytest.approx(a.get_potential_energy(), rel=1e-10)
 
 

@@ -16,13 +16,13 @@ from ase_sheet.scenes.crescent import analyze, check_crescent
 def _relax(atoms, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        return relax(atoms, quiet=True, **kw)
+        return relax(atoms, log=None, **kw)
 
 
 def test_a_run_that_blows_up_stops_at_once_with_a_message():
     atoms = crescent(**SMALL)
     with pytest.warns(ConvergenceWarning, match="diverged"):
-        r = relax(atoms, method="fire", fmax=1e-6, steps=100000, quiet=True,
+        r = relax(atoms, method="fire", fmax=1e-6, steps=100000, log=None,
                   dt=1e4, maxstep=1e9)
     assert not r.converged and "diverged" in r.message
     assert r.steps <= 3  # stopped at once, not run to the step limit
@@ -32,7 +32,7 @@ def test_non_finite_positions_are_refused():
     atoms = crescent(**SMALL)
     atoms.positions[5, 2] = np.nan
     with pytest.raises(ValueError, match="NaN or inf at nodes \\[5\\]"):
-        relax(atoms, quiet=True)
+        relax(atoms, log=None)
 
 
 def test_fire_with_a_step_far_too_large_is_reported():

@@ -218,7 +218,7 @@ def test_sphere_indenter_under_displacement_control_reports_its_force():
             atoms.calc = SheetCalculator(thickness=0.3, potentials=[ball])
         else:
             atoms.calc.set(potentials=[ball])
-        res = relax(atoms, fmax=1e-8, net_tol=np.inf, prelude=None, quiet=True)
+        res = relax(atoms, fmax=1e-8, net_tol=np.inf, prelude=None, log=None)
         assert res.converged
         fz = atoms.calc.get_term_forces(atoms)[0, 2]
         forces.append(-fz)  # the sheet pushes the indenter up

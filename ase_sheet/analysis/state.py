@@ -13,8 +13,8 @@ import numpy as np
 from ase import Atoms
 
 from ..calculator import SheetCalculator
+from ..convergence import convergence_of
 from ..mesh.lattice import INFO_KEY, Topology
-from ..relaxation import convergence_of
 
 
 class StateError(ValueError):

@@ -17,6 +17,7 @@ import time
 
 from ase import Atoms
 
+from ..convergence import DEFAULT_FMAX
 from ..relaxation import relax
 from .base import Scene
 from .multilevel import cold_relax
@@ -44,7 +45,7 @@ def adapt(scene: Scene, atoms: Atoms | None = None, quantities=("energy",),
     their changes from the level before, its measurements, and why the loop stopped on
     the last)."""
     options = dict(measure_options or {})
-    relax_options = {"fmax": 1e-9, "quiet": True, **relax_options}
+    relax_options = {"fmax": DEFAULT_FMAX, "log": None, **relax_options}
     levels: list[dict] = []
     t = time.perf_counter()
     if atoms is None:

@@ -16,10 +16,11 @@ sector).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 from ase import Atoms
 
-from ..relaxation import RelaxResult, relax
+from ..relaxation import Prelude, Recording, RelaxResult, relax
 from .base import Scene, SceneCheck, scene_of
 
 #: Force tolerance (k a) of the coarser levels: a start needs no more (measured on the
@@ -74,8 +75,8 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
         atoms = level.build(start) if depth == 0 else level.prolong(atoms)
         options = {**COARSE_OPTIONS, **level.coarse_options}
         # a coarse state is a start, not a result: no verdict
-        result = relax(atoms, fmax=fmax, net_tol=fmax, log=log, quiet=log is None,
-                       prelude="lbfgs" if depth == 0 else None, certify=False, **options)
+        result = relax(atoms, fmax=fmax, net_tol=fmax, log=log,
+                       prelude=Prelude() if depth == 0 else None, certify=False, **options)
         check = level.check(atoms)
         report.append({
             "level": levels - depth, "nodes": len(atoms), "status": result.status,
@@ -104,7 +105,8 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
     standard crescent: 42 s in all without it, 49 s with it, the same state).
     ``prepare(atoms)``, if given, runs before the relaxation (e.g. holding a quantity)
     and its return value is passed back; ``relax_options`` go to :func:`relax`,
-    ``check_options`` to the scene's check, ``log`` gets the coarse levels' progress.
+    ``check_options`` to the scene's check, ``log`` (a stream, None: quiet) gets every
+    level's progress.
 
     Returns ``(atoms, result, check, coarse, prepared)``; ``coarse`` is
     :func:`multilevel_start`'s report, its last entry with ``"fine_check"`` when the
@@ -118,10 +120,10 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
 
     def once(atoms, prelude, **again):
         prepared = prepare(atoms) if prepare is not None else None
-        result = relax(atoms, prelude=prelude, **{**relax_options, **again})
+        result = relax(atoms, prelude=prelude, log=log, **{**relax_options, **again})
         return result, scene_of(atoms).check(atoms, **(check_options or {})), prepared
 
-    result, check, prepared = once(atoms, None if from_coarse else "lbfgs")
+    result, check, prepared = once(atoms, None if from_coarse else Prelude())
     if from_coarse and not check.ok:
         coarse[-1]["fine_check"] = check.message
         if log is not None:
@@ -129,5 +131,8 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
                       f"({check.message}): again from the start state\n")
         atoms = scene.build(start)
         # the first try's trajectory is this call's own: the retry replaces it
-        result, check, prepared = once(atoms, "lbfgs", overwrite=True)
+        rec = relax_options.get("trajectory")
+        again = {} if rec is None else {"trajectory": replace(
+            Recording(rec) if isinstance(rec, str) else rec, overwrite=True)}
+        result, check, prepared = once(atoms, Prelude(), **again)
     return atoms, result, check, coarse, prepared

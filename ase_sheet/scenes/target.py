@@ -55,7 +55,7 @@ def hold(
         scene = scene.replace(**{name: x})
         scene.apply(atoms)
         # a trial is not a result: no verdict (the caller's final relaxation gives it)
-        res = relax(atoms, fmax=fmax, quiet=True, **{"certify": False, **relax_options})
+        res = relax(atoms, fmax=fmax, log=None, **{"certify": False, **relax_options})
         check = scene.check(atoms, **opts)
         if not check.ok and not check.branch:
             raise RuntimeError(f"hold {quantity}: at {name} = {x:.4g}: {check.message}")

@@ -18,6 +18,7 @@ import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
+from ..convergence import DEFAULT_FMAX
 from .run import run_study
 from .series import Series
 
@@ -35,7 +36,7 @@ def crescent_series(
     beta: float | None = None,
     beta_tol: float = 0.003,
     seed: tuple | None = None,
-    fmax: float = 1e-9,
+    fmax: float = DEFAULT_FMAX,
     analysis: dict | None = None,
     span: float | None = None,
     sheet: dict | None = None,
@@ -97,7 +98,7 @@ class Study:
     sweeps: list
     checks: list  # [{"sweep": name, "index": i}, ...]: points re-run from a cold start
     analysis: dict = field(default_factory=dict)
-    fmax: float = 1e-9
+    fmax: float = DEFAULT_FMAX
     # 0.003 rad left states of two runs up to 2.4 % apart in width (d ln w / d ln(pi -
     # beta) ~ -2); 0.001 costs 13 more trials over 42 points (~10 % of a study) and
     # moved no width slope by more than 0.013 (docs/paper_study.md)

@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
+from ..convergence import DEFAULT_FMAX
 from ..relaxation import ConvergenceWarning, relax
 from ..scenes import scene_class, scene_of
 from ..scenes.multilevel import cold_relax
@@ -70,7 +71,7 @@ class Series:
     hold: dict | None = None
     hold_every: bool = True
     seed: tuple | None = None
-    fmax: float = 1e-9
+    fmax: float = DEFAULT_FMAX
     analysis: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -203,7 +204,7 @@ def _params(atoms: Atoms) -> dict:
 def _relax(atoms: Atoms, fmax: float, options: dict, certify: bool = True):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
-        result = relax(atoms, fmax=fmax, quiet=True, certify=certify)
+        result = relax(atoms, fmax=fmax, log=None, certify=certify)
     return result, scene_of(atoms).check(atoms, **options)
 
 
@@ -270,7 +271,7 @@ def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # recorded in the row
         atoms, result, check, coarse, _ = cold_relax(
-            scene, fmax=series.fmax, quiet=True, check_options=series.analysis)
+            scene, fmax=series.fmax, log=None, check_options=series.analysis)
     rec = dict(result.todict(), substeps=1, wall_time=time.perf_counter() - t0,
                coarse_levels=coarse)
     if not (result.converged and (check.ok or check.branch)):

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from ...analysis.state import load_state
+from ...convergence import convergence_of
 from ...mesh.lattice import Topology
 from ...outputs import save_figure
-from ...relaxation import convergence_of
 from .measure import (
     TIP_PROMINENCE,
     check_crescent,
