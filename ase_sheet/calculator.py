@@ -13,17 +13,11 @@ from ase.calculators.calculator import Calculator, Parameters, all_changes
 from .bonded.base import EMPTY
 from .bonded.pattern import pattern_of
 from .bonded.registry import bind_terms, bonded_parameters, energy_names, validate_bonded
+from .faults import TermError, checked_positions, degenerate
 from .kernels.potentials import add_rows, to_rows
 from .material import J_from_thickness
 from .mesh.lattice import Topology, same_sheet
-from .terms import (
-    ExternalTerm,
-    TermError,
-    check_terms,
-    coupling_matrix,
-    stored_form,
-    term_from_dict,
-)
+from .terms import ExternalTerm, check_terms, coupling_matrix, stored_form, term_from_dict
 
 #: The lattice's own parameters; the bonded terms add theirs (``rest_angles``, ...).
 CORE_PARAMETERS: dict[str, Any] = {
@@ -250,7 +244,7 @@ class SheetCalculator(Calculator):
         if not np.isfinite(energy):  # NaN/inf positions always poison it: named if so
             self._fail(atoms)
             raise FloatingPointError(f"energy is not finite ({energy}); the state is "
-                                     "degenerate: " + _degenerate(pos, self._topo))
+                                     "degenerate: " + degenerate(pos, self._topo))
         self.results.update(energy=energy, free_energy=energy, forces=forces)
         self._extra.update(energy_split=split, term_forces=net)
         if want:
@@ -267,7 +261,7 @@ class SheetCalculator(Calculator):
     def _fail(self, atoms: Atoms) -> None:
         self.results, self._extra = {}, {}
         self._positions = None
-        _checked_positions(atoms)  # NaN or inf positions are the cause: say so
+        checked_positions(atoms)  # NaN or inf positions are the cause: say so
 
     def evaluate(self, pos: np.ndarray, forces: np.ndarray, parts: dict | None = None):
         """Run the terms on raw arrays (the hot path, no ASE): adds into ``forces``
@@ -414,31 +408,3 @@ def _numbers(name: str, value) -> np.ndarray:
         return np.atleast_1d(np.asarray(value, dtype=float))
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}") from None
-
-
-def _degenerate(pos: np.ndarray, topo: Topology) -> str:
-    """Which nodes make a state degenerate: coincident ends of a bond, or the corners
-    of a triangle with no area (its normal, and so its hinges, undefined)."""
-    d = np.linalg.norm(pos[topo.bonds[:, 1]] - pos[topo.bonds[:, 0]], axis=1)
-    tri = topo.triangles
-    n = np.cross(pos[tri[:, 1]] - pos[tri[:, 0]], pos[tri[:, 2]] - pos[tri[:, 0]])
-    area = np.linalg.norm(n, axis=1)
-    parts = []
-    if np.any(d == 0):
-        parts.append(f"coincident nodes {topo.bonds[d == 0][:10].tolist()}")
-    if np.any(area == 0):
-        parts.append(f"triangles with zero area at nodes {tri[area == 0][:10].tolist()}")
-    return "; ".join(parts) or "no coincident nodes or flat triangles found"
-
-
-class NonFinitePositions(ValueError):
-    """Positions that are NaN or inf (bad input, or an optimiser that diverged)."""
-
-
-def _checked_positions(atoms: Atoms) -> np.ndarray:
-    pos = np.ascontiguousarray(atoms.positions, dtype=float)
-    ok = np.isfinite(pos)
-    if not ok.all():
-        bad = np.flatnonzero(~ok.all(axis=1))
-        raise NonFinitePositions(f"positions are NaN or inf at nodes {bad[:10].tolist()}")
-    return pos

@@ -1,10 +1,11 @@
 """Layering: data flows one way, outputs/budget/trust -> kernels/mesh -> bonded/terms ->
-constraints -> calculator -> relaxation -> analysis -> scenes -> studies -> cli.  Every
-import of a package module, at the top of a file or inside a function, goes to the
-same layer or a lower one, and no two modules import each other (a function-local
-import that hides a cycle is a cycle).  The package face (``__init__``, the CLI,
-ASE's plugin hooks) may import anything, lazily; every other module must be placed
-in a layer."""
+constraints/linalg -> calculator/convergence -> relaxation -> analysis -> scenes ->
+studies -> cli.  Every import of a package module, at the top of a file or inside a
+function, goes to the same layer or a lower one, and no two modules import each other
+(a function-local import that hides a cycle is a cycle; an import for type hints only,
+under ``if TYPE_CHECKING``, never runs and is not counted).  Only the package face
+(``ase_sheet/__init__``, ASE's plugin hooks) may import anything, lazily; every other
+module must be placed in a layer, by its most specific dotted name."""
 
 import ast
 from pathlib import Path
@@ -12,7 +13,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
-    {"outputs", "budget", "trust"},
+    {"outputs", "budget", "trust", "compat", "faults"},
     {"kernels", "mesh", "material", "io"},
     {"bonded", "terms"},
     {"constraints", "linalg"},
@@ -20,16 +21,22 @@ LAYERS = [
     {"newton", "relaxation", "recipes_cg", "modes"},
     {"analysis"},
     {"scenes"},
-    {"studies"},
+    # a scene's own studies sit beside the scene but in this layer: they use the series
+    {"studies", "scenes.crescent.study", "scenes.crescent.study_report"},
+    {"cli"},
 ]
-FACE = {"__init__", "cli", "_register", "plugin"}
+FACE = {"ase_sheet.__init__", "ase_sheet._register", "ase_sheet.plugin"}
 
 
 def layer(module: str) -> int | None:
-    top = module.split(".")[1] if module.count(".") else "__init__"
-    for i, names in enumerate(LAYERS):
-        if top in names:
-            return i
+    """The layer of ``module``: its most specific name in LAYERS (``scenes.crescent.study``
+    before ``scenes``)."""
+    parts = module.split(".")[1:] or ["__init__"]
+    for n in range(len(parts), 0, -1):
+        name = ".".join(parts[:n])
+        for i, names in enumerate(LAYERS):
+            if name in names:
+                return i
     return None
 
 
@@ -38,7 +45,12 @@ def imports(module: str, source: str) -> list[tuple[str, int]]:
     package = module if module.endswith("__init__") else module.rsplit(".", 1)[0]
     package = package.removesuffix(".__init__")
     out = []
-    for node in ast.walk(ast.parse(source)):
+    tree = ast.parse(source)
+    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and ast.unparse(block.test) == "TYPE_CHECKING" for n in ast.walk(block)}
+    for node in ast.walk(tree):
+        if id(node) in typing_only:  # imports for type hints never run
+            continue
         if isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
@@ -65,10 +77,9 @@ def violations(modules: dict[str, str]) -> list[str]:
     """Upward imports and import cycles among ``modules`` (name -> source)."""
     bad, graph = [], {}
     for name, source in modules.items():
-        short = name.split(".")[-1]
         edges = imports(name, source)
         graph[name] = {t for t, _ in edges}
-        if short in FACE or name == "ase_sheet":
+        if name in FACE:
             continue
         here = layer(name)
         if here is None:
@@ -86,7 +97,7 @@ def violations(modules: dict[str, str]) -> list[str]:
     def visit(n):
         if n in stack:
             cyc = stack[stack.index(n):] + [n]
-            if not any(m.split(".")[-1] in FACE for m in cyc):
+            if not any(m in FACE for m in cyc):
                 bad.append("cycle: " + " -> ".join(cyc))
             return
         if n in seen:

@@ -26,7 +26,7 @@ def no_work(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the command started work before checking its outputs")
 
-    monkeypatch.setattr("ase_sheet.cli.cold_relax", forbidden)
+    monkeypatch.setattr("ase_sheet.cli.scene_command.cold_relax", forbidden)
 
 
 def _refused(capsys, *words):
@@ -241,7 +241,7 @@ def _mini_seed_store(url):
 
 def test_a_store_belongs_to_one_study(tmp_path, capsys, monkeypatch):
     from ase_sheet.studies import run as run_module
-    from ase_sheet.studies.paper import STUDIES
+    from ase_sheet.scenes.crescent.study import graded_large_study, mini_study
     from ase_sheet.studies.store import StoreError, StudyStore
 
     monkeypatch.setattr(run_module, "process_pool", lambda *a: pytest.fail("work started"))
@@ -252,18 +252,18 @@ def test_a_store_belongs_to_one_study(tmp_path, capsys, monkeypatch):
     _refused(capsys, "holds another study", "side")
     # a marked store: another study's label is refused, its own accepted
     store = StudyStore(url)
-    mini = STUDIES["mini"]()
+    mini = mini_study()
     run_module.claim_store(store, mini.label(), mini.all_series())
     assert store.label() == {"study": "mini", "side": 20, "sheet": {}}
     with pytest.raises(StoreError, match="belongs to the study"):
-        store.claim(STUDIES["graded_large"]().label())
+        store.claim(graded_large_study().label())
     with pytest.raises(StoreError, match="belongs to the study"):
-        store.claim(STUDIES["mini"](side=30).label())
+        store.claim(mini_study(side=30).label())
     store.claim(mini.label())  # the same study resumes
 
 
 def test_study_paths_and_stores_exit_2(tmp_path, capsys, monkeypatch):
-    from ase_sheet import cli
+    from ase_sheet.cli import study_command as cli
     from ase_sheet.studies import store as store_module
 
     (tmp_path / "afile").write_text("x")

@@ -8,7 +8,7 @@ from enum import StrEnum
 import numpy as np
 from ase import Atoms
 
-from ..calculator import NonFinitePositions
+from ..faults import NonFinitePositions
 
 
 class Status(StrEnum):

@@ -22,8 +22,8 @@ from typing import IO
 import numpy as np
 from ase import Atoms
 
-from ..calculator import NonFinitePositions
 from ..convergence import DEFAULT_FMAX, net_external_force
+from ..faults import NonFinitePositions
 from ..modes import lowest_modes
 from ..newton import SheetNewton
 from ..outputs import check_output, replacing

@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase import Atoms
 
+from ..compat import row_scene
 from ..convergence import DEFAULT_FMAX
 from ..relaxation import ConvergenceWarning, relax
 from ..scenes import scene_class, scene_of
@@ -407,8 +408,8 @@ def _check_stored(series: Series, row, point: dict, ref_value: float | None) -> 
     """A stored point must be the one this series would compute: resuming a store made
     with other settings (a changed grid, rule or tolerance) would otherwise mix two
     studies without a word."""
-    from_store = row.get("scene", "crescent")  # rows from before scenes were named
-    params = _row_parameters(row)
+    rec = row_scene(row)
+    from_store, params = rec["name"], rec["parameters"]
     why = None
     d = series.derived
     if from_store != series.scene:
@@ -431,13 +432,6 @@ def _check_stored(series: Series, row, point: dict, ref_value: float | None) -> 
             f"series {series.name!r}: the stored point {row.index} is not this series' "
             f"point {point} ({why}); use a new store (--db) for a different study"
         )
-
-
-def _row_parameters(row) -> dict:
-    rec = row.data.get("scene")
-    if isinstance(rec, dict) and "parameters" in rec:
-        return rec["parameters"]
-    return row.data["measurements"]["scene"]  # stored before the scene record existed
 
 
 def _reach(series, prev, target, predicted, log, certify: bool = True):

@@ -18,6 +18,7 @@ from ase import Atoms
 
 from .. import __version__
 from ..calculator import SheetCalculator
+from ..compat import row_scene, row_search
 from ..io import read_row, write_row
 from ..scenes import scene_class, scene_of
 
@@ -169,24 +170,21 @@ class StudyStore:
     @staticmethod
     def parameters(row) -> dict:
         """The scene parameters of a stored state."""
-        rec = row.data.get("scene")
-        if isinstance(rec, dict) and "parameters" in rec:
-            return dict(rec["parameters"])
-        return dict(row.data["measurements"]["scene"])  # stored before scenes were named
+        return row_scene(row)["parameters"]
 
     @staticmethod
     def search(row) -> list[dict]:
         """The held quantity's trials of a stored point ([] if none)."""
-        return list(row.data.get("search") or row.data.get("amplitude_search") or [])
+        return row_search(row)
 
     def atoms(self, row) -> Atoms:
         """The stored state with its calculator and scene record rebuilt (ready to
         continue from)."""
         atoms = read_row(row)
         atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
-        rec = row.data.get("scene") or {"name": "crescent"}
-        cls = scene_class(rec["name"], rec.get("module"))
-        cls.from_dict(self.parameters(row)).write_info(atoms)
+        rec = row_scene(row)
+        cls = scene_class(rec["name"], rec["module"])
+        cls.from_dict(rec["parameters"]).write_info(atoms)
         atoms.info["relaxation"] = dict(row.data["relax"])
         return atoms
 

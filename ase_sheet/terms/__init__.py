@@ -12,10 +12,10 @@ in a fresh process once its module is imported there or trusted
 
 from __future__ import annotations
 
+from ..faults import TermError
 from .base import (
     PACKED,
     ExternalTerm,
-    TermError,
     check_terms,
     coupling_matrix,
     node_block_triplets,

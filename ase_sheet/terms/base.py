@@ -162,12 +162,6 @@ def node_block_triplets(a: np.ndarray, b: np.ndarray, blocks: np.ndarray):
     return rows.ravel(), cols.ravel(), np.asarray(blocks, dtype=float).ravel()
 
 
-class TermError(ValueError):
-    """An external term that returned non-finite forces with a finite energy, or a
-    non-finite Hessian: a fault of the term, never taken for a degenerate step (a
-    non-finite energy is a FloatingPointError naming the term)."""
-
-
 def check_terms(terms, n_nodes: int) -> None:
     for t, term in enumerate(terms):
         try:

@@ -18,9 +18,11 @@ import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 
-from ..convergence import DEFAULT_FMAX
-from .run import run_study
-from .series import Series
+from ...convergence import DEFAULT_FMAX
+from ...studies.run import run_study
+from ...studies.series import Series
+from .scene import CrescentScene
+from .study_report import write_report
 
 #: The paper's amplitude rules (Secs. IV.B-C): A ~ h^2 at fixed S, A ~ 1/S at fixed h.
 RULE = {"thickness": 2, "separation": -1}
@@ -106,6 +108,24 @@ class Study:
     # scene parameters every series keeps (e.g. {"tip_radius": 14, "tip_levels": 2}:
     # a graded sheet); empty: the paper's uniform lattice
     sheet: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        try:  # the sheet's own bounds (the side), before anything runs
+            self.scene()
+        except ValueError as exc:
+            raise ValueError(f"study {self.name!r}: {exc}") from exc
+
+    def scene(self) -> CrescentScene:
+        """The scene every worker relaxes (its size is the study's memory)."""
+        return CrescentScene.create(side=self.side, **self.sheet)
+
+    def run(self, url: str, executor: Executor | None = None, log=sys.stdout) -> dict:
+        """Run the whole study (skipping stored points); returns its wall time (s)."""
+        return run(self, url, executor=executor, log=log)
+
+    def write_report(self, url: str, out, times: dict | None = None) -> dict:
+        """Fit, draw and write the report (:mod:`.study_report`)."""
+        return write_report(self, url, out, times=times)
 
     def label(self) -> dict:
         """What makes two runs the same study (a store holds one:
@@ -235,9 +255,6 @@ def graded_large_study(side: int = 60, tip_levels: int = 3) -> Study:
     sweep = paper.sweep("h_S30_large")
     return Study("graded_large", side, dict(paper.reference), [sweep], [],
                  sheet={"tip_radius": 20.0, "tip_levels": tip_levels})
-
-
-STUDIES = {"paper": paper_study, "mini": mini_study, "graded_large": graded_large_study}
 
 
 def run(study: Study, url: str, executor: Executor | None = None, log=sys.stdout) -> dict:

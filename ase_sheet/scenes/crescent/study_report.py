@@ -7,15 +7,18 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..outputs import save_figure, write_text
-from ..scenes.crescent import LATTICE_WIDTH
-from ..scenes.crescent.measure import TIP_PROMINENCE
-from .fit import loglog_fit
-from .paper import Study
-from .store import StoreSnapshot, StudyStore
+from ...outputs import save_figure, write_text
+from ...studies.fit import loglog_fit
+from ...studies.store import StoreSnapshot, StudyStore
+from .measure import TIP_PROMINENCE
+from .report import LATTICE_WIDTH
+
+if TYPE_CHECKING:  # a type only: the study imports this module
+    from .study import Study
 
 
 def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:

@@ -1,0 +1,5 @@
+"""``python -m ase_sheet.cli``."""
+
+from . import main
+
+raise SystemExit(main())
