@@ -220,7 +220,6 @@ def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
     replaced by 0: no skip; the default, no bound), with fewer factorisations.
     Control: a bound 100x too deep skips a shift that would have worked, and the
     shift differs."""
-    import ase_sheet.newton as newton
     from ase_sheet.scenes import CrescentScene
 
     atoms = CrescentScene.create(side=20, separation=10.0, amplitude=0.003).build()

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.scenes.crescent.study import crescent_series
+from ase_sheet.studies.fit import loglog_fit
 from ase_sheet.studies.series import Series, run_series
 from ase_sheet.studies.store import StudyStore
 
