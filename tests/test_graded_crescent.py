@@ -181,7 +181,7 @@ def test_refined_keeps_every_ring_away_from_the_tip():
     at ADAPT_RADIUS S about the measured tip, while the coarser rings move out by
     ADAPT_GAP S; a level whose discs would leave the sheet is not offered, nor one
     without a measured tip."""
-    from ase_sheet.scenes.crescent.scene import ADAPT_GAP, ADAPT_RADIUS
+    from ase_sheet.scenes.crescent.levels import ADAPT_GAP, ADAPT_RADIUS
 
     scene = CrescentScene.create(side=20, separation=10.0)
     m = {"width": {"tip_flat_x": -7.3}}  # either side of x = 0: the disc goes to |x|

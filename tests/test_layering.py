@@ -22,7 +22,8 @@ LAYERS = [
     {"analysis"},
     {"scenes"},
     # a scene's own studies sit beside the scene but in this layer: they use the series
-    {"studies", "scenes.crescent.study", "scenes.crescent.study_report"},
+    {"studies", "scenes.crescent.study", "scenes.crescent.study_report",
+     "scenes.crescent.study_fits"},
     {"cli"},
 ]
 FACE = {"ase_sheet.__init__", "ase_sheet._register", "ase_sheet.plugin"}

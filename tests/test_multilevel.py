@@ -6,6 +6,7 @@ import pytest
 from ase_sheet.relaxation import relax
 from ase_sheet.scenes import multilevel
 from ase_sheet.scenes.crescent import CrescentScene, restrict
+from ase_sheet.scenes.crescent import levels as crescent_levels
 from ase_sheet.scenes.crescent import scene as crescent_scene
 from ase_sheet.scenes.multilevel import levels_of, multilevel_start
 
@@ -79,7 +80,7 @@ def test_a_coarse_state_that_fails_its_check_falls_back_to_the_cold_start(monkey
     """Negative control of the driver: the small scene's coarser level (side 10, below
     MIN_COARSE_SIDE, allowed here) escapes its potentials; the start must then be the
     fine scene's own cone, not the escaped shape."""
-    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    monkeypatch.setattr(crescent_levels, "MIN_COARSE_SIDE", 10)
     scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
     atoms, report = multilevel_start(scene, 2)  # side 10 first: it escapes, so it ends there
     assert len(report) == 1 and report[0]["nodes"] == 331
@@ -94,7 +95,7 @@ def test_coarse_levels_relax_with_the_generic_and_the_scene_options(monkeypatch)
     """Every coarse level gets multilevel.COARSE_OPTIONS (the shift bound) and the
     scene's own coarse_options (the crescent: no refactorisation on a poor step); the
     scene's own level is not relaxed here at all."""
-    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    monkeypatch.setattr(crescent_levels, "MIN_COARSE_SIDE", 10)
     seen = []
 
     def recording(atoms, **kw):
@@ -205,7 +206,7 @@ def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkey
 
     monkeypatch.setattr(multilevel, "multilevel_start", fake)
     monkeypatch.setattr(crescent_scene.CrescentScene, "coarse_levels", 1)
-    monkeypatch.setattr(crescent_scene, "MIN_COARSE_SIDE", 10)
+    monkeypatch.setattr(crescent_levels, "MIN_COARSE_SIDE", 10)
     s = Series("cold", [{"thickness": 0.102}], scene="crescent",
                fixed={"side": 20, "separation": 10.0, "amplitude": 0.003})
     atoms, rec = series_module._cold(s, {"thickness": 0.102})

@@ -4,16 +4,8 @@ classification, measurements and the amplitude search."""
 from .measure import PUSH, CrescentCheck, check_crescent, has_sharp_tip, x_mirror_nodes
 from .profile import DeformationAngle, deformation_angle, symmetry_line
 from .report import LATTICE_WIDTH, analyze, write_figures
-from .scene import (
-    MIN_SIDE,
-    REFERENCE,
-    CrescentScene,
-    crescent,
-    find_amplitude,
-    scaled_amplitude,
-    set_amplitude,
-    set_scene,
-)
+from .scene import MIN_SIDE, REFERENCE, CrescentScene, scaled_amplitude
+from .shortcuts import crescent, find_amplitude, set_amplitude, set_scene
 from .start import cone_guess, dents
 from .transfer import SIMILARITY_AMPLITUDE, prolong, restrict, similar_scene
 

@@ -19,17 +19,15 @@ from ase import Atoms
 from ...budget import hexagon_nodes, lattice_nodes
 from ...constraints import MirrorSymmetry
 from ...material import J_from_thickness
-from ...mesh.lattice import Topology, hexagonal_sheet
+from ...mesh.lattice import hexagonal_sheet
 from ...mesh.refinement import area_weights, refine
-from ...mesh.shapes import interpolate
 from ...terms import RepulsivePotential
-from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene, scene_of
-from ..target import hold
-from .measure import check_crescent, curvature_profile, has_sharp_tip
+from ..base import ParameterError, Scene, SceneCheck, Target, parameter, register_scene
+from . import levels
+from .measure import check_crescent, has_sharp_tip
 from .profile import deformation_angle
 from .report import LATTICE_WIDTH, analyze, write_figures
 from .start import cone_guess, dents
-from .transfer import prolong
 
 #: Amplitude giving beta ~ 2.74 rad in the standard scene (side 60, h = 0.102 a,
 #: S = 30 a); measured with ``find_amplitude`` (see benchmarks/bench_relax.py).
@@ -39,38 +37,9 @@ REFERENCE = {"thickness": 0.102, "separation": 30.0, "amplitude": 1.0}
 #: margins (4 a) leave no crescent to measure.
 MIN_SIDE = 10
 
-#: Smallest potential range (a) a coarser level may have: at xi = 0.25 a (side 15 below
-#: the standard scene) the sheet slipped past the centres between its nodes and the
-#: relaxed state held no crescent (E 7e-10); at xi = 0.5 a (side 30) it held.
-MIN_COARSE_XI = 0.5
-
-#: Smallest side a coarser level may have: the small test scene's coarser level (side
-#: 10, S = 5 a, xi = 0.5 a) escaped its potentials (the check failed and the start fell
-#: back to the cone); the standard scene's (side 30) held.  Sides between: not measured.
-MIN_COARSE_SIDE = 30
-
 #: Default x of the tip disc's centre, in units of S: the standard scene's tip lies at
 #: x = 21.0-22.8 a (curvature peak, segment fits) for S = 30 a.
 TIP_AT = 0.73
-
-#: Innermost tip disc of an adaptive refinement (:meth:`CrescentScene.refined`), in
-#: units of S: 20 a at S = 30 a.  A closure ring near the tip biases the width: a/2
-#: discs of 7, 10, 14 a gave the side-120 width to -1.9..+1.5 %, an a/4 ring at 14 a
-#: -0.7 %; with every ring at 20 a or beyond, a/2 and a/4 sheets agree with the
-#: uniform ones to 0.15 % (docs/graded_crescent.md).
-ADAPT_RADIUS = 20.0 / 30.0
-
-#: Radial gap between successive levels' rings of an adaptive refinement, in units of
-#: S (4 a at S = 30 a): each new level goes inside the innermost ring, the coarser
-#: rings move out by this much.
-ADAPT_GAP = 4.0 / 30.0
-
-#: Amplitude factor of the coarser level (:meth:`CrescentScene.coarser`): with every
-#: length halved in lattice units (xi too), A d^-8 sums over a quarter of the nodes,
-#: so A / 256 makes the potential energy, like the stretching (k fixed) and bending
-#: (J ~ h^2) energies, a quarter of the finer scene's.  Measured: the standard scene's
-#: coarser level relaxes to 1.8664e-3 = 0.2503 of 7.4581e-3.
-COARSER_AMPLITUDE = 1.0 / 256.0
 
 
 def scaled_amplitude(thickness: float, separation: float, reference: dict | None = None) -> float:
@@ -283,93 +252,16 @@ class CrescentScene(Scene):
     coarse_options = {"refactor_on_poor_step": False}
 
     def coarser(self) -> CrescentScene | None:
-        """The next level of a cold start.  A graded scene's is the uniform sheet of its
-        spacing.  A uniform scene's is the similar scene on a lattice of twice the
-        spacing (side, h, S, xi and span halved in lattice units, A times
-        :data:`COARSER_AMPLITUDE`) with a disc of :data:`ADAPT_RADIUS` S around the tip
-        at this scene's spacing (the graded scene's coarser level is then that similar
-        scene uniform); None when the side is odd or the similar scene would have side <
-        :data:`MIN_COARSE_SIDE` or xi < :data:`MIN_COARSE_XI`."""
-        if self.tip_radius:
-            return self.replace(tip_radius=0.0, tip_levels=1, tip_at=None, tip_inner=None)
-        if self.side % 2 or self.side // 2 < MIN_COARSE_SIDE or self.xi / 2 < MIN_COARSE_XI:
-            return None
-        similar = self.replace(
-            side=self.side // 2, thickness=self.thickness / 2,
-            separation=self.separation / 2, amplitude=self.amplitude * COARSER_AMPLITUDE,
-            xi=self.xi / 2, span=None if self.span is None else self.span / 2)
-        # The tip crawls node by node (docs/cold_start.md): relaxed on the fine lattice
-        # the crawl costs ~90 Newton steps of the whole sheet; on the coarse lattice
-        # with the tip disc at the fine spacing it costs the same steps on a third of
-        # the nodes, and the fine sheet then needs ~10 (benchmarks/bench_relax.py
-        # --start cold, docs/bench_relax_cold.md)
-        try:
-            return similar.replace(tip_radius=round(ADAPT_RADIUS * similar.separation, 2))
-        except ParameterError:
-            return similar
+        """The next level of a cold start (:func:`.levels.coarser`)."""
+        return levels.coarser(self)
 
     def prolong(self, coarse: Atoms) -> Atoms:
-        """This scene's sheet with the positions of ``coarse`` (a state of
-        :meth:`coarser`) carried over: coarse nodes kept, edge midpoints interpolated
-        (:func:`~.transfer.prolong`), lengths doubled, or quadratically
-        (:func:`~ase_sheet.mesh.shapes.interpolate` order 2) where the coarse lattice
-        resolves the crescent (width >= LATTICE_WIDTH spacings); from or onto a graded
-        sheet (the same side, or half it), quadratically; the mirror pin as
-        ``coarse``'s."""
-        source = scene_of(coarse)
-        pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
-                     for c in coarse.constraints)
-        atoms = self.build(pin=pinned)
-        if self.tip_radius or source.tip_radius:
-            # a quadratic through the source's nearest nodes (exact on the nodes they
-            # share: the tip disc of a coarser level lies on the finer lattice); the
-            # standard scene onto its a/2 disc: 7 Newton steps from it, 19 from linear
-            # (docs/bench_prolongation.md)
-            if self.side not in (source.side, 2 * source.side):
-                raise ValueError(f"prolong: a sheet of side {self.side} cannot take a "
-                                 f"state of side {source.side} (same side or half)")
-            scale = self.side / source.side  # lengths in the target's lattice units
-            flat = source.sheet()
-            # through the constraint: images are their masters' reflections (the
-            # nearest nodes of a point on y = 0 tie, so a fit alone is 4e-3 a off)
-            atoms.set_positions(interpolate(scale * flat.positions[:, :2],
-                                            Topology.from_atoms(flat).triangles,
-                                            scale * coarse.positions,
-                                            self.sheet().positions[:, :2], order=2))
-            return atoms
-        if not _resolved(coarse):
-            atoms.positions = prolong(coarse.positions, source.side)
-            return atoms
-        # a crescent the coarse lattice resolves: a quadratic through its nodes starts
-        # 36x closer in energy (side 60 -> 120: 10 Newton steps instead of 27, the same
-        # state; docs/graded_mesh.md).  An unresolved one (the standard scene's side-30
-        # level, 2.8 spacings wide) keeps the midpoints: there the tip's crawl sets the
-        # count (session 9's cold starts; since session 10 the crawl runs on the coarse
-        # level's tip disc, and this branch serves scenes whose disc does not fit)
-        flat = source.sheet()
-        atoms.set_positions(interpolate(2.0 * flat.positions,
-                                        Topology.from_atoms(flat).triangles,
-                                        2.0 * coarse.positions, self.sheet().positions,
-                                        order=2))
-        return atoms
+        """This scene's sheet with ``coarse``'s state on it (:func:`.levels.prolong_onto`)."""
+        return levels.prolong_onto(self, coarse)
 
     def refined(self, m: dict) -> CrescentScene | None:
-        """One tip level more, all discs centred on the measured tip (its triangle's
-        flat x), every ring kept :data:`ADAPT_RADIUS` S or more from it: the innermost
-        disc stays at that radius, the coarser rings move out by :data:`ADAPT_GAP` S a
-        level.  None when the discs would leave the sheet or nothing was measured."""
-        x = m.get("width", {}).get("tip_flat_x")
-        if x is None or not math.isfinite(x):
-            return None
-        levels = self.tip_levels + 1 if self.tip_radius else 1
-        inner = round(ADAPT_RADIUS * self.separation, 2)
-        outer = round(inner + ADAPT_GAP * self.separation * (levels - 1), 2)
-        try:
-            return self.replace(tip_radius=outer, tip_levels=levels,
-                                tip_inner=inner if levels > 1 else None,
-                                tip_at=round(abs(float(x)), 2))
-        except ParameterError:
-            return None
+        """One tip level more about the measured tip (:func:`.levels.refined`)."""
+        return levels.refined(self, m)
 
     def todict(self) -> dict:
         d = {**asdict(self), "J": self.J}
@@ -465,96 +357,9 @@ class CrescentScene(Scene):
                     and f.get("sharp_tip", True))
 
 
-def _resolved(atoms: Atoms) -> bool:
-    """Whether a uniform state holds a crescent its lattice resolves: a tip curvature
-    profile whose width is at least LATTICE_WIDTH spacings (the analysis's flag)."""
-    try:
-        return curvature_profile(atoms).width >= LATTICE_WIDTH
-    except (ValueError, np.linalg.LinAlgError, KeyError):
-        return False
-
-
 @lru_cache(maxsize=8)
 def _graded_sheet(side: int, radii: tuple[float, ...], x0: float) -> Atoms:
     sheet = hexagonal_sheet(side)
     for r in radii:
         sheet = refine(sheet, lambda c, r=r: np.hypot(c[:, 0] - x0, c[:, 1]) < r)
     return sheet
-
-
-def crescent(
-    side: int = 60,
-    thickness: float = 0.102,
-    separation: float = 30.0,
-    amplitude: float | None = None,
-    *,
-    xi: float = 1.0,
-    k: float = 1.0,
-    start: str = "cone",
-    pin: bool = True,
-    cone: dict | None = None,
-    span: float | None = None,
-) -> Atoms:
-    """The crescent scene, ready to relax (lattice units): ``CrescentScene(...).build()``.
-
-    ``amplitude`` None uses :func:`scaled_amplitude` (the reference amplitude scaled by
-    the paper's rules).  ``start``, ``pin``, ``cone``: see :meth:`CrescentScene.build`.
-    ``span``: distance (a) of the outer centres from the symmetry line (default: the
-    paper's side sqrt(3)/4); fix it to grow the sheet around an unchanged scene.
-    Scene parameters are in ``atoms.info["crescent"]``.
-    """
-    if amplitude is None and isinstance(thickness, (int, float)) and isinstance(
-            separation, (int, float)) and separation > 0:
-        amplitude = scaled_amplitude(thickness, separation)
-    scene = CrescentScene(side, thickness, separation,
-                          amplitude if amplitude is None else float(amplitude), xi, k,
-                          None if span is None else float(span))
-    return scene.build(start, pin=pin, cone=cone)
-
-
-def set_scene(
-    atoms: Atoms,
-    thickness: float | None = None,
-    separation: float | None = None,
-    amplitude: float | None = None,
-) -> None:
-    """Move a crescent scene to new h, S and/or A in place, keeping its positions (the
-    start of a continuation step).  The calculator is updated (results discarded), or
-    built if the atoms have none (e.g. after ``atoms.copy()``)."""
-    new = {"thickness": thickness, "separation": separation, "amplitude": amplitude}
-    scene = scene_of(atoms).replace(**{k: float(v) for k, v in new.items() if v is not None})
-    scene.apply(atoms)
-
-
-def set_amplitude(atoms: Atoms, amplitude: float) -> None:
-    """Change A of a crescent scene in place (potentials rebuilt, results discarded)."""
-    set_scene(atoms, amplitude=amplitude)
-
-
-def find_amplitude(
-    atoms: Atoms,
-    beta: float,
-    tol: float = 0.005,
-    fmax: float = 1e-7,
-    max_iter: int = 10,
-    exponent: float = 0.075,
-    log=None,
-    beta_options: dict | None = None,
-    **relax_options,
-) -> tuple[float, list[dict]]:
-    """Find A giving deformation angle ``beta`` (rad) by continuation, in place: the
-    generic :func:`~ase_sheet.scenes.target.hold` of the scene's ``beta`` target.
-
-    Measured here (h = 0.102, S = 30): pi - beta grows roughly like A^0.05-0.1, so A
-    spans decades for a few tenths of a radian; the secants run in (log A,
-    log(pi - beta)) from the slope ``exponent``.  A trial that loses the crescent's
-    sharp tip (a tipless branch can have the target beta) is not measured.
-    ``beta_options`` (tip_margin, dent_margin) go to
-    :func:`~ase_sheet.scenes.crescent.profile.deformation_angle` and the tip test (its
-    margins are a measurement choice: use the same ones when comparing scenes).
-    Returns (A, history); raises RuntimeError if it fails.
-    """
-    if not (0 < beta < math.pi):
-        raise ValueError(f"beta must lie in (0, pi), got {beta!r}")
-    return hold(atoms, "beta", beta, tol, fmax=fmax, max_iter=max_iter, slope=exponent,
-                log=log, options=beta_options, **relax_options)

@@ -5,175 +5,19 @@ paper's.  Reads only the results store: it can be rerun on any study database.""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...outputs import save_figure, write_text
-from ...studies.fit import loglog_fit
 from ...studies.store import StoreSnapshot, StudyStore
 from .measure import TIP_PROMINENCE
 from .report import LATTICE_WIDTH
+from .study_fits import beta_sensitivity, convergence, fits, path_checks, series_table, tables
 
 if TYPE_CHECKING:  # a type only: the study imports this module
     from .study import Study
-
-
-def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
-    """Arrays (point order) of one stored series; None if nothing is stored."""
-    rows = store.rows(name)
-    if not rows:
-        return None
-    m = [r.data["measurements"] for r in rows]
-    out = {
-        "index": np.array([r.index for r in rows]),
-        "thickness": np.array([r.thickness for r in rows]),
-        "separation": np.array([r.separation for r in rows]),
-        "amplitude": np.array([r.amplitude for r in rows]),
-        "converged": np.array([bool(r.converged) for r in rows]),
-        "fmax": np.array([r.fmax_reached for r in rows]),
-        "wall_time": np.array([r.wall_time for r in rows]),
-        "energy": np.array([r.energy_total for r in rows]),
-        "beta": np.array([x.get("beta", {}).get("beta", np.nan) for x in m]),
-        "width": np.array([x.get("width", {}).get("width", np.nan) for x in m]),
-        "quality": np.array([x.get("width", {}).get("fit_quality_max_b2_b3", np.nan) for x in m]),
-    }
-    choices = list(m[0].get("crescent_radius", {}))
-    out["Rc"] = {c: np.array([x.get("crescent_radius", {}).get(c, np.nan) for x in m])
-                 for c in choices}
-    # a row without a flag (stored before it existed) counts as unchecked
-    out["sharp_tip"] = np.array([bool(x.get("flags", {}).get("sharp_tip")) for x in m])
-    # widths of at least LATTICE_WIDTH spacings at the tip (a graded sheet's spacing
-    # there is finer than a; a row stored before tip_spacing existed had a = 1)
-    out["resolved"] = out["width"] >= LATTICE_WIDTH * np.array(
-        [x.get("width", {}).get("tip_spacing", 1.0) for x in m])
-    out["Rc_one_sided"] = {
-        c: np.array([bool(x.get("crescent_radius_points", {}).get(c, {}).get("one_sided"))
-                     for x in m])
-        for c in choices
-    }
-    return out
-
-
-def _tables(study: Study, store: StudyStore):
-    """(sweep, mode, series name, table) for every stored series of the study."""
-    for sw in study.sweeps:
-        for mode in ("rule", "beta"):
-            t = series_table(store, f"{sw.name}/{mode}")
-            if t is not None:
-                yield sw, mode, f"{sw.name}/{mode}", t
-
-
-def _fit(x, y) -> dict | None:
-    ok = np.isfinite(y) & (y > 0)
-    if ok.sum() < 3:
-        return None
-    return loglog_fit(x[ok], y[ok])
-
-
-def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
-    """{series name: {"width": fit, "Rc <choice>": fit, ...}} against the varied
-    parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
-    and choice (geometric mean, t interval).
-
-    ``checked``: only the points whose measurement passed its checks, all fixed
-    before any fit: a sharp tip (``analyze``'s ``sharp_tip``), widths of at least
-    LATTICE_WIDTH a (``lattice_resolved``) and R_c from one-sided crescent lines
-    (``crescent_line_one_sided``); "dropped" then counts what each fit left out."""
-    from scipy import stats
-
-    out: dict = {}
-    pooled: dict = {}
-    dropped: dict = {}
-    for sw, mode, name, t in _tables(study, store):
-        x = t[sw.vary]
-        tip = t["sharp_tip"] if checked else np.ones(len(x), bool)
-        keep = tip & t["resolved"] if checked else tip
-        f = {"width": _fit(x[keep], t["width"][keep])}
-        gone = {"width": int((~keep).sum())}
-        for c, rc in t["Rc"].items():
-            keep = tip & t["Rc_one_sided"][c] if checked else tip
-            f[f"Rc {c}"] = _fit(x[keep], rc[keep])
-            gone[f"Rc {c}"] = int((~keep).sum())
-            if abs(sw.beta - 2.74) < 0.01:
-                g = rc[keep] / (t["thickness"][keep] * t["separation"][keep] ** 2) ** (1 / 3)
-                pooled.setdefault((mode, c), []).extend(g[np.isfinite(g) & (g > 0)])
-        out[name] = f
-        dropped[name] = gone
-    G = {}
-    for (mode, c), g in pooled.items():
-        lg = np.log(np.asarray(g))
-        n = len(lg)
-        if n < 3:
-            continue
-        half = stats.t.ppf(0.975, n - 1) * lg.std(ddof=1) / math.sqrt(n)
-        G[f"{mode}: {c}"] = {
-            "G": float(np.exp(lg.mean())),
-            "ci": [float(np.exp(lg.mean() - half)), float(np.exp(lg.mean() + half))],
-            "spread": float(lg.std(ddof=1)),
-            "n": n,
-        }
-    out["G"] = G
-    if checked:
-        out["dropped"] = dropped
-    return out
-
-
-def beta_sensitivity(study: Study, store: StudyStore) -> dict:
-    """d ln(width) / d ln(pi - beta) at fixed (h, S), from each point's rule and
-    fixed-beta states (same point, different A): how much a beta drift moves the
-    width.  Mean and standard deviation per sweep over points whose betas differ."""
-    out = {}
-    for sw in study.sweeps:
-        r, b = (series_table(store, f"{sw.name}/{m}") for m in ("rule", "beta"))
-        if r is None or b is None:
-            continue
-        common = np.intersect1d(r["index"], b["index"])
-        vals = []
-        for i in common:
-            jr = int(np.flatnonzero(r["index"] == i)[0])
-            jb = int(np.flatnonzero(b["index"] == i)[0])
-            db = math.log((math.pi - r["beta"][jr]) / (math.pi - b["beta"][jb]))
-            if abs(db) > 1e-3:
-                vals.append(math.log(r["width"][jr] / b["width"][jb]) / db)
-        if vals:
-            out[sw.name] = {"mean": float(np.mean(vals)), "std": float(np.std(vals)),
-                            "n": len(vals)}
-    return out
-
-
-def path_checks(study: Study, store: StudyStore) -> list[dict]:
-    """Each cold-start check state against the same point reached by continuation."""
-
-    def q(row):
-        m = row.data["measurements"]
-        return {
-            "energy": row.energy_total,
-            "beta": m.get("beta", {}).get("beta"),
-            "width": m.get("width", {}).get("width"),
-            **{f"Rc {c}": v for c, v in m.get("crescent_radius", {}).items()},
-            "fmax": row.fmax_reached,
-            "wall_time": row.wall_time,
-        }
-
-    out = []
-    for c in study.checks:
-        cold = store.find(study.check_name(c), 0)
-        warm = store.find(f"{c['sweep']}/rule", c["index"])
-        if cold is None or warm is None:
-            continue
-        a, b = q(cold), q(warm)
-        rel = {k: (b[k] / a[k] - 1) if a[k] and b[k] is not None else None
-               for k in a if k not in ("fmax", "wall_time")}
-        da = np.abs(store.atoms(cold).positions - store.atoms(warm).positions).max()
-        tips = [bool(r.data["measurements"].get("flags", {}).get("sharp_tip"))
-                for r in (cold, warm)]
-        out.append({"point": f"{c['sweep']}#{c['index']}", "cold": a, "continued": b,
-                    "relative_difference": rel, "max_displacement": float(da),
-                    "sharp_tip": {"cold": tips[0], "continued": tips[1]}})
-    return out
 
 
 def _style(mode):
@@ -198,7 +42,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
         ("fig10_Rc_vs_S", "9-10", "Rc", "separation"),
         ("fig11_width_vs_h_S35_S40", "11", "width", "thickness"),
     ]
-    conv = _convergence(study, store)
+    conv = convergence(study, store)
     tag = f"all states: fmax <= {conv['max_fmax']:.0e} k a" if conv["n"] else "no states"
     for fname, group, q, vary in panels:
         sweeps = [s for s in study.sweeps if s.figure == group and s.vary == vary]
@@ -274,20 +118,6 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
     return files
 
 
-def _convergence(study: Study, store: StudyStore) -> dict:
-    rows = store.rows()
-    if not rows:
-        return {"n": 0, "max_fmax": float("nan"), "all_converged": False}
-    return {
-        "n": len(rows),
-        "max_fmax": float(max(r.fmax_reached for r in rows)),
-        "all_converged": all(bool(r.converged) for r in rows),
-        "not_converged": [f"{r.series}#{r.index}" for r in rows if not r.converged],
-        "verdicts": {k or "not certified": sum(1 for r in rows if r.get("verdict") == k)
-                     for k in ("minimum", "saddle", "undetermined", None)},
-    }
-
-
 def _ci(f, paper=None) -> str:
     if not f:
         return "n/a"
@@ -304,7 +134,7 @@ def _ci(f, paper=None) -> str:
 def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: list[dict],
              times: dict | None, files: list[str], out: Path) -> str:
     """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
-    conv = _convergence(study, store)
+    conv = convergence(study, store)
     L = [f"# The {study.name} study: scaling of the crescent (paper Secs. IV.B-C)", ""]
     L += [
         f"Side {study.side}; every state relaxed by Newton to fmax <= {study.fmax:g} k a "
@@ -330,7 +160,7 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
           "| sweep | mode | beta range | width slope [95 % CI] | paper | "
           "R_c slopes [95 % CI] per point choice | paper |",
           "|---|---|---|---|---|---|---|"]
-    for sw, mode, name, t in _tables(study, store):
+    for sw, mode, name, t in tables(study, store):
         f = fitted.get(name, {})
         rc = "; ".join(f"{k[3:]}: {_ci(v, sw.paper.get('Rc'))}" for k, v in f.items()
                        if k.startswith("Rc"))
@@ -353,7 +183,7 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
               "per series.  (n dropped) after each slope.", "",
               "| series | width slope [95 % CI] | paper | R_c slopes per point choice | paper |",
               "|---|---|---|---|---|"]
-        for sw, _mode, name, _t in _tables(study, store):
+        for sw, _mode, name, _t in tables(study, store):
             f, gone = chk[name], chk["dropped"][name]
             rc = "; ".join(f"{k[3:]}: {_ci(v, sw.paper.get('Rc'))} ({gone[k]})"
                            for k, v in f.items() if k.startswith("Rc"))
@@ -444,7 +274,7 @@ def write_report(study: Study, url: str, out: str | Path, times: dict | None = N
     results = {"fits": fitted, "path_checks": check, "times": times,
                "checked_fits": chk,
                "beta_sensitivity": beta_sensitivity(study, store),
-               "convergence": _convergence(study, store),
+               "convergence": convergence(study, store),
                "figures": [str(Path(f).relative_to(out)) for f in files]}
     write_text(out / "results.json", json.dumps(results, indent=2))
     return results
