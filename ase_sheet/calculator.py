@@ -14,10 +14,16 @@ from .bonded.base import EMPTY
 from .bonded.pattern import pattern_of
 from .bonded.registry import bind_terms, bonded_parameters, energy_names, validate_bonded
 from .faults import TermError, checked_positions, degenerate
-from .kernels.potentials import add_rows, to_rows
 from .material import J_from_thickness
 from .mesh.lattice import Topology, same_sheet
-from .terms import ExternalTerm, check_terms, coupling_matrix, stored_form, term_from_dict
+from .terms import (
+    ExternalTerm,
+    check_terms,
+    coupling_matrix,
+    external_energy_forces,
+    stored_form,
+    term_from_dict,
+)
 
 #: The lattice's own parameters; the bonded terms add theirs (``rest_angles``, ...).
 CORE_PARAMETERS: dict[str, Any] = {
@@ -284,34 +290,11 @@ class SheetCalculator(Calculator):
 
     def _external(self, pos, forces, node_energies):
         """The external terms' energy and net forces; their forces added into ``forces``."""
-        ep = 0.0
-        net = np.zeros((len(self.terms), 3))
         if not self.terms:
-            return ep, net
-        if self._rows is None:
+            return 0.0, np.zeros((0, 3))
+        if self._rows is None:  # coordinates and forces as rows (3, N): they vectorise
             self._rows = np.empty((2, 3, len(pos)))
-        pos_t, forces_t = self._rows
-        to_rows(pos, pos_t)
-        forces_t.fill(0.0)
-        for t, term in enumerate(self.terms):
-            if term.provides_net_force:
-                e = term.energy_forces(pos_t, forces_t, node_energies)
-                net[t] = term.net_force
-            else:  # the term's net force: what it added to the running sum
-                before = forces_t.sum(axis=1)
-                e = term.energy_forces(pos_t, forces_t, node_energies)
-                net[t] = forces_t.sum(axis=1) - before
-            what = f"term {t} ({type(term).__name__})"
-            if not math.isfinite(e):  # the state at the term's singularity
-                raise FloatingPointError(f"{what} returned a non-finite energy ({e})")
-            # a NaN anywhere in its forces makes their sum NaN: one check per term
-            if not (np.isfinite(net[t]).all()
-                    and (not term.provides_net_force or np.isfinite(forces_t.sum()))):
-                raise TermError(f"{what} returned non-finite forces (net {net[t]}) with a "
-                                f"finite energy ({e})")
-            ep += e
-        add_rows(forces, forces_t)
-        return ep, net
+        return external_energy_forces(self.terms, pos, self._rows, forces, node_energies)
 
     def _ensure(self, atoms: Atoms | None, prop: str, key: str):
         atoms = self._given(atoms)

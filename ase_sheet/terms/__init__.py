@@ -18,6 +18,7 @@ from .base import (
     ExternalTerm,
     check_terms,
     coupling_matrix,
+    external_energy_forces,
     node_block_triplets,
     pack_array,
     register_term,
@@ -39,6 +40,6 @@ for _cls in (RepulsivePotential, PlaneWall, SphereIndenter, RingSupport, BodyFor
 __all__ = [
     "PACKED", "BodyForce", "ExternalTerm", "PairSpring", "PlaneWall", "RepulsivePotential",
     "RingSupport", "SphereIndenter", "TermError", "check_terms", "coupling_matrix",
-    "node_block_triplets", "pack_array", "register_term", "stored_form", "term_from_dict",
-    "unpack_array",
+    "external_energy_forces", "node_block_triplets", "pack_array", "register_term",
+    "stored_form", "term_from_dict", "unpack_array",
 ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import math
 import numbers
 import zlib
 from abc import ABC, abstractmethod
@@ -13,6 +14,8 @@ import numpy as np
 import scipy.sparse as sp
 from ase.io.jsonio import encode
 
+from ..faults import TermError
+from ..kernels.potentials import add_rows, to_rows
 from ..trust import named_module
 
 _REGISTRY: dict[tuple[str, str], type] = {}
@@ -199,3 +202,37 @@ def coupling_matrix(couplings: list, n: int):
     cols = np.concatenate([np.asarray(c[1], dtype=np.int64) for c in couplings])
     vals = np.concatenate([np.asarray(c[2], dtype=float) for c in couplings])
     return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def external_energy_forces(terms: list, pos: np.ndarray, rows: np.ndarray, forces: np.ndarray,
+                           node_energies: np.ndarray | None) -> tuple[float, np.ndarray]:
+    """Sum ``terms`` at positions ``pos`` (N, 3): their forces added into ``forces`` (N,
+    3), node energies into ``node_energies`` (N,) if given; ``rows`` (2, 3, N) scratch.
+    Returns (energy, each term's net force (n_terms, 3)); a term's non-finite energy is
+    a FloatingPointError, its non-finite forces a TermError, both naming it."""
+    ep = 0.0
+    net = np.zeros((len(terms), 3))
+    if not terms:
+        return ep, net
+    pos_t, forces_t = rows
+    to_rows(pos, pos_t)
+    forces_t.fill(0.0)
+    for t, term in enumerate(terms):
+        if term.provides_net_force:
+            e = term.energy_forces(pos_t, forces_t, node_energies)
+            net[t] = term.net_force
+        else:  # the term's net force: what it added to the running sum
+            before = forces_t.sum(axis=1)
+            e = term.energy_forces(pos_t, forces_t, node_energies)
+            net[t] = forces_t.sum(axis=1) - before
+        what = f"term {t} ({type(term).__name__})"
+        if not math.isfinite(e):  # the state at the term's singularity
+            raise FloatingPointError(f"{what} returned a non-finite energy ({e})")
+        # a NaN anywhere in its forces makes their sum NaN: one check per term
+        if not (np.isfinite(net[t]).all()
+                and (not term.provides_net_force or np.isfinite(forces_t.sum()))):
+            raise TermError(f"{what} returned non-finite forces (net {net[t]}) with a "
+                            f"finite energy ({e})")
+        ep += e
+    add_rows(forces, forces_t)
+    return ep, net
