@@ -77,7 +77,7 @@ def unpinned(method: str):
 
 def separation(S: float, side: int = 20, seed=None):
     from ase_sheet.scenes import crescent
-    from ase_sheet.studies.series import advance
+    from ase_sheet.studies.chain import advance
 
     if seed is None:
         atoms = crescent(side=side, separation=S, amplitude=SMALL["amplitude"] * 10 / S)

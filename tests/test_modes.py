@@ -173,7 +173,7 @@ def test_the_branch_search_lists_every_start_certified(tmp_path):
     state, both cold starts, the lowest mode both ways and continuation from the other
     point, each certified; the published state is one of the minima it lists."""
     from ase_sheet.scenes.crescent.study import crescent_series
-    from ase_sheet.studies.series import run_series
+    from ase_sheet.studies.chain import run_series
     from ase_sheet.studies.store import StudyStore
     from examples.branches import table
 

@@ -196,7 +196,7 @@ def test_a_study_cold_start_whose_fine_state_fails_the_check_starts_again(monkey
     """The studies' cold start: a state reached from a coarser level that fails the
     scene's check is not kept; the scene's own start decides (here the coarse start is
     replaced by a flat sheet 10 a above the centres, which stays there, escaped)."""
-    from ase_sheet.studies import series as series_module
+    from ase_sheet.studies import chain as series_module
     from ase_sheet.studies.series import Series
 
     def fake(scene, levels, start=None, **_):

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from ase_sheet.scenes.crescent.study import crescent_series
+from ase_sheet.studies.chain import run_series
 from ase_sheet.studies.fit import loglog_fit
-from ase_sheet.studies.series import Series, run_series
+from ase_sheet.studies.series import Series
 from ase_sheet.studies.store import StudyStore
 
 
@@ -353,7 +354,7 @@ def test_a_step_too_long_is_split_until_it_goes(monkeypatch):
     from types import SimpleNamespace
 
     from ase_sheet.scenes import crescent
-    from ase_sheet.studies import series as series_mod
+    from ase_sheet.studies import chain as series_mod
 
     calls = []
 

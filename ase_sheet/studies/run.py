@@ -17,7 +17,8 @@ from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 
-from .series import Series, run_series
+from .chain import run_series
+from .series import Series
 from .store import StoreError, StudyStore
 
 

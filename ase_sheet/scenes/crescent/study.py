@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 from ...convergence import DEFAULT_FMAX
 from ...studies.run import run_study
-from ...studies.series import Series
+from ...studies.series import Hold, Rule, Series
 from .scene import CrescentScene
 from .study_report import write_report
 
@@ -57,16 +57,17 @@ def crescent_series(
         raise ValueError(f"series {name!r}: beta must lie in (0, pi)")
     fixed = {"side": side} if span is None else {"side": side, "span": span}
     fixed.update(sheet or {})
-    held = None
-    if mode == "beta" or amplitude is None:
+    ref = dict(reference or {"thickness": 0.102, "separation": 30.0})
+    if mode == "beta":  # A solved at every point, the rules its first guesses
+        derive = Hold("beta", beta, beta_tol, guide=Rule("amplitude", dict(RULE), ref, amplitude))
+    elif amplitude is None:  # A_ref solved once at the reference, the rules elsewhere
         if beta is None:
             raise ValueError(f"series {name!r}: amplitude=None needs a beta to solve")
-        held = {"quantity": "beta", "value": beta, "tol": beta_tol}
-    return Series(name, points, scene="crescent", fixed=fixed, derived="amplitude",
-                  rule=dict(RULE), value=amplitude,
-                  reference=dict(reference or {"thickness": 0.102, "separation": 30.0}),
-                  hold=held, hold_every=mode == "beta", seed=seed, fmax=fmax,
-                  analysis=dict(analysis or {}))
+        derive = Rule("amplitude", dict(RULE), ref, Hold("beta", beta, beta_tol))
+    else:
+        derive = Rule("amplitude", dict(RULE), ref, amplitude)
+    return Series(name, points, scene="crescent", fixed=fixed, derive=derive, seed=seed,
+                  fmax=fmax, analysis=dict(analysis or {}))
 
 
 @dataclass
