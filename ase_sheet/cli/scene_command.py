@@ -87,12 +87,23 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
             error = str(exc)
     clean = None if measurements is None else {
         k: v for k, v in measurements.items() if not k.startswith("_")}
-    verdict = result.verdict  # what relax() certified (None: the criteria were not met)
-    summary = {
+    summary = _summary(scene, atoms, result, check, coarse, clean, error, history,
+                       search_error, out)
+    write_text(json_path, json.dumps(summary, indent=2))
+    _print_outcome(scene, result, check, coarse, measurements, error, held, search_error,
+                   summary)
+    print(f"wrote {out} and {json_path}")
+    return 0 if (result.converged and check.ok and not search_error and not error) else 1
+
+
+def _summary(scene, atoms, result, check, coarse, clean, error, history, search_error,
+             out: Path) -> dict:
+    """The JSON summary written beside the trajectory."""
+    return {
         "ase_sheet": __version__,
         "scene": {"name": scene.name, **scene.todict()},
         "relaxation": result.todict(),
-        "verdict": verdict,
+        "verdict": result.verdict,  # what relax() certified (None: criteria not met)
         "coarse_levels": coarse,
         "check": check.todict(),
         "measurements": clean,
@@ -102,7 +113,12 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         "search_error": search_error,
         "trajectory": str(out),
     }
-    write_text(json_path, json.dumps(summary, indent=2))
+
+
+def _print_outcome(scene, result, check, coarse, measurements, error, held, search_error,
+                   summary: dict) -> None:
+    """What the run reached, in a few lines: status, verdict, check, measurements."""
+    verdict = result.verdict
     status = "converged" if result.converged else f"NOT converged ({result.status})"
     before = ""
     if coarse:  # coarsest first, as they ran
@@ -133,8 +149,6 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
     split = summary["energy_split"]
     print(f"energy = {result.energy:.10e} k a^2 (" + ", ".join(
         f"{k} {v:.6e}" for k, v in split.items()) + ")")
-    print(f"wrote {out} and {json_path}")
-    return 0 if (result.converged and check.ok and not search_error and not error) else 1
 
 
 def _parameter_type(name: str, kind, meta: dict):

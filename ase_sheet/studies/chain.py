@@ -147,69 +147,110 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
     """Relax, measure and store every point not yet stored; returns the row ids in
     point order.  Raises RuntimeError if a point cannot be reached (the points before
     it stay stored)."""
-    seed_atoms = seed_point = None
-    seed_history: list[dict] = []
-    if series.seed is not None:
-        row = store.find(*series.seed)
-        if row is None:
-            raise RuntimeError(f"series {series.name!r}: seed {series.seed} is not stored")
-        seed_atoms = store.atoms(row)
-        seed_point = _params(seed_atoms)
-        seed_history = store.search(row)
-    t0 = time.perf_counter()
-    states: dict[int, Atoms] = {}
-    d = series.derived
-    ref_value = seed_point[d] if series.reference_value == "seed" else series.reference_value
-    # the held quantity's d transform / d log(parameter): the seed's last search
-    slope = _slope(series, seed_history) if series.held else None
-    total = len(series.points)
-    order = run_order(series, seed_point)
+    chain = _Chain(series, store, log)
+    order = run_order(series, chain.seed_point)
     ids: dict[int, int] = {}
     for n_done, (i, parent) in enumerate(order, start=1):
-        point = series.points[i]
         row = store.find(series.name, i)
         if row is not None:
-            ids[i] = row.id
-            states[i] = store.atoms(row)
-            if ref_value is None and d is not None and i == series.reference_index():
-                ref_value = float(store.parameters(row)[d])
-            _check_stored(series, row, point, ref_value)
+            ids[i] = chain.resume(i, row)
             if log:
-                log.write(f"[{series.name}] point {i} stored already ({n_done}/{total})\n")
+                log.write(f"[{series.name}] point {i} stored already ({n_done}/{len(order)})\n")
             continue
-        prev = states[parent] if parent is not None else seed_atoms
+        ids[i] = chain.step(i, parent, n_done, len(order))
+    return [ids[i] for i in range(len(series.points))]
+
+
+class _Chain:
+    """One series' run: the states reached, the derived parameter's reference value and
+    the held quantity's last secant slope."""
+
+    def __init__(self, series: Series, store, log):
+        self.series, self.store, self.log = series, store, log
+        self.seed_atoms = self.seed_point = None
+        seed_history: list[dict] = []
+        if series.seed is not None:
+            row = store.find(*series.seed)
+            if row is None:
+                raise RuntimeError(f"series {series.name!r}: seed {series.seed} is not stored")
+            self.seed_atoms = store.atoms(row)
+            self.seed_point = _params(self.seed_atoms)
+            seed_history = store.search(row)
+        self.t0 = time.perf_counter()
+        self.states: dict[int, Atoms] = {}
+        d = series.derived
+        self.ref_value = (self.seed_point[d] if series.reference_value == "seed"
+                          else series.reference_value)
+        # the held quantity's d transform / d log(parameter): the seed's last search
+        self.slope = _slope(series, seed_history) if series.held else None
+
+    def resume(self, i: int, row) -> int:
+        """A stored point: its state seeds the next, checked to be this series' own."""
+        series, d = self.series, self.series.derived
+        self.states[i] = self.store.atoms(row)
+        if self.ref_value is None and d is not None and i == series.reference_index():
+            self.ref_value = float(self.store.parameters(row)[d])
+        _check_stored(series, row, series.points[i], self.ref_value)
+        return row.id
+
+    def step(self, i: int, parent: int | None, n_done: int, total: int) -> int:
+        """Reach point ``i`` from ``parent`` (None: the seed or a cold start), store it."""
+        series, log = self.series, self.log
+        point = series.points[i]
+        prev = self.states[parent] if parent is not None else self.seed_atoms
         if log:
             src = f"point {parent}" if parent is not None else (
                 f"seed {series.seed[0]}#{series.seed[1]}" if series.seed else "a cold start")
             log.write(f"[{series.name}] point {i} ({_fmt(point)}) from {src} ...\n")
             log.flush()
-        # the point beyond the parent, on the far side: the secant through the two
+        atoms, rec, history = self._reach(i, parent, prev)
+        if "failure" in rec:
+            raise RuntimeError(
+                f"series {series.name!r}: point {i} {point} not reached: {rec['failure']}")
+        rec["continued_from"] = (
+            [series.name, parent] if parent is not None else
+            (list(series.seed) if series.seed else "cold start"))
+        measurements = scene_of(atoms).measure(atoms, **series.analysis)
+        row_id = self.store.save(atoms, series.name, i, measurements, rec, history,
+                                 series.mode)
+        self.states[i] = atoms
+        _report(log, series, i, atoms, measurements, rec, n_done, total, self.t0)
+        return row_id
+
+    def _predictor(self, i: int, parent: int | None):
+        """(start positions or None, step ratio r or None, the point beyond the parent):
+        the secant through the parent and the point beyond it, on the far side."""
         grand = None if parent is None else 2 * parent - i
-        if grand is not None and grand not in states:
-            grand = None
-        predicted = r = None
-        if grand is not None:
-            r = _extrapolate(series, i, parent, grand)
-            x1, x0 = states[parent].positions, states[grand].positions
-            predicted = x1 + r * (x1 - x0)
+        if grand is None or grand not in self.states:
+            return None, None, None
+        r = _extrapolate(self.series, i, parent, grand)
+        x1, x0 = self.states[parent].positions, self.states[grand].positions
+        return x1 + r * (x1 - x0), r, grand
+
+    def _reach(self, i: int, parent: int | None, prev: Atoms | None):
+        """The point's state, its record and the held quantity's trials: the derive
+        mode's value of the derived parameter, then held if the mode holds."""
+        series, log = self.series, self.log
+        d, point = series.derived, series.points[i]
+        predicted, r, grand = self._predictor(i, parent)
         history: list[dict] = []
         if d is None:
             atoms, rec = _reach(series, prev, dict(point), predicted, log)
-        elif ref_value is None:  # the reference point: solve value_ref from the seed
+        elif self.ref_value is None:  # the reference point: solve value_ref from the seed
             guess = dict(point) if prev is None else dict(point, **{d: _params(prev)[d]})
             atoms, rec = _reach(series, prev, guess, predicted, log, certify=False)
             if "failure" not in rec:
                 rec, history = _solve(series, atoms, None)
-                slope = _slope(series, history)
-            ref_value = float(_params(atoms)[d])
+                self.slope = _slope(series, history)
+            self.ref_value = float(_params(atoms)[d])
         elif series.mode == "rule":
-            target = dict(point, **{d: series.rule_value(point, ref_value)})
+            target = dict(point, **{d: series.rule_value(point, self.ref_value)})
             atoms, rec = _reach(series, prev, target, predicted, log)
         else:
-            val = series.rule_value(point, ref_value)
+            val = series.rule_value(point, self.ref_value)
             if grand is not None:  # extrapolate log value along the chain as well
-                la1 = math.log(_params(states[parent])[d])
-                la0 = math.log(_params(states[grand])[d])
+                la1 = math.log(_params(self.states[parent])[d])
+                la0 = math.log(_params(self.states[grand])[d])
                 val = math.exp(la1 + r * (la1 - la0))
             elif prev is not None:  # the parent's (or seed's) value, moved by the rule
                 q = _params(prev)
@@ -218,22 +259,10 @@ def run_series(series: Series, store, log=sys.stdout) -> list[int]:
                                 certify=False)  # _solve's last relaxation certifies
             if "failure" not in rec:
                 t_reach = rec["wall_time"]
-                rec, history = _solve(series, atoms, slope)
+                rec, history = _solve(series, atoms, self.slope)
                 rec["wall_time"] += t_reach
-                slope = _slope(series, history) or slope
-        if "failure" in rec:
-            raise RuntimeError(
-                f"series {series.name!r}: point {i} {point} not reached: {rec['failure']}"
-            )
-        rec["continued_from"] = (
-            [series.name, parent] if parent is not None else
-            (list(series.seed) if series.seed else "cold start")
-        )
-        measurements = scene_of(atoms).measure(atoms, **series.analysis)
-        ids[i] = store.save(atoms, series.name, i, measurements, rec, history, series.mode)
-        states[i] = atoms
-        _report(log, series, i, atoms, measurements, rec, n_done, total, t0)
-    return [ids[i] for i in range(total)]
+                self.slope = _slope(series, history) or self.slope
+        return atoms, rec, history
 
 
 def _fmt(p: dict) -> str:

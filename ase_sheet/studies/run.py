@@ -150,17 +150,7 @@ def run_study(
     seen: set = set()
 
     def collect() -> None:
-        # every future that has finished since the last look, however fast it was
-        for f in [f for f in futures if f.done() and f not in seen]:
-            seen.add(f)
-            exc = f.exception()
-            if exc is not None:
-                # say it now; the series that do not need it run on, so nothing
-                # they compute is lost
-                failed[futures[f]] = exc
-                if log:
-                    log.write(f"study: series {futures[f]} FAILED: {exc}\n")
-                    log.flush()
+        _collect(futures, seen, failed, log)
 
     try:
         while True:
@@ -175,23 +165,47 @@ def run_study(
                 collect()
                 break  # all done; whatever still waits will never get its seed
             wait(running, timeout=poll, return_when=FIRST_COMPLETED)
-            n = _stored(store, wanted)
-            # a line when a point lands, else once a minute
-            if log and (n != last[0] or time.perf_counter() - last[1] >= 60):
-                last = (n, time.perf_counter())
-                el = time.perf_counter() - t0
-                rate = (n - start) / el if el > 0 and n > start else 0.0
-                eta = f"{(total - n) / rate:.0f} s" if rate > 0 else "?"
-                log.write(f"study: {n}/{total} points stored, {el:.0f} s elapsed, ETA {eta}\n")
-                log.flush()
-        if failed or waiting:
-            lines = [f"{n}: {e}" for n, e in failed.items()]
-            lines += [f"{s.name}: not run, its seed {s.seed} was never stored" for s in waiting]
-            first = next(iter(failed.values()), None)  # its traceback rides along
-            raise RuntimeError(
-                f"{len(lines)} series did not complete:\n  " + "\n  ".join(lines)
-            ) from first
+            if log:
+                last = _progress(log, _stored(store, wanted), total, start, t0, last)
+        _raise_failures(failed, waiting)
         return {futures[f]: f.result() for f in futures}
     finally:
         if own:
             executor.shutdown()
+
+
+def _collect(futures: dict, seen: set, failed: dict, log) -> None:
+    """Every future finished since the last look, however fast it was: a failure is
+    said at once, and the series that do not need it run on (nothing they compute is
+    lost)."""
+    for f in [f for f in futures if f.done() and f not in seen]:
+        seen.add(f)
+        exc = f.exception()
+        if exc is not None:
+            failed[futures[f]] = exc
+            if log:
+                log.write(f"study: series {futures[f]} FAILED: {exc}\n")
+                log.flush()
+
+
+def _progress(log, n: int, total: int, start: int, t0: float, last: tuple) -> tuple:
+    """A line when a point lands, else once a minute; returns (points, time) of the last."""
+    if n == last[0] and time.perf_counter() - last[1] < 60:
+        return last
+    el = time.perf_counter() - t0
+    rate = (n - start) / el if el > 0 and n > start else 0.0
+    eta = f"{(total - n) / rate:.0f} s" if rate > 0 else "?"
+    log.write(f"study: {n}/{total} points stored, {el:.0f} s elapsed, ETA {eta}\n")
+    log.flush()
+    return n, time.perf_counter()
+
+
+def _raise_failures(failed: dict, waiting: list) -> None:
+    """RuntimeError listing every series that failed or never got its seed."""
+    if not (failed or waiting):
+        return
+    lines = [f"{n}: {e}" for n, e in failed.items()]
+    lines += [f"{s.name}: not run, its seed {s.seed} was never stored" for s in waiting]
+    first = next(iter(failed.values()), None)  # its traceback rides along
+    raise RuntimeError(f"{len(lines)} series did not complete:\n  " + "\n  ".join(lines)) \
+        from first

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from ase import Atoms
 
 from ...analysis.state import load_state
 from ...convergence import convergence_of
@@ -30,6 +31,30 @@ from .profile import deformation_angle
 LATTICE_WIDTH = 3.0
 
 
+def _state_record(atoms: Atoms, check) -> dict:
+    """The units, the scene, how converged the state is, its energy and the check."""
+    conv = convergence_of(atoms)
+    return {
+        "units": {"length": "a", "curvature": "1/a", "energy": "k a^2", "angle": "rad"},
+        "scene": atoms.info.get("crescent", {}),
+        "state": {
+            "fmax": conv["fmax"],
+            "net_force": conv["net_force"],
+            "target_fmax": conv["target_fmax"],
+            "target_net": conv["target_net"],
+            "energy": float(atoms.get_potential_energy()),
+            "energy_split": atoms.calc.get_energy_split(atoms),
+            "relaxation": atoms.info.get("relaxation"),
+        },
+        "flags": {
+            "converged": conv["converged"],
+            "converged_note": conv["note"],
+            "crescent_found": check.found,
+            "crescent_message": check.message,
+        },
+    }
+
+
 def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float = 4.0,
             row_spacing: float | None = None) -> dict:
     """All Sec. IV.A measurements of a crescent state; lengths in lattice units (a),
@@ -39,30 +64,9 @@ def analyze(source, frame: int = -1, tip_margin: float = 4.0, dent_margin: float
     sheet was refined from: the same points at any depth; give a finer one to compare
     with a finer uniform sheet's rows)."""
     atoms = load_state(source, frame)
-    scene = atoms.info.get("crescent", {})
-    h = scene.get("thickness")
-    conv = convergence_of(atoms)
-    record = atoms.info.get("relaxation")
+    h = atoms.info.get("crescent", {}).get("thickness")
     check = check_crescent(atoms)
-    out: dict = {
-        "units": {"length": "a", "curvature": "1/a", "energy": "k a^2", "angle": "rad"},
-        "scene": scene,
-        "state": {
-            "fmax": conv["fmax"],
-            "net_force": conv["net_force"],
-            "target_fmax": conv["target_fmax"],
-            "target_net": conv["target_net"],
-            "energy": float(atoms.get_potential_energy()),
-            "energy_split": atoms.calc.get_energy_split(atoms),
-            "relaxation": record,
-        },
-        "flags": {
-            "converged": conv["converged"],
-            "converged_note": conv["note"],
-            "crescent_found": check.found,
-            "crescent_message": check.message,
-        },
-    }
+    out = _state_record(atoms, check)
     if not check.found:
         return out
     try:

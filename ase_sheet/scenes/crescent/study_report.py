@@ -24,6 +24,16 @@ def _style(mode):
     return {"rule": dict(mfc="none", ls="--"), "beta": dict(ls="-")}[mode]
 
 
+#: The paper's Figs. 7-11: (file, figure group, quantity, swept parameter).
+PANELS = [
+    ("fig7_width_vs_h", "7-8", "width", "thickness"),
+    ("fig8_Rc_vs_h", "7-8", "Rc", "thickness"),
+    ("fig9_width_vs_S", "9-10", "width", "separation"),
+    ("fig10_Rc_vs_S", "9-10", "Rc", "separation"),
+    ("fig11_width_vs_h_S35_S40", "11", "width", "thickness"),
+]
+
+
 def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[str]:
     """Figs. 7-11 (log-log with fits, points that fail their measurement check
     crossed) and beta along every series, as PNGs in ``out``."""
@@ -35,52 +45,14 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
     out.mkdir(parents=True, exist_ok=True)
     files = []
     choice = None
-    panels = [
-        ("fig7_width_vs_h", "7-8", "width", "thickness"),
-        ("fig8_Rc_vs_h", "7-8", "Rc", "thickness"),
-        ("fig9_width_vs_S", "9-10", "width", "separation"),
-        ("fig10_Rc_vs_S", "9-10", "Rc", "separation"),
-        ("fig11_width_vs_h_S35_S40", "11", "width", "thickness"),
-    ]
     conv = convergence(study, store)
     tag = f"all states: fmax <= {conv['max_fmax']:.0e} k a" if conv["n"] else "no states"
-    for fname, group, q, vary in panels:
+    for fname, group, q, vary in PANELS:
         sweeps = [s for s in study.sweeps if s.figure == group and s.vary == vary]
         if not sweeps:
             continue
         fig, ax = plt.subplots(figsize=(6.0, 4.4))
-        marked = False
-        for k, sw in enumerate(sweeps):
-            color = f"C{k}"
-            for mode in ("rule", "beta"):
-                t = series_table(store, f"{sw.name}/{mode}")
-                if t is None:
-                    continue
-                if q == "Rc":
-                    choice = choice or next(iter(t["Rc"]))
-                    y, key = t["Rc"][choice], f"Rc {choice}"
-                    failed = ~(t["Rc_one_sided"][choice] & t["sharp_tip"])
-                else:
-                    y, key = t["width"], "width"
-                    failed = ~(t["resolved"] & t["sharp_tip"])
-                x = t[vary]
-                f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
-                lab = f"{sw.label}, {mode}"
-                if f:
-                    lo, hi = f["slope_ci"]
-                    lab += f": {f['slope']:.3f} [{lo:.3f}, {hi:.3f}], {f['dof']} dof"
-                    xx = np.geomspace(x.min(), x.max(), 20)
-                    ax.plot(xx, f["prefactor"] * xx ** f["slope"], color=color,
-                            lw=0.8, **{"ls": _style(mode)["ls"]})
-                ax.plot(x, y, "o" if mode == "beta" else "s", color=color, ls="none",
-                        mfc=_style(mode).get("mfc", color), label=lab)
-                if failed.any():
-                    ax.plot(x[failed], y[failed], "kx", ms=9, ls="none",
-                            label=None if marked else "check failed (" + (
-                                "no tip or not one-sided" if q == "Rc"
-                                else f"no tip or width < {LATTICE_WIDTH:g} spacings")
-                                + ")")
-                    marked = True
+        choice = _panel(ax, store, fitted, sweeps, q, vary, choice)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel({"thickness": "h / a", "separation": "S / a"}[vary])
@@ -89,11 +61,50 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
         ax.set_title(f"{fname.split('_')[0]}: {ylab.split(' ')[0]} vs "
                      f"{vary} (slope [95 % CI])\n{tag}", fontsize=9)
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = out / f"{fname}.png"
-        save_figure(fig, path, dpi=120)
-        plt.close(fig)
-        files.append(str(path))
+        files.append(_save(plt, fig, out / f"{fname}.png"))
+    files.append(_beta_figure(plt, study, store, tag, out))
+    return files
+
+
+def _panel(ax, store: StudyStore, fitted: dict, sweeps: list, q: str, vary: str,
+           choice: str | None) -> str | None:
+    """One figure's series, fits and failed checks; returns the R_c point choice."""
+    marked = False
+    for k, sw in enumerate(sweeps):
+        color = f"C{k}"
+        for mode in ("rule", "beta"):
+            t = series_table(store, f"{sw.name}/{mode}")
+            if t is None:
+                continue
+            if q == "Rc":
+                choice = choice or next(iter(t["Rc"]))
+                y, key = t["Rc"][choice], f"Rc {choice}"
+                failed = ~(t["Rc_one_sided"][choice] & t["sharp_tip"])
+            else:
+                y, key = t["width"], "width"
+                failed = ~(t["resolved"] & t["sharp_tip"])
+            x = t[vary]
+            f = fitted.get(f"{sw.name}/{mode}", {}).get(key)
+            lab = f"{sw.label}, {mode}"
+            if f:
+                lo, hi = f["slope_ci"]
+                lab += f": {f['slope']:.3f} [{lo:.3f}, {hi:.3f}], {f['dof']} dof"
+                xx = np.geomspace(x.min(), x.max(), 20)
+                ax.plot(xx, f["prefactor"] * xx ** f["slope"], color=color,
+                        lw=0.8, **{"ls": _style(mode)["ls"]})
+            ax.plot(x, y, "o" if mode == "beta" else "s", color=color, ls="none",
+                    mfc=_style(mode).get("mfc", color), label=lab)
+            if failed.any():
+                ax.plot(x[failed], y[failed], "kx", ms=9, ls="none",
+                        label=None if marked else "check failed (" + (
+                            "no tip or not one-sided" if q == "Rc"
+                            else f"no tip or width < {LATTICE_WIDTH:g} spacings") + ")")
+                marked = True
+    return choice
+
+
+def _beta_figure(plt, study: Study, store: StudyStore, tag: str, out: Path) -> str:
+    """beta along every series, thickness and separation sweeps side by side."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     for k, sw in enumerate(study.sweeps):
         ax = axes[0 if sw.vary == "thickness" else 1]
@@ -110,12 +121,14 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
             ax.legend(fontsize=6)
     axes[0].set_ylabel("beta / rad")
     fig.suptitle(f"deformation angle along every series ({tag})", fontsize=9)
+    return _save(plt, fig, out / "beta_along_series.png")
+
+
+def _save(plt, fig, path: Path) -> str:
     fig.tight_layout()
-    path = out / "beta_along_series.png"
     save_figure(fig, path, dpi=120)
     plt.close(fig)
-    files.append(str(path))
-    return files
+    return str(path)
 
 
 def _ci(f, paper=None) -> str:
@@ -131,10 +144,8 @@ def _ci(f, paper=None) -> str:
     return s
 
 
-def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: list[dict],
-             times: dict | None, files: list[str], out: Path) -> str:
-    """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
-    conv = convergence(study, store)
+def _intro(study: Study, conv: dict, times: dict | None) -> list[str]:
+    """The title, how converged the states are, how slopes are fitted, the wall time."""
     L = [f"# The {study.name} study: scaling of the crescent (paper Secs. IV.B-C)", ""]
     L += [
         f"Side {study.side}; every state relaxed by Newton to fmax <= {study.fmax:g} k a "
@@ -156,7 +167,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         L += [f"Wall time of the last run on this machine: {times['total']:.0f} s "
               f"({times['total'] / 60:.1f} min) with {times.get('workers', '?')} workers "
               "(points already stored when it started cost nothing).", ""]
-    L += ["## Exponents, ours beside the paper's", "",
+    return L
+
+
+def _exponents(study: Study, store: StudyStore, fitted: dict) -> list[str]:
+    """Our exponents beside the paper's, every series."""
+    L = ["## Exponents, ours beside the paper's", "",
           "| sweep | mode | beta range | width slope [95 % CI] | paper | "
           "R_c slopes [95 % CI] per point choice | paper |",
           "|---|---|---|---|---|---|---|"]
@@ -172,6 +188,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
             f"{pw if pw is not None else '–'} | {rc} | {pr if pr is not None else '–'} |"
         )
     L += ["", "\"(contains)\": the paper's value lies inside our interval.", ""]
+    return L
+
+
+def _checked_slopes(study: Study, store: StudyStore, chk: dict) -> list[str]:
+    """The slopes on the points that pass every measurement check."""
+    L: list[str] = []
     if chk.get("dropped"):
         L += ["### Slopes on checked points only",
               "", "States with a sharp tip (|C_tip| at least "
@@ -191,6 +213,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
                      f"{sw.paper.get('width', '–')} | {rc} | "
                      f"{sw.paper.get('Rc') if sw.paper.get('Rc') is not None else '–'} |")
         L.append("")
+    return L
+
+
+def _sensitivity(study: Study, store: StudyStore) -> list[str]:
+    """How much a beta drift moves the width."""
+    L: list[str] = []
     sens = beta_sensitivity(study, store)
     if sens:
         L += ["### How much a beta drift moves the width", "",
@@ -199,6 +227,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
         for k, v in sens.items():
             L.append(f"| {k} | {v['mean']:.2f} | {v['std']:.2f} | {v['n']} |")
         L.append("")
+    return L
+
+
+def _prefactor(fitted: dict, chk: dict) -> list[str]:
+    """The prefactor G of R_c = G (h S^2)^(1/3)."""
+    L: list[str] = []
     if fitted.get("G"):
         L += ["## Prefactor G of R_c = G (h S^2)^(1/3) (beta ~ 2.74 sweeps)", "",
               "| points | mode: point choice | G | 95 % CI | spread of log G | n |",
@@ -208,6 +242,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
                 L.append(f"| {label} | {k} | {g['G']:.3f} | [{g['ci'][0]:.3f}, "
                          f"{g['ci'][1]:.3f}] | {g['spread']:.3f} | {g['n']} |")
         L.append("")
+    return L
+
+
+def _path_checks(checks: list[dict]) -> list[str]:
+    """Each path check: a cold start against its continuation."""
+    L: list[str] = []
     for check in checks:
         L += [f"## Path check {check['point']}: cold start against continuation", "",
               f"Point {check['point']} (rule mode), relaxed once "
@@ -224,7 +264,12 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
             L += ["", "Sharp tip (a crescent): " + ", ".join(
                 f"{k} {'yes' if v else 'NO'}" for k, v in tips.items()) + "."]
         L.append("")
-    L += ["## Points", "", "| series | h | S | A | beta | width | " +
+    return L
+
+
+def _points(store: StudyStore) -> list[str]:
+    """Every stored point, and what its marks mean."""
+    L = ["## Points", "", "| series | h | S | A | beta | width | " +
           " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | lowest eig. (k) | "
           "wall s |",
           "|---|---|---|---|---|---|" + "---|" * len(_choices(store)) + "---|---|---|"]
@@ -241,8 +286,20 @@ def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: l
     L += ["", "†: not one-sided (the crescent line's chosen points lie on both sides of the "
           "tip); (no tip): no sharp curvature peak on the line, not a crescent.  Both are "
           "left out of the checked fits.", "", "## Figures", ""]
+    return L
+
+
+def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: list[dict],
+             times: dict | None, files: list[str], out: Path) -> str:
+    """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
+    L = _intro(study, convergence(study, store), times)
+    L += _exponents(study, store, fitted) + _checked_slopes(study, store, chk)
+    L += _sensitivity(study, store) + _prefactor(fitted, chk) + _path_checks(checks)
+    L += _points(store)
     L += [f"![{Path(f).stem}]({Path(f).relative_to(out)})" for f in files]
     return "\n".join(L) + "\n"
+
+
 
 
 def _lowest(row) -> str:
