@@ -3,7 +3,7 @@
 A mesh builder or a command knows its node count from its parameters in microseconds;
 building or relaxing a sheet too large for the machine would instead grow until the
 kernel kills it (``meshes.disc(1e5)``: 23 GB).  The estimates below are peaks measured
-on this package's own runs (``docs/memory.md``), taken low where sheets differ, so
+on this package's own runs (``docs/guide/memory.md``), taken low where sheets differ, so
 that only a sheet that cannot fit is refused; the limit is the memory the kernel says
 is available now (``MemAvailable``), or ``ASE_SHEET_MEMORY_GIB`` where set (a share of
 a shared machine, or a test).

@@ -110,7 +110,7 @@ class ReducedHessian:
     H's values: which entries of H add (with which signs) into which entry of the
     reduced matrix is worked out once per pattern of H and reused while the pattern
     stays (a calculator's Hessian keeps its pattern): a sixth of the time of the two
-    general sparse products it replaces (docs/cold_start.md)."""
+    general sparse products it replaces (docs/benchmarks/cold_start.md)."""
 
     def __init__(self, P: sp.spmatrix):
         self.P = sp.csr_matrix(P)
@@ -178,7 +178,7 @@ def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
     """The lowest Ritz value of symmetric H from ``steps`` Lanczos iterations (fully
     reorthogonalised, from a constant vector): never below H's lowest eigenvalue, by
     Cauchy interlacing, however far from it, and at a fixed cost, which ARPACK run to
-    convergence is not on a nearly singular H (docs/cold_start.md)."""
+    convergence is not on a nearly singular H (docs/benchmarks/cold_start.md)."""
     from scipy.linalg import eigh_tridiagonal
 
     n = H.shape[0]
@@ -218,7 +218,7 @@ def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np
     halves first (recursively) and the separator between them last, down to ``leaf``
     unknowns.  For a 2-D mesh this keeps the fill of the factor low: factorisations
     faster than with SuperLU's MMD and COLAMD orderings on every sheet of
-    ``benchmarks/bench_ordering.py`` (docs/bench_ordering.md), where leaves of 25
+    ``benchmarks/bench_ordering.py`` (docs/benchmarks/ordering.md), where leaves of 25
     instead of 200 unknowns cut factorisation and solve times by 8-35 %.  Any
     permutation is correct; this one is only faster."""
     graph = graph.tocsr()

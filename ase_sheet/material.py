@@ -19,7 +19,7 @@ POISSON_RATIO = 1.0 / 3.0
 
 #: The bending Poisson ratio nu_b, from kappa_G = -(1 - nu_b) kappa: -1/3 for this lattice,
 #: not the in-plane 1/3 (a narrow strip bends with kappa (1 - nu_b^2) = 8/9 kappa:
-#: docs/modes.md's buckling table).
+#: docs/guide/modes.md's buckling table).
 BENDING_POISSON_RATIO = -1.0 / 3.0
 
 

@@ -29,7 +29,7 @@ from .linalg import ReducedHessian, dissection_order, reduction_matrix
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
 #: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free
 #: rigid motions come out at ~1e-16 of it; the standard crescent's softest mode is
-#: 7e-9 of it (docs/modes.md), real and resolved.
+#: 7e-9 of it (docs/guide/modes.md), real and resolved.
 RELATIVE_TOL = 1e-12
 
 RIGID_MOTIONS = ("translation x", "translation y", "translation z",

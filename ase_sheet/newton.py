@@ -60,7 +60,7 @@ class SheetNewton(Optimizer):
     # needs many iterations: measured on the standard scene from its cone start,
     # 140 -> 33 factorisations and a Newton phase of 140-180 s -> 92 s, but a different
     # path can end in another local minimum, so the default keeps the path the published
-    # states were computed with (docs/paper_study.md).
+    # states were computed with (docs/results/paper_study.md).
     refactor_on_poor_step = True
 
     def __init__(

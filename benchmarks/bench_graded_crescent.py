@@ -41,7 +41,7 @@ from ase_sheet.relaxation import relax
 from ase_sheet.scenes import cold_relax
 from ase_sheet.scenes.crescent import CrescentScene
 
-#: The published side-120 row of docs/speed_accuracy.md (its lattice axis keeps xi = 1
+#: The published side-120 row of docs/benchmarks/speed_accuracy.md (its lattice axis keeps xi = 1
 #: in each lattice's units, i.e. 0.5 a here, and matches beta by A): quoted, not rerun.
 PUBLISHED_120 = {"beta": 2.7423, "width_h": 53.531, "rc_s": (0.1744, 0.1770, 0.1830)}
 
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     for q in rows:
         say(f"| {q['label']} | " + " | ".join(f"{v:.4f}" for v in q["rc_s_a"]) + " |")
     refs = [(q["label"], q) for q in rows if q["label"].startswith("uniform a/2")]
-    refs.append(("docs/speed_accuracy.md side 120 (xi 0.5 a, beta matched; quoted)",
+    refs.append(("docs/benchmarks/speed_accuracy.md side 120 (xi 0.5 a, beta matched; quoted)",
                  PUBLISHED_120))
     for name, ref in refs:
         say()

@@ -11,7 +11,7 @@ the pattern only), is factorised as ``SheetNewton._refactor`` does it (symmetric
 the rows and columns permuted by :func:`~ase_sheet.newton.dissection_order` with
 ``leaf`` unknowns per leaf) and by SuperLU's MMD_AT_PLUS_A and COLAMD.  Printed: factor
 entries (L + U), factorisation and one triangular solve (ms, best of 3 rounds), each
-relative to the 200-unknown leaf (the ordering before session 11).
+relative to the 200-unknown leaf (the ordering before 9a36fa8).
 """
 
 from __future__ import annotations

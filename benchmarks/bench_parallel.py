@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_parallel.py [--traj relaxed.traj] [--side 60] [--repeats 2]
-        [--cold] [--out docs/parallel.md]
+        [--cold] [--out docs/guide/parallel.md]
 
 A study runs one series per core.  Each job here is one continuation point of a
 thickness sweep (the relaxed standard scene moved to h = 0.1295, A by the h^2 rule,

@@ -1,7 +1,7 @@
 """Every relaxation method on the standard crescent scene, from the same starts.
 
-Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/bench_relax.md]``
-or ``python benchmarks/bench_relax.py --start cold [--out docs/bench_relax_cold.md]``
+Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/benchmarks/relax.md]``
+or ``python benchmarks/bench_relax.py --start cold [--out docs/benchmarks/relax_cold.md]``
 
 ``--start cold`` times a scene from scratch (default: the standard crescent; ``--scene
 dcone --set spacing=0.5``), side by side in one run: its default start as relax() runs
@@ -10,7 +10,7 @@ it (L-BFGS prelude to fmax 1e-3, then Newton) and the multilevel start
 same way and each finer one by Newton from its prolongation, to fmax 1e-6 below the
 scene and 1e-9 on it), each phase with its wall time, steps, factorisations, Hessians
 and CG iterations, and the state reached against the first path's.  ``--paths uniform``
-adds session 9's multilevel start: the coarser levels without their tip discs, and
+adds the multilevel start of dc71903: the coarser levels without their tip discs, and
 Newton's default options on them.  ``--against CHECKOUT [--rounds 3]`` times the
 multilevel start of another checkout's ``ase_sheet`` (a git worktree of an older
 commit: the before) and of this one (the after), alternated in fresh processes, each
@@ -188,7 +188,7 @@ def cold_runs(args) -> tuple:
                 atoms = scene.build()
                 rows += _phases(atoms, "default start", True, 1e-9)
             else:
-                # "uniform": session 9's levels, the coarser lattices without their
+                # "uniform": the levels of dc71903, the coarser lattices without their
                 # tip discs, relaxed with Newton's defaults (the before in one run)
                 levels = chain if path == "multilevel" else [
                     level for i, level in enumerate(chain)
@@ -204,7 +204,7 @@ def cold_runs(args) -> tuple:
                                      "wall": time.perf_counter() - t})
                     else:
                         atoms = level.build()
-                    # "uniform" also as session 9 relaxed its coarse levels
+                    # "uniform" also as dc71903 relaxed its coarse levels
                     options = {} if last or path == "uniform" else {
                         **getattr(multilevel, "COARSE_OPTIONS", {}), **level.coarse_options}
                     rows += _phases(atoms, label, depth == 0, 1e-9 if last else COARSE_FMAX,

@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/bench_speed_accuracy.py [--budget 60] [--start continuation|cold]
-        [--out docs/speed_accuracy.md]
+        [--out docs/benchmarks/speed_accuracy.md]
     python benchmarks/bench_speed_accuracy.py --lattice [--out docs/speed_accuracy_lattice.md]
 
 Methods axis: on the standard scene (side 60, h = 0.102, S = 30) every method runs

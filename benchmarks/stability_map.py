@@ -1,6 +1,6 @@
 """Where methods fail, and what the user sees: the stability map.
 
-Usage: ``python benchmarks/stability_map.py [--out docs/stability.md] [--full]``
+Usage: ``python benchmarks/stability_map.py [--out docs/guide/stability.md] [--full]``
 
 Each condition is set up, relaxed, and classified only by what the package itself
 reports (``RelaxResult``, ``check_crescent``, the ``analyze`` flags): the table says

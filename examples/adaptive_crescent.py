@@ -1,6 +1,6 @@
 """An adaptively resolved crescent (issue 14): relax, refine the tip, relax, until the
 width, beta and the energy change by less than a tolerance (R_c does not
-converge in the spacing: docs/graded_crescent.md).
+converge in the spacing: docs/results/graded_crescent.md).
 
     python examples/adaptive_crescent.py [--thickness 0.02] [--tol 0.01] [--max-levels 5]
         [--side 60 --separation S --amplitude A] [--out adaptive.traj]

@@ -28,7 +28,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     scene = DConeScene(radius=1.5 * args.support, support=args.support, depth=args.depth,
                        thickness=args.thickness, spacing=args.spacing)
-    # from the scene's coarser meshes where it has them (docs/cold_start.md)
+    # from the scene's coarser meshes where it has them (docs/benchmarks/cold_start.md)
     atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, log=None)
     m = scene.measure(atoms)
     print(f"d-cone R = {args.support:g} a, d = {args.depth:g} a, h = {args.thickness:g} a, "

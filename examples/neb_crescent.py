@@ -3,7 +3,7 @@ this calculator, the transition state certified by its saddle index (ase_sheet.m
 
     python examples/neb_crescent.py --db paper_study/study.db [--images 7] [-o neb.traj]
 
-The two minima are those of docs/paper_study.md's branch search at h = 0.0632
+The two minima are those of docs/results/paper_study.md's branch search at h = 0.0632
 (h_S30_medium/rule#0): the published state, and the one plain continuation from the
 next point (h = 0.0803) reaches.  Each image gets its own SheetCalculator (ASE's NEB
 evaluates the images one by one) and keeps the mirror constraint; the path is relaxed

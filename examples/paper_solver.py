@@ -229,7 +229,7 @@ class Store:
     Newton reference, ``stop="newton"``), keyed by sweep, h, S, solver, start and stop,
     with the measurements as key-value pairs and the positions and topology as the
     row's state (``ase_sheet.io.read_row``); or, for ``--out *.json``, the measurements
-    alone in one JSON list (the form of docs/paper_solver/)."""
+    alone in one JSON list (the form of docs/results/paper_solver/)."""
 
     def __init__(self, path: Path, side: int):
         self.path, self.side = path, side

@@ -29,7 +29,7 @@ def main(argv=None) -> dict:
     args = ap.parse_args(argv)
     scene = RidgeScene(length=args.length, width=args.length, angle=args.angle,
                        thickness=args.thickness, spacing=args.spacing)
-    # from the scene's coarser meshes where it has them (docs/cold_start.md)
+    # from the scene's coarser meshes where it has them (docs/benchmarks/cold_start.md)
     atoms, res, check, _, _ = cold_relax(scene, fmax=1e-9, log=None)
     m = scene.measure(atoms)
     print(f"ridge X = {args.length:g} a, h = {args.thickness:g} a, alpha = {args.angle:g}: "

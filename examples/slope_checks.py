@@ -6,7 +6,7 @@
         --amplitude 0.003 --beta 2.62 --thicknesses 0.095 0.102 --db tiny.db   # seconds
 
 The scaling study finds width ~ h^0.9-1.0 at fixed beta where the paper has h^0.475
-(docs/paper_study.md).  Both checks relax the medium-deformation thickness sweep
+(docs/results/paper_study.md).  Both checks relax the medium-deformation thickness sweep
 (beta = 2.743, S = 30, h = 0.0803, 0.102, 0.1295; every point's A solved for beta
 within 0.001 rad, by continuation from the reference point) on the study's sheet
 (side 60) and on a second one, and compare width / h point by point and the slopes:

@@ -7,7 +7,7 @@ measured: the Python version of ``ase-sheet crescent && ase-sheet analyze``.
 
 About 2 minutes on 2 cores.  Writes the trajectory, ``standard_analysis.json`` and the
 three figures next to it, and prints the measurements with the state's convergence;
-``--markdown`` prints them as the table of docs/standard_crescent.md.
+``--markdown`` prints them as the table of docs/results/standard_crescent.md.
 """
 
 from __future__ import annotations

@@ -37,10 +37,10 @@ SMALL = dict(side=20, separation=10.0, amplitude=0.003)
 SMALL_ARGS = ["--side", "20", "--separation", "10", "--amplitude", "0.003"]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def small_crescent_run(tmp_path_factory):
-    """``ase-sheet crescent`` on the small scene, once per session: (trajectory path,
-    exit code, printed text).  Its last frame is the session's one cold relaxation of
+    """``ase-sheet crescent`` on the small scene, once per test run: (trajectory path,
+    exit code, printed text).  Its last frame is the test run's one cold relaxation of
     the small scene: :func:`small_relaxed` reads it back."""
     import contextlib
     import io
@@ -54,7 +54,7 @@ def small_crescent_run(tmp_path_factory):
     return out, code, buf.getvalue()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def _small_relaxed_state(small_crescent_run):
     out, code, _ = small_crescent_run
     assert code == 0

@@ -96,7 +96,7 @@ def test_slope_checks_example_at_a_tiny_size(tmp_path):
 @pytest.mark.slow
 def test_examples_at_a_small_size(tmp_path):
     """The examples whose physics means something below side 60, at such a size
-    (minutes); slope_checks and reproduce_paper need side 60 (docs/paper_study.md has
+    (minutes); slope_checks and reproduce_paper need side 60 (docs/results/paper_study.md has
     their full runs) and run at a tiny size in the fast tier."""
     from examples.indenter import main as indenter
     from examples.lattice_spacing import main as lattice
@@ -180,7 +180,7 @@ def test_paper_solver_neighbour_starts_follow_one_branch(tmp_path):
 
 
 def test_paper_solver_json_store_round_trip(tmp_path):
-    """``--out *.json`` (the form of docs/paper_solver/): measurements appended point by
+    """``--out *.json`` (the form of docs/results/paper_solver/): measurements appended point by
     point and read back; the positions are not written there."""
     from examples.paper_solver import Store
 

@@ -3,17 +3,17 @@
 The golden values below are the standard crescent (side 60, h = 0.102 a, S = 30 a,
 A = 1) relaxed from its cone start with Newton to fmax 1e-9 and measured with
 ``analyze``'s defaults, as produced by commit GOLDEN_COMMIT (`ase-sheet crescent` and
-`ase-sheet analyze`, docs/standard_crescent.md).  Tolerances: neighbouring minima of
+`ase-sheet analyze`, docs/results/standard_crescent.md).  Tolerances: neighbouring minima of
 this scene differ by ~1 % in energy and by lattice spacings in tip position; so the
 energy is held to 1e-9 (relative) and every measurement to 1e-6, which a change of
 minimum, of the measurement or of the scene breaks.  The measurements are taken after
 a further Newton relaxation to fmax 1e-11: at fmax 1e-9 they still depend on the path
 at ~1e-6 (2026-12-17: a fresh venv's numpy 2.4.6 / SciPy 1.17.1 took 979 Newton steps
 instead of 983 and stopped at fmax 3.3e-10 with the width 1.0e-6 above its pinned
-value, at session 5's code as at this session's); one more step (fmax 2e-13) brought
+value, at the code of 6c78417 as at f2f297e's); one more step (fmax 2e-13) brought
 the width to 3.9e-8 of it.  A change that moves them is a bug until explained.
-Since session 7 the fixture relaxes the scene the way the main job (`ase-sheet
-crescent`) does, from its coarser level (docs/cold_start.md): the same state as the
+Since b1920ce the fixture relaxes the scene the way the main job (`ase-sheet
+crescent`) does, from its coarser level (docs/benchmarks/cold_start.md): the same state as the
 cone start's (energy to 3.4e-15, nodes to 1.6e-6 a at fmax 1e-9), so the same pinned
 values.
 """
@@ -27,7 +27,7 @@ from ase_sheet.scenes import CrescentScene, crescent
 from ase_sheet.scenes.crescent import analyze
 from ase_sheet.scenes.multilevel import multilevel_start
 
-GOLDEN_COMMIT = "f2f297e"  # 2026-12-15, session 4; docs/standard_crescent.md
+GOLDEN_COMMIT = "f2f297e"  # 2026-12-15; docs/results/standard_crescent.md
 GOLDEN = {
     "energy": 7.458138870572024e-03,  # k a^2
     "beta": 2.7421211972373416,  # rad
@@ -66,10 +66,10 @@ def test_the_standard_scene_reproduces_its_published_numbers(standard):
         assert got[key] == pytest.approx(GOLDEN[key], rel=1e-6), key
 
 
-#: The standard scene on a graded sheet (issue 14; docs/graded_crescent.md): the tip disc
+#: The standard scene on a graded sheet (issue 14; docs/results/graded_crescent.md): the tip disc
 #: r = 14 a about x = 0.73 S at a/2, relaxed from the standard state (prolonged) to fmax
 #: 1e-9 and on to 1e-11, R_c on rows of a/2; produced by commit GRADED_COMMIT.
-GRADED_COMMIT = "4c9fd51"  # 2026-12-17, session 8
+GRADED_COMMIT = "4c9fd51"  # 2026-12-17
 GRADED = {
     "energy": 7.465232833181618e-03,
     "beta": 2.741883755321798,

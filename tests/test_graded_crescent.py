@@ -17,7 +17,7 @@ from ase_sheet.scenes.crescent.measure import top_share, x_mirror_nodes
 @pytest.fixture(scope="module")
 def graded_small(_small_relaxed_state, tmp_path_factory):
     """The small scene with its tip disc (r 4 a about x = 0.73 S) at a/2, relaxed from
-    the session's uniform state, written to and read back from a .traj."""
+    the test run's uniform state, written to and read back from a .traj."""
     atoms = load_state(_small_relaxed_state[0])
     scene = scene_of(atoms).replace(tip_radius=4.0)
     graded = scene.prolong(atoms)

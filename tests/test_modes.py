@@ -127,7 +127,7 @@ def test_a_constraint_the_reduction_does_not_handle_is_undetermined():
 @pytest.mark.slow
 def test_the_euler_threshold_of_a_clamped_strip_is_the_narrow_beam_value():
     """The strain where the lowest curvature crosses zero, against beam theory with the
-    lattice's moduli (benchmarks/buckling_threshold.py, docs/modes.md): 0.991 of the
+    lattice's moduli (benchmarks/buckling_threshold.py, docs/guide/modes.md): 0.991 of the
     narrow-beam value at W = 32, L = 80 (measured); the wide-plate value is 0.881, so a
     2 % tolerance tells the two apart.  ~5 s."""
     import math

@@ -247,7 +247,7 @@ def test_a_resolved_crescent_state_is_prolonged_quadratically_an_unresolved_one_
     curvature (a smooth quadratic bowl: its profile's 'width' 1/|C| hundreds of
     spacings) is carried over by the quadratic, exactly, images mirroring their
     masters; a crease (0.67 spacings wide, under three) keeps the linear midpoints
-    (the path of session 9's cold starts, whose side-30 level is 2.8 wide)."""
+    (the path of the cold starts of dc71903, whose side-30 level is 2.8 wide)."""
     from ase_sheet.constraints import MirrorSymmetry
     from ase_sheet.scenes.crescent import CrescentScene
     from ase_sheet.scenes.crescent.transfer import prolong

@@ -303,7 +303,7 @@ def test_study_paths_and_stores_exit_2(tmp_path, capsys, monkeypatch):
 
 
 def test_a_scene_parameter_named_like_a_command_option_is_named(monkeypatch, capsys):
-    """A scene may have a parameter called ``force`` (docs/your_own_study.md's plate
+    """A scene may have a parameter called ``force`` (docs/guide/your_own_scene.md's plate
     does); one called ``overwrite`` clashes with the command's own option and the CLI
     says which scene to fix instead of a traceback."""
     from dataclasses import dataclass

@@ -1,4 +1,4 @@
-"""Where methods fail, the failure is detected and reported (docs/stability.md).
+"""Where methods fail, the failure is detected and reported (docs/guide/stability.md).
 
 The cheap conditions of ``benchmarks/stability_map.py``, on the small scene."""
 

@@ -41,7 +41,7 @@ SERIES = crescent_series(**SERIES_KW)
 
 @pytest.fixture
 def seed_row(small_relaxed):
-    """``put(url, name)`` stores the session's relaxed small scene as point 0 of series
+    """``put(url, name)`` stores the test run's relaxed small scene as point 0 of series
     ``name``: the very cold start run_series would compute there (the same scene and
     relax() call), so these tests do not repeat it.  run_series' own cold start is
     exercised by the mini study and the path checks."""
@@ -255,7 +255,7 @@ def test_a_study_killed_midway_completes_on_restart(tmp_path):
 
     url = str(tmp_path / "k.db")
     proc = subprocess.Popen(
-        [sys.executable, "-c", KILL_SCRIPT, url], cwd=os.getcwd(), start_new_session=True
+        [sys.executable, "-c", KILL_SCRIPT, url], cwd=os.getcwd(), process_group=0
     )
     try:
         t0 = time.time()

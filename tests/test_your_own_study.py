@@ -1,4 +1,4 @@
-"""docs/your_own_study.md runs as written: its ``# file:`` blocks are saved and run in
+"""docs/guide/your_own_scene.md runs as written: its ``# file:`` blocks are saved and run in
 order in an empty folder, each script in a fresh process, then its shell lines."""
 
 import os
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-DOC = Path(__file__).parents[1] / "docs" / "your_own_study.md"
+DOC = Path(__file__).parents[1] / "docs" / "guide" / "your_own_scene.md"
 
 
 def blocks(text: str) -> list[tuple[str, str]]:

@@ -156,7 +156,7 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     # nodes numbered row by row (y, then x: the hexagonal sheet's own order) and the
     # triangles sorted by their nodes, so that the kernels walk memory in order (in
     # split-edge order the a/8 crescent sheet's kernel per node cost 1.21-1.33x side
-    # 60's, now 1.08-1.13x; docs/graded_crescent.md)
+    # 60's, now 1.08-1.13x; docs/results/graded_crescent.md)
     order = np.lexsort((pos[:, 0], np.round(pos[:, 1], 9)))
     label = np.empty(len(order), dtype=np.int64)
     label[order] = np.arange(len(order))

@@ -162,7 +162,7 @@ def interpolate(points: np.ndarray, triangles: np.ndarray, values: np.ndarray,
     containing it).  ``order`` 2: a quadratic fitted by least squares to the
     :data:`QUADRATIC_STENCIL` nearest nodes (exact for quadratic fields; a point on a
     node takes the node's value): a bent state carried onto a finer mesh starts much
-    closer to its minimum (docs/graded_mesh.md).  Used to carry a state onto another
+    closer to its minimum (docs/results/graded_mesh.md).  Used to carry a state onto another
     mesh of the same flat domain (a finer one)."""
     from scipy.spatial import cKDTree
 

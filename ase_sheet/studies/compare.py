@@ -7,7 +7,7 @@ the differences of the measured beta and width (where the scene measures them);
 points only one store holds are listed.  States are compared separately where the
 scenes are equal and where they moved (a fixed-beta point's A is solved, so a round-off
 change of the state moves A a little and with it the state).
-This is the evidence behind a claim such as "identical states" (docs/paper_study.md).
+This is the evidence behind a claim such as "identical states" (docs/results/paper_study.md).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ MIN_COARSE_SIDE = 30
 #: units of S: 20 a at S = 30 a.  A closure ring near the tip biases the width: a/2
 #: discs of 7, 10, 14 a gave the side-120 width to -1.9..+1.5 %, an a/4 ring at 14 a
 #: -0.7 %; with every ring at 20 a or beyond, a/2 and a/4 sheets agree with the
-#: uniform ones to 0.15 % (docs/graded_crescent.md).
+#: uniform ones to 0.15 % (docs/results/graded_crescent.md).
 ADAPT_RADIUS = 20.0 / 30.0
 
 #: Radial gap between successive levels' rings of an adaptive refinement, in units of
@@ -67,11 +67,11 @@ def coarser(scene: CrescentScene) -> CrescentScene | None:
         side=scene.side // 2, thickness=scene.thickness / 2,
         separation=scene.separation / 2, amplitude=scene.amplitude * COARSER_AMPLITUDE,
         xi=scene.xi / 2, span=None if scene.span is None else scene.span / 2)
-    # The tip crawls node by node (docs/cold_start.md): relaxed on the fine lattice
+    # The tip crawls node by node (docs/benchmarks/cold_start.md): relaxed on the fine lattice
     # the crawl costs ~90 Newton steps of the whole sheet; on the coarse lattice
     # with the tip disc at the fine spacing it costs the same steps on a third of
     # the nodes, and the fine sheet then needs ~10 (benchmarks/bench_relax.py
-    # --start cold, docs/bench_relax_cold.md)
+    # --start cold, docs/benchmarks/relax_cold.md)
     try:
         return similar.replace(tip_radius=round(ADAPT_RADIUS * similar.separation, 2))
     except ParameterError:
@@ -94,7 +94,7 @@ def prolong_onto(scene: CrescentScene, coarse: Atoms) -> Atoms:
         # a quadratic through the source's nearest nodes (exact on the nodes they
         # share: the tip disc of a coarser level lies on the finer lattice); the
         # standard scene onto its a/2 disc: 7 Newton steps from it, 19 from linear
-        # (docs/bench_prolongation.md)
+        # (docs/benchmarks/prolongation.md)
         if scene.side not in (source.side, 2 * source.side):
             raise ValueError(f"prolong: a sheet of side {scene.side} cannot take a "
                              f"state of side {source.side} (same side or half)")
@@ -112,7 +112,7 @@ def prolong_onto(scene: CrescentScene, coarse: Atoms) -> Atoms:
         return atoms
     # a crescent the coarse lattice resolves: a quadratic through its nodes starts
     # 36x closer in energy (side 60 -> 120: 10 Newton steps instead of 27, the same
-    # state; docs/graded_mesh.md).  An unresolved one (the standard scene's side-30
+    # state; docs/results/graded_mesh.md).  An unresolved one (the standard scene's side-30
     # level, 2.8 spacings wide) keeps the midpoints: there the tip's crawl sets the
     # count; the crawl runs on the coarse level's tip disc, and this branch serves
     # scenes whose disc does not fit

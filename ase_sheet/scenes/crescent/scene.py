@@ -104,7 +104,7 @@ class CrescentScene(Scene):
     tip_at: float | None = parameter(None, "x (a) of the tip disc's centre", minimum=0.0,
                                      exclusive=False, default_text=f"{TIP_AT:g} S")
     # where the finer levels' rings go: a ring near the tip biases the width (rings at
-    # 14 a: -0.7..+1.5 %, at 20 a and beyond: 0.2 % or less; docs/graded_crescent.md)
+    # 14 a: -0.7..+1.5 %, at 20 a and beyond: 0.2 % or less; docs/results/graded_crescent.md)
     tip_inner: float | None = parameter(None, "radius (a) of the innermost level's disc; "
                                         "the levels' radii evenly spaced from tip_radius "
                                         "to it", minimum=0.0, exclusive=False,
@@ -248,7 +248,7 @@ class CrescentScene(Scene):
     coarse_levels = 8
     # a start needs no particular path: without refreshing the preconditioner on every
     # poor step the standard scene's side-30 level takes 168 Newton steps, not 310 (to
-    # another coarse minimum, the same final state: docs/bench_relax_cold.md)
+    # another coarse minimum, the same final state: docs/benchmarks/relax_cold.md)
     coarse_options = {"refactor_on_poor_step": False}
 
     def coarser(self) -> CrescentScene | None:

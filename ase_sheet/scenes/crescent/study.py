@@ -104,7 +104,7 @@ class Study:
     fmax: float = DEFAULT_FMAX
     # 0.003 rad left states of two runs up to 2.4 % apart in width (d ln w / d ln(pi -
     # beta) ~ -2); 0.001 costs 13 more trials over 42 points (~10 % of a study) and
-    # moved no width slope by more than 0.013 (docs/paper_study.md)
+    # moved no width slope by more than 0.013 (docs/results/paper_study.md)
     beta_tol: float = 0.001
     # scene parameters every series keeps (e.g. {"tip_radius": 14, "tip_levels": 2}:
     # a graded sheet); empty: the paper's uniform lattice
@@ -251,7 +251,7 @@ def graded_large_study(side: int = 60, tip_levels: int = 3) -> Study:
     graded sheet: the tip disc r = 20 a at a/2, r = 10 a at a/4 and (``tip_levels`` 3)
     r = 5 a at a/8, so that every tip (2.2-6.8 a wide there) is at least ten spacings
     across (issue 14; at a/4 the two thinnest were 8.9 and 9.6) and the closure rings
-    stay off it (docs/graded_crescent.md)."""
+    stay off it (docs/results/graded_crescent.md)."""
     paper = paper_study(side)
     sweep = paper.sweep("h_S30_large")
     return Study("graded_large", side, dict(paper.reference), [sweep], [],
