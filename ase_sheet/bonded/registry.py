@@ -14,12 +14,13 @@ import numpy as np
 from ..mesh.lattice import Topology
 from .base import BondedTerm, Bonding
 from .closure import ClosureMembrane
+from .pressure import Pressure
 from .rest_angles import RestAngles
 from .springs_hinges import SpringsAndHinges
 
 #: Evaluated in this order; a term's ``prepare`` sees the constants as earlier terms
 #: left them (the closure rescales k and J before rest angles split J).
-BONDED_TERMS: list[type[BondedTerm]] = [SpringsAndHinges, ClosureMembrane, RestAngles]
+BONDED_TERMS: list[type[BondedTerm]] = [SpringsAndHinges, ClosureMembrane, RestAngles, Pressure]
 
 
 def register_bonded(cls: type[BondedTerm]) -> type[BondedTerm]:
