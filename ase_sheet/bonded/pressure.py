@@ -19,7 +19,7 @@ import numbers
 
 import numpy as np
 
-from .base import Bonding, BondedTerm
+from .base import BondedTerm, Bonding
 from .pattern import block_slots
 
 _CYCLE = ((0, 1, 2), (1, 2, 0), (2, 0, 1))  # (a, b, c) and its rotations
