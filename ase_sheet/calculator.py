@@ -51,17 +51,26 @@ class SheetCalculator(Calculator):
 
     Parameters
     ----------
-    k : spring constant, scalar or (B,) per bond (>= 0).
-    J : hinge constant, scalar or (H,) per hinge (>= 0).  Exactly one of J, thickness.
-    thickness : h in lattice units; J = k h^2 / 8 (i.e. h = a sqrt(8 J / k), a = 1).
-    potentials : external terms (:class:`~ase_sheet.RepulsivePotential`, ...), or their
+    k
+        spring constant, scalar or (B,) per bond (>= 0).
+    J
+        hinge constant, scalar or (H,) per hinge (>= 0).  Exactly one of J, thickness.
+    thickness
+        h in lattice units; J = k h^2 / 8 (i.e. h = a sqrt(8 J / k), a = 1).
+    potentials
+        external terms (:class:`~ase_sheet.RepulsivePotential`, ...), or their
         ``todict()`` forms.
-    rest_lengths : (B,) rest lengths; default: the flat lengths stored in the topology.
-    rest_angles : (H,) rest dihedral angles theta0 (radians, signed as
+    rest_lengths
+        (B,) rest lengths; default: the flat lengths stored in the topology.
+    rest_angles
+        (H,) rest dihedral angles theta0 (radians, signed as
         :func:`dihedral_angles`) for a sheet curved or folded at rest; default None:
         flat.  :func:`reference_shape` gives both rest arrays of a shape.
-    and the parameters of any other registered bonded term.
+    pressure, ...
+        the parameters of any other registered bonded term.
 
+    Notes
+    -----
     The topology is read from ``atoms.info`` the first time the calculator sees the
     sheet and never enters ``parameters`` (ASE writes ``todict()`` into every frame).
 

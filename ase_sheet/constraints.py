@@ -42,11 +42,17 @@ class MirrorSymmetry(FixConstraint):
 
     Parameters
     ----------
-    pairs : (M, 2) int, rows (master, image), master with y > 0.
-    plane : (P,) int, nodes on y = 0.
-    pin : index of an on-plane node whose x is held fixed, or None.
-    natoms : number of atoms the constraint was built for (checked on use).
+    pairs
+        (M, 2) int, rows (master, image), master with y > 0.
+    plane
+        (P,) int, nodes on y = 0.
+    pin
+        index of an on-plane node whose x is held fixed, or None.
+    natoms
+        number of atoms the constraint was built for (checked on use).
 
+    Notes
+    -----
     Build it from a sheet with :meth:`from_atoms`.  After every ``adjust_forces`` the
     pin's reaction (the x force the pin exerts on the sheet, energy/length) is in
     :attr:`pin_reaction`.

@@ -32,12 +32,20 @@ EMPTY = np.zeros(0)
 class Bonding:
     """What bonded terms bind to: one sheet and the calculator's parameters.
 
-    k : (1,) or (B,) spring constants of the bonds (energy / a^2).
-    J : (1,) or (H,) hinge constants (energy units).
-    J_flat : the hinge constants of the flat kernel, J unless a term takes part of them.
-    rest_lengths : (B,) rest lengths (a).
-    lattice_k : the spring constant(s) as given, (1,) or (B,).
-    rescaled : True once a term has made k and J local to the mesh's geometry (then
+    Attributes
+    ----------
+    k
+        (1,) or (B,) spring constants of the bonds (energy / a^2).
+    J
+        (1,) or (H,) hinge constants (energy units).
+    J_flat
+        the hinge constants of the flat kernel, J unless a term takes part of them.
+    rest_lengths
+        (B,) rest lengths (a).
+    lattice_k
+        the spring constant(s) as given, (1,) or (B,).
+    rescaled
+        True once a term has made k and J local to the mesh's geometry (then
         J = k h^2 / 8 need not hold on equal rest lengths).
     """
 

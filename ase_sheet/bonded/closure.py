@@ -46,12 +46,19 @@ _SQRT3 = np.sqrt(3.0)
 class GradedModuli:
     """What a calculator needs on a graded sheet, from the rest lengths.
 
-    bond_share : (B,) the fraction of k each bond keeps (1, 1/2 beside one green
+    Attributes
+    ----------
+    bond_share
+        (B,) the fraction of k each bond keeps (1, 1/2 beside one green
         triangle, 0 between two).
-    triangles : (G, 3) the green triangles' nodes.
-    coefficients : (G, 3, 3) c[g, d, i] = grad N_i . u_d: F u_d = sum_i c[g, d, i] r_i.
-    areas : (G,) their rest areas (a^2).
-    hinge_weight : (H,) J_e / J, the discrete-shells weight.
+    triangles
+        (G, 3) the green triangles' nodes.
+    coefficients
+        (G, 3, 3) c[g, d, i] = grad N_i . u_d: F u_d = sum_i c[g, d, i] r_i.
+    areas
+        (G,) their rest areas (a^2).
+    hinge_weight
+        (H,) J_e / J, the discrete-shells weight.
     """
 
     bond_share: np.ndarray
