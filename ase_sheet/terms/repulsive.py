@@ -18,7 +18,7 @@ class RepulsivePotential(ExternalTerm):
 
     ``center`` (3,) in lattice units; ``amplitude`` in energy * length^8 (k a^10 in
     lattice units); ``xi`` > 0 the range (length).  ``weights`` (N,), optional: node i's
-    term times weights[i], e.g. :func:`~ase_sheet.refinement.area_weights` so that the
+    term times weights[i], e.g. :func:`~ase_sheet.mesh.refinement.area_weights` so that the
     potential acts per area on a graded sheet (None: every node 1, as on the paper's
     uniform lattice; stored packed, :func:`pack_array`).  Its kernel sums the net force
     itself (``provides_net_force``).
