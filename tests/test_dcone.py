@@ -30,6 +30,7 @@ def dcone(tmp_path_factory):
     return scene, atoms, m
 
 
+@pytest.mark.slow  # the d-cone example at its default size (13 s): CI's slow tier
 def test_the_push_is_balanced_by_the_ring(dcone):
     """Displacement control: the centre's reaction is the ring's net force."""
     scene, atoms, m = dcone
@@ -39,6 +40,7 @@ def test_the_push_is_balanced_by_the_ring(dcone):
     assert atoms.positions[scene.centre(), 2] == -scene.depth
 
 
+@pytest.mark.slow  # the d-cone example at its default size (13 s): CI's slow tier
 def test_a_sector_about_the_mirror_axis_lifts_off(dcone):
     scene, atoms, m = dcone
     assert scene.check(atoms).ok
@@ -55,6 +57,7 @@ def test_a_sector_about_the_mirror_axis_lifts_off(dcone):
     assert p[rim & (p[:, 0] > 0) & (np.abs(p[:, 1]) < 1), 2].max() > 1.0  # lifted a
 
 
+@pytest.mark.slow  # the d-cone example at its default size (13 s): CI's slow tier
 def test_the_generators_are_straight_and_bend_like_one_over_r(dcone):
     """On the contact side the sheet is a cone: along the generator -x between the core
     and the ring z(r) is a straight line (deviation < 1 % of d); its curvature across
@@ -72,6 +75,7 @@ def test_the_generators_are_straight_and_bend_like_one_over_r(dcone):
     assert -1.2 < m["dcone"]["generator_curvature_slope"] < -0.7
 
 
+@pytest.mark.slow  # the d-cone example at its default size (13 s): CI's slow tier
 def test_depth_continuation_moves_the_centre_and_lowers_the_force(dcone):
     scene, atoms, m = dcone
     a = load_state(atoms)

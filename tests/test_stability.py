@@ -56,6 +56,7 @@ def test_a_separation_outside_the_sheet_range_is_caught():
         crescent(side=20, separation=25.0)
 
 
+@pytest.mark.slow  # a thin or sliding sheet takes hundreds of Newton steps (6-7 s): CI's slow tier
 def test_a_thin_sheet_is_flagged_as_lattice_limited(small_relaxed):
     """Negative control: h = 0.02 a makes a crescent well under 3 a wide (the width
     goes like h: measured 0.49 a); positive control: the shared small scene (h = 0.102 a) is
@@ -71,6 +72,7 @@ def test_a_thin_sheet_is_flagged_as_lattice_limited(small_relaxed):
     assert 3.5 < m["width"]["width"] < 4.5 and m["flags"]["lattice_resolved"] is True
 
 
+@pytest.mark.slow  # a thin or sliding sheet takes hundreds of Newton steps (6-7 s): CI's slow tier
 def test_an_unpinned_sheet_that_slides_away_is_caught_by_the_check():
     """Without the x pin Newton follows the soft translation: the sheet slides off
     the potentials.  The relaxation converges, so only check_crescent can say it."""

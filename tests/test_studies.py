@@ -243,6 +243,7 @@ run_study(_mini_study(6), sys.argv[1], log=None)
 """
 
 
+@pytest.mark.slow  # a study killed and rerun in processes (6 s): CI's slow tier
 def test_a_study_killed_midway_completes_on_restart(tmp_path):
     import os
     import signal

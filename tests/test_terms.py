@@ -114,7 +114,8 @@ def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_mod
         got = _fresh(script, source, where)
         assert got["term"] == "Tether"
         assert got["energy"] == pytest.approx(atoms.get_potential_energy(), rel=1e-12)
-    assert np.allclose(_fresh(READ_BACK, path, where)["net"][0], net[0], atol=1e-14)
+        if script is READ_BACK:
+            assert np.allclose(got["net"][0], net[0], atol=1e-14)
     # the control: the same file, the module importable but not named, is refused
     out = _run_fresh(READ_BACK, path, where, trusted=False)
     assert out.returncode != 0 and "'user_terms', which is not imported" in out.stderr
