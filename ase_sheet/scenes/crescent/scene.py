@@ -93,7 +93,7 @@ class CrescentScene(Scene):
     # side * sqrt(3) / 4 (Sec. III), which moves them when the sheet grows
     span: float | None = parameter(None, "outer centres' distance from the symmetry "
                                    "line (a; default side*sqrt(3)/4)", minimum=0.0)
-    # a graded sheet (issue 14): the disc around the tip at a/2 (a/4, ... for more
+    # a graded sheet: the disc around the tip at a/2 (a/4, ... for more
     # levels, each inside the previous: tip_inner); 0 keeps the paper's uniform lattice
     tip_radius: float = parameter(0.0, "radius (a) of the disc around the tip refined to "
                                   "a/2 (0: the uniform lattice)", minimum=0.0,

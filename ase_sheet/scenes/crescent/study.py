@@ -250,7 +250,7 @@ def graded_large_study(side: int = 60, tip_levels: int = 3) -> Study:
     """The large-deformation thickness sweep (beta 2.635, S = 30; paper Sec. IV.B) on a
     graded sheet: the tip disc r = 20 a at a/2, r = 10 a at a/4 and (``tip_levels`` 3)
     r = 5 a at a/8, so that every tip (2.2-6.8 a wide there) is at least ten spacings
-    across (issue 14; at a/4 the two thinnest were 8.9 and 9.6) and the closure rings
+    across (at a/4 the two thinnest were 8.9 and 9.6) and the closure rings
     stay off it (docs/results/graded_crescent.md)."""
     paper = paper_study(side)
     sweep = paper.sweep("h_S30_large")
