@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import numpy as np
@@ -132,7 +130,7 @@ class SheetCalculator(Calculator):
         if "potentials" in kwargs:
             terms = [term_from_dict(p) for p in kwargs["potentials"]]
             kwargs["potentials"] = [stored_form(t) for t in terms]
-        _validate({**known, **self.parameters, **kwargs})
+        validate_bonded({**known, **self.parameters, **kwargs})
         changed = super().set(**kwargs)
         if changed:
             self.reset()
@@ -368,35 +366,3 @@ class SheetCalculator(Calculator):
         """H v for v of shape (3N,) or (N, 3); same shape out.  Uses the cached Hessian."""
         v = np.asarray(v, dtype=float)
         return (self.get_hessian(atoms) @ v.ravel()).reshape(v.shape)
-
-
-def _validate(p: dict) -> None:
-    """The lattice's constants and every bonded term's parameters (ValueError)."""
-    if (p.get("J") is None) == (p.get("thickness") is None):
-        raise ValueError("give exactly one of J and thickness")
-    k = _numbers("k", p["k"])
-    if not np.all(np.isfinite(k)) or np.any(k < 0):
-        raise ValueError(f"k must be finite and >= 0, got {p['k']!r}")
-    if p.get("J") is not None:
-        J = _numbers("J", p["J"])
-        if not np.all(np.isfinite(J)) or np.any(J < 0):
-            raise ValueError(f"J must be finite and >= 0, got {p['J']!r}")
-    else:
-        h = p["thickness"]
-        if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (
-                math.isfinite(h) and h > 0):
-            raise ValueError(f"thickness must be a positive number (a), got {h!r}")
-        if not np.all(k > 0):
-            # J = k h^2 / 8 would silently be 0: a sheet with no bending stiffness
-            raise ValueError("thickness needs k > 0 (J = k h^2 / 8); give J instead")
-    validate_bonded(p)
-
-
-def _numbers(name: str, value) -> np.ndarray:
-    """``value`` as a float array, or a ValueError that names the parameter."""
-    if isinstance(value, str | bytes):
-        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}")
-    try:
-        return np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}") from None

@@ -7,6 +7,9 @@ default, one term owning two energy names.
 
 from __future__ import annotations
 
+import math
+import numbers
+
 import numpy as np
 
 from ..kernels.elastic import elastic_energy_forces
@@ -30,6 +33,28 @@ class SpringsAndHinges(BondedTerm):
         self._gsum = np.empty((len(topo.triangles), 3))
 
     @classmethod
+    def validate(cls, parameters):
+        """k, J and thickness: finite, >= 0, exactly one of J and thickness."""
+        p = parameters
+        if (p.get("J") is None) == (p.get("thickness") is None):
+            raise ValueError("give exactly one of J and thickness")
+        k = _numbers("k", p["k"])
+        if not np.all(np.isfinite(k)) or np.any(k < 0):
+            raise ValueError(f"k must be finite and >= 0, got {p['k']!r}")
+        if p.get("J") is not None:
+            J = _numbers("J", p["J"])
+            if not np.all(np.isfinite(J)) or np.any(J < 0):
+                raise ValueError(f"J must be finite and >= 0, got {p['J']!r}")
+        else:
+            h = p["thickness"]
+            if isinstance(h, bool) or not isinstance(h, numbers.Real) or not (
+                    math.isfinite(h) and h > 0):
+                raise ValueError(f"thickness must be a positive number (a), got {h!r}")
+            if not np.all(k > 0):
+                # J = k h^2 / 8 would silently be 0: a sheet with no bending stiffness
+                raise ValueError("thickness needs k > 0 (J = k h^2 / 8); give J instead")
+
+    @classmethod
     def build(cls, bonding: Bonding) -> SpringsAndHinges:
         return cls(bonding)
 
@@ -44,3 +69,13 @@ class SpringsAndHinges(BondedTerm):
         topo = self.topology
         spring_hessian(pos, topo.bonds, self.k, self.rest, pattern.bond_slots, data)
         hinge_hessian(pos, topo.hinges, self.J, pattern.hinge_slots, data)
+
+
+def _numbers(name: str, value) -> np.ndarray:
+    """``value`` as a float array, or a ValueError that names the parameter."""
+    if isinstance(value, str | bytes):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}")
+    try:
+        return np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number or an array of numbers, got {value!r}") from None
