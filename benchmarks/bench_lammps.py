@@ -1,6 +1,7 @@
 """Peer comparison with LAMMPS on the identical energy, in the same run.
 
-Usage: ``python benchmarks/bench_lammps.py [--side 60] [--budget 300] [--out docs/results/lammps.md]``
+Usage: ``python benchmarks/bench_lammps.py [--side 60] [--budget 300]
+[--out docs/results/lammps.md]``
 (needs the ``bench`` extra: ``pip install -e '.[bench]'``, the PyPI ``lammps`` wheel and
 ``mpich``, whose ``libmpi.so.12`` is loaded before the first ``lammps()`` call).
 

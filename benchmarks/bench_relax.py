@@ -1,6 +1,7 @@
 """Every relaxation method on the standard crescent scene, from the same starts.
 
-Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120] [--out docs/benchmarks/relax.md]``
+Usage: ``python benchmarks/bench_relax.py [--side 60] [--budget 120]
+[--out docs/benchmarks/relax.md]``
 or ``python benchmarks/bench_relax.py --start cold [--out docs/benchmarks/relax_cold.md]``
 
 ``--start cold`` times a scene from scratch (default: the standard crescent; ``--scene

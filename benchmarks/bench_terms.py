@@ -1,6 +1,7 @@
 """What each term costs, and what the crescent scene really needs.
 
-Usage: ``python benchmarks/bench_terms.py [--traj crescent.traj] [--out docs/results/model_needs.md]``
+Usage: ``python benchmarks/bench_terms.py [--traj crescent.traj]
+[--out docs/results/model_needs.md]``
 
 On the relaxed standard scene (from ``--traj``, e.g. the main job's output, or
 relaxed here): (1) the time of one energy + forces evaluation with and without the
