@@ -18,8 +18,8 @@ LAYERS = [
     {"bonded", "terms"},
     {"constraints", "linalg"},
     {"calculator", "convergence"},
-    {"newton", "relaxation", "recipes_cg", "modes"},
-    {"analysis"},
+    # siblings: measuring a state never depends on the solver, nor solving on measuring
+    ({"newton", "relaxation", "recipes_cg", "modes"}, {"analysis"}),
     {"scenes"},
     # a scene's own studies sit beside the scene but in this layer: they use the series
     {"studies", "scenes.crescent.study", "scenes.crescent.study_report",
@@ -29,16 +29,23 @@ LAYERS = [
 FACE = {"ase_sheet.__init__", "ase_sheet._register", "ase_sheet.plugin"}
 
 
-def layer(module: str) -> int | None:
-    """The layer of ``module``: its most specific name in LAYERS (``scenes.crescent.study``
-    before ``scenes``)."""
+def place(module: str) -> tuple[int, int] | None:
+    """(layer, sibling group) of ``module``: its most specific name in LAYERS
+    (``scenes.crescent.study`` before ``scenes``); a layer of one group is group 0."""
     parts = module.split(".")[1:] or ["__init__"]
     for n in range(len(parts), 0, -1):
         name = ".".join(parts[:n])
-        for i, names in enumerate(LAYERS):
-            if name in names:
-                return i
+        for i, entry in enumerate(LAYERS):
+            groups = entry if isinstance(entry, tuple) else (entry,)
+            for g, names in enumerate(groups):
+                if name in names:
+                    return i, g
     return None
+
+
+def layer(module: str) -> int | None:
+    where = place(module)
+    return None if where is None else where[0]
 
 
 def imports(module: str, source: str) -> list[tuple[str, int]]:
@@ -82,13 +89,17 @@ def violations(modules: dict[str, str]) -> list[str]:
         graph[name] = {t for t, _ in edges}
         if name in FACE:
             continue
-        here = layer(name)
+        here = place(name)
         if here is None:
             bad.append(f"{name} is in no layer: place it in LAYERS")
         for target, line in edges:
-            there = layer(target)
-            if here is not None and there is not None and there > here:
-                bad.append(f"{name}:{line} imports {target} (layer {there} > {here})")
+            there = place(target)
+            if here is None or there is None:
+                continue
+            if there[0] > here[0]:
+                bad.append(f"{name}:{line} imports {target} (layer {there[0]} > {here[0]})")
+            elif there[0] == here[0] and there[1] != here[1]:
+                bad.append(f"{name}:{line} imports its sibling {target} (layer {here[0]})")
     # cycles among modules (packages count as their __init__)
     def norm(t):
         return t if t in graph else (t + ".__init__" if t + ".__init__" in graph else t)
@@ -141,3 +152,12 @@ def test_the_check_sees_an_upward_import_and_a_hidden_cycle():
     found = violations(mods)
     assert any("ase_sheet.calculator" in v and "analysis.state" in v for v in found)
     assert any(v.startswith("cycle:") and "analysis.curvature" in v for v in found)
+
+
+def test_the_check_sees_measuring_depend_on_the_solver():
+    """Control: the analysis importing relaxation (as analysis.state once did for
+    convergence_of) is a sibling import, refused."""
+    mods = package_modules()
+    mods["ase_sheet.analysis.state"] += "\n\ndef g():\n    from ..relaxation import relax\n"
+    assert any("analysis.state" in v and "sibling ase_sheet.relaxation" in v
+               for v in violations(mods))
