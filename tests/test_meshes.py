@@ -196,3 +196,32 @@ def test_analyze_measures_a_sheet_without_a_scene_generically(tmp_path, capsys):
     assert "generic measurements only" in out and "converged" in out
     got = json.loads((tmp_path / "disc_analysis.json").read_text())
     assert got["flags"]["converged"] and got["state"]["energy_split"]["potential"] < 0
+
+
+def _radii(atoms):
+    r = np.hypot(atoms.positions[:, 0], atoms.positions[:, 1])
+    return r, r[boundary_nodes(atoms)]
+
+
+@pytest.mark.parametrize("radius, spacing", [(100.0, 1.0), (100.0, 2.0), (25.0, 0.25),
+                                             (30.0, 1.0), (13.0, 0.5)])
+def test_a_disc_is_a_disc_at_any_size_and_spacing(radius, spacing):
+    """Its rim lies within one spacing of R and it holds the nodes of its area (the
+    lattice's sqrt3/2 a^2 per node, up to a boundary term of a ring one spacing wide).
+    Before the fix, disc(30) was a hexagon of inradius 27.7 with 3085 nodes."""
+    d = disc(radius, spacing)
+    _, rim = _radii(d)
+    assert rim.max() <= radius + 1e-9 and rim.min() >= radius - spacing
+    area_nodes = np.pi * radius**2 / (np.sqrt(3) / 2 * spacing**2)
+    ring_nodes = 2 * np.pi * radius / spacing  # a boundary term: one ring of nodes
+    assert abs(len(d) - area_nodes) <= ring_nodes
+
+
+def test_an_annulus_is_an_annulus_at_any_size():
+    a = annulus(40.0, 100.0, 1.0)
+    r, rim = _radii(a)
+    outer, inner = rim[rim > 70], rim[rim < 70]
+    assert outer.max() <= 100 + 1e-9 and outer.min() >= 99.0
+    assert inner.min() >= 40 - 1e-9 and inner.max() <= 41.0
+    area_nodes = np.pi * (100**2 - 40**2) / (np.sqrt(3) / 2)
+    assert abs(len(a) - area_nodes) <= 2 * np.pi * (100 + 40)

@@ -19,6 +19,8 @@ from ase import Atoms
 from ..budget import hexagon_nodes, require_build
 from .lattice import Topology, hexagonal_sheet, sheet_from_triangles
 
+_INRADIUS = math.sqrt(3.0) / 2.0  # a hexagon's inradius per unit side
+
 
 def cut(sheet: Atoms, keep: np.ndarray) -> Atoms:
     """The part of ``sheet`` made of the triangles whose three nodes ``keep`` (N,) holds,
@@ -37,10 +39,12 @@ def cut(sheet: Atoms, keep: np.ndarray) -> Atoms:
 
 
 def _lattice(extent: float, spacing: float, what: str) -> Atoms:
-    """The hexagonal sheet a shape ``what`` of ``extent`` (a) is cut from, refused
+    """The hexagonal sheet a shape ``what`` reaching ``extent`` (a) from the origin is cut
+    from: its inradius, side spacing sqrt3/2, at least ``extent`` plus two spacings (a
+    side of extent / spacing clipped discs above 13 spacings to a hexagon); refused
     before it is built when it cannot fit in memory."""
     spacing = _positive("spacing", spacing)
-    side = int(math.ceil(extent / spacing)) + 2
+    side = int(math.ceil(extent / (spacing * _INRADIUS))) + 2
     require_build(hexagon_nodes(side), f"{what} (cut from a hexagon of side {side})")
     return hexagonal_sheet(side, spacing)
 
