@@ -232,6 +232,43 @@ class MirrorSymmetry(FixConstraint):
         )
 
 
+#: ``atoms.info`` key (``data`` key of a store row) of the constraints plain ASE cannot
+#: rebuild, as their ``todict()``: a frame the package writes keeps them here, not in
+#: its constraints, so that ASE without ase_sheet reads every frame.
+PORTABLE_KEY = "ase_sheet_constraints"
+
+
+def portable(atoms: Atoms) -> Atoms:
+    """What to write for ``atoms``: itself when ASE alone can rebuild every constraint,
+    else a copy (sharing the calculator and its results) whose constraints are ASE's
+    own and whose ``info[PORTABLE_KEY]`` holds the others' ``todict()``."""
+    own = [c for c in atoms.constraints if isinstance(c, MirrorSymmetry)]
+    if not own:
+        return atoms
+    out = atoms.copy()
+    out.set_constraint([c for c in atoms.constraints if not isinstance(c, MirrorSymmetry)])
+    out.info[PORTABLE_KEY] = [c.todict() for c in own]
+    out.calc = atoms.calc
+    return out
+
+
+def restore(atoms: Atoms, kept: list | None = None) -> Atoms:
+    """Put back, first, the constraints :func:`portable` kept (``kept``, default
+    ``atoms.info[PORTABLE_KEY]``, which is removed); ``atoms`` itself."""
+    if kept is None:
+        kept = atoms.info.pop(PORTABLE_KEY, None)
+    if kept:
+        for d in kept:
+            if not (isinstance(d, dict) and d.get("name") == "MirrorSymmetry"):
+                raise ValueError(f"not a stored ase_sheet constraint: {d!r}")
+        try:
+            mirrors = [MirrorSymmetry(**d["kwargs"]) for d in kept]
+        except (TypeError, KeyError) as exc:
+            raise ValueError(f"a stored MirrorSymmetry does not fit: {exc}") from None
+        atoms.set_constraint(mirrors + list(atoms.constraints))
+    return atoms
+
+
 def register() -> None:
     """Make ``ase.constraints.dict2constraint`` know MirrorSymmetry (idempotent).
 

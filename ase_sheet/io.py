@@ -1,9 +1,9 @@
 """Saving sheets: ase.db rows that keep the topology, and an OBJ export.
 
-``.traj`` files need nothing from here: ``atoms.info`` (which holds the sheet
-descriptor) and the MirrorSymmetry constraint are written and read back by ASE itself.
 ``ase.db`` stores neither ``atoms.info`` nor custom arrays, so :func:`write_row` puts the
-descriptor into the row's ``data`` and :func:`read_row` restores it.
+sheet descriptor into the row's ``data`` and :func:`read_row` restores it; a
+MirrorSymmetry goes into ``data`` too (:func:`~ase_sheet.constraints.portable`), so that
+``ase db`` and ASE without ase_sheet read every row.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from typing import Any
 
 from ase import Atoms
 
+from .constraints import PORTABLE_KEY, portable, restore
 from .mesh.lattice import INFO_KEY, Topology
 
 
@@ -21,7 +22,10 @@ def write_row(db, atoms: Atoms, data: dict | None = None, **key_value_pairs: Any
         raise ValueError("these Atoms carry no sheet topology to store")
     data = dict(data or {})
     data[INFO_KEY] = atoms.info[INFO_KEY]
-    return db.write(atoms, data=data, **key_value_pairs)
+    plain = portable(atoms)
+    if PORTABLE_KEY in plain.info:
+        data[PORTABLE_KEY] = plain.info[PORTABLE_KEY]
+    return db.write(plain, data=data, **key_value_pairs)
 
 
 def read_row(row) -> Atoms:
@@ -34,7 +38,7 @@ def read_row(row) -> Atoms:
             "write rows with ase_sheet.io.write_row"
         )
     atoms.info[INFO_KEY] = desc
-    return atoms
+    return restore(atoms, row.get("data", {}).get(PORTABLE_KEY))
 
 
 def write_sheet_obj(fd, atoms: Atoms) -> None:

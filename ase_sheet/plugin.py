@@ -2,9 +2,10 @@
 
 ASE loads every ``ase.ioformats`` entry point whenever ``ase.io`` or ``ase.db`` is
 imported.  Loading this one imports :mod:`ase_sheet`, which registers
-:class:`~ase_sheet.MirrorSymmetry` with ``ase.constraints``; that is what lets a plain
-``ase.io.read('run.traj')`` or ``db.get_atoms(...)`` in a fresh process rebuild the
-constraint.  The format itself is a real one: a Wavefront OBJ export of the sheet's
+:class:`~ase_sheet.MirrorSymmetry` with ``ase.constraints``; that is what lets
+``ase.io.read`` rebuild the constraint from a frame ASE's own writers filled with it (the
+package's own frames keep it in ``atoms.info``, for ASE without ase_sheet:
+:func:`ase_sheet.constraints.portable`).  The format itself is a real one: a Wavefront OBJ export of the sheet's
 triangles, for viewing in ParaView, Blender or MeshLab
 (``ase.io.write('sheet.obj', atoms, format='sheet-obj')``).
 """

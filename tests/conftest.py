@@ -60,9 +60,9 @@ def _small_relaxed_state(small_crescent_run):
     assert code == 0
     import json
 
-    import ase.io
+    from ase_sheet.analysis.state import load_state
 
-    return ase.io.read(out), json.loads(out.with_suffix(".json").read_text())["relaxation"]
+    return load_state(out), json.loads(out.with_suffix(".json").read_text())["relaxation"]
 
 
 @pytest.fixture

@@ -122,22 +122,14 @@ def test_db_round_trip_keeps_constraint_and_topology(tmp_path):
     db = connect(tmp_path / "s.db")
     rid = write_row(db, atoms, h=0.5)
     row = db.get(id=rid)
-    plain = row.toatoms()
-    assert isinstance(plain.constraints[0], MirrorSymmetry)
-    back = read_row(row)
+    plain = row.toatoms()  # what ASE alone makes of it: no constraint it cannot rebuild
+    assert plain.constraints == [] and np.array_equal(plain.positions, atoms.positions)
+    back = read_row(row)  # ase_sheet puts the MirrorSymmetry back
+    assert isinstance(back.constraints[0], MirrorSymmetry)
+    assert back.constraints[0].pin == atoms.constraints[0].pin
+    np.testing.assert_array_equal(back.constraints[0].pairs, atoms.constraints[0].pairs)
     back.calc = SheetCalculator(**row.calculator_parameters)
     assert back.get_potential_energy() == pytest.approx(atoms.get_potential_energy(), rel=1e-14)
-    code = (
-        "import sys; from ase.db import connect; "
-        "print(type(connect(sys.argv[1]).get_atoms(id=int(sys.argv[2])).constraints[0]).__name__)"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code, str(tmp_path / "s.db"), str(rid)],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    assert out.stdout.strip() == "MirrorSymmetry"  # a fresh process knows the constraint
     plain_id = db.write(atoms)  # a plain ASE write cannot keep atoms.info ...
     with pytest.raises(ValueError, match="no sheet topology"):
         read_row(db.get(id=plain_id))  # ... and reading it back says so

@@ -216,13 +216,15 @@ def test_cg_run_long_reaches_the_newton_state(small_relaxed):
 READ_BACK = """
 import json, sys
 import ase.io
-atoms = ase.io.read(sys.argv[1])
+from ase_sheet.analysis.state import load_state
+atoms = ase.io.read(sys.argv[1])  # what ASE reads; load_state restores the symmetry
 print(json.dumps({
-    "constraint": type(atoms.constraints[0]).__name__,
+    "constraint": type(load_state(sys.argv[1]).constraints[0]).__name__,
     "scene": atoms.info["crescent"],
     "has_energies": atoms.calc.results.get("energies") is not None,
     "energy": atoms.get_potential_energy(),
-    "fmax": float(abs(atoms.get_forces()).max()),
+    # the constrained force: ASE alone sees the raw forces, the pin's reaction included
+    "fmax": float(abs(load_state(sys.argv[1]).get_forces()).max()),
     "frames": len(ase.io.read(sys.argv[1], ":")),
 }))
 """

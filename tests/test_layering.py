@@ -14,9 +14,9 @@ PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
     {"outputs", "budget", "trust", "compat", "faults"},
-    {"kernels", "mesh", "material", "io"},
+    {"kernels", "mesh", "material"},
     {"bonded", "terms"},
-    {"constraints", "linalg"},
+    {"constraints", "linalg", "io"},
     {"calculator", "convergence"},
     # siblings: measuring a state never depends on the solver, nor solving on measuring
     ({"newton", "relaxation", "recipes_cg", "modes"}, {"analysis"}),

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
+from ..constraints import portable
 from ..mesh.lattice import Topology
 from ..outputs import check_output, replacing
 from .fields import EXPORT_SUFFIXES, write_mesh
@@ -34,13 +35,13 @@ def write_mode_shapes(path, atoms: Atoms, verdict, overwrite: bool = False) -> P
         with replacing(path) as tmp, Trajectory(str(tmp), "w") as traj:
             frame = atoms.copy()
             frame.calc = None
-            traj.write(frame)
+            traj.write(portable(frame))
             for i, (mode, value) in enumerate(zip(modes, verdict.lowest, strict=False)):
                 frame = atoms.copy()
                 frame.calc = None
                 frame.positions = atoms.positions + AMPLITUDE * mode / np.abs(mode).max()
                 frame.info.update(mode=i, eigenvalue=float(value))
-                traj.write(frame)
+                traj.write(portable(frame))
         return path
     import meshio
 

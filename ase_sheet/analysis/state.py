@@ -13,6 +13,7 @@ import numpy as np
 from ase import Atoms
 
 from ..calculator import SheetCalculator
+from ..constraints import restore
 from ..convergence import convergence_of
 from ..mesh.lattice import INFO_KEY, Topology
 
@@ -46,6 +47,10 @@ def load_state(source, frame: int = -1) -> Atoms:
         if isinstance(atoms, list):
             raise StateError(f"{where}: one frame is needed, not a slice")
         params = atoms.calc.parameters if atoms.calc is not None else None
+    try:
+        restore(atoms)  # the constraints a frame keeps for ASE without ase_sheet
+    except ValueError as exc:
+        raise StateError(f"{where}: {exc}") from exc
     if INFO_KEY not in atoms.info:
         raise StateError(f"{where} is not an ase_sheet sheet (no '{INFO_KEY}' topology "
                          "in atoms.info)")

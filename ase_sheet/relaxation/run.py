@@ -22,6 +22,7 @@ from typing import IO
 import numpy as np
 from ase import Atoms
 
+from ..constraints import portable
 from ..convergence import DEFAULT_FMAX, net_external_force
 from ..faults import NonFinitePositions
 from ..modes import lowest_modes
@@ -153,8 +154,8 @@ def relax(
 
             # closed before the rename (ExitStack: last in, first out)
             tmp = limits.enter_context(replacing(run.recording.path))
-            run.traj = limits.enter_context(Trajectory(str(tmp), "w", atoms))
-            run.traj.write()
+            run.traj = limits.enter_context(Trajectory(str(tmp), "w"))
+            run.write_frame()
         if blas_threads is not None:
             from threadpoolctl import threadpool_limits
 
@@ -215,6 +216,10 @@ class _Run:
         self.verdict = None
         self.escapes = 0
 
+    def write_frame(self) -> None:
+        """A frame of the state as plain ASE reads it (:func:`~ase_sheet.constraints.portable`)."""
+        self.traj.write(portable(self.atoms))
+
     # ------------------------------------------------------------------ stages
     def stage(self, name: str, fmax: float, steps: int | None, is_prelude: bool, options):
         """Run one optimiser, append its record; (status or None, why, optimiser)."""
@@ -230,7 +235,7 @@ class _Run:
         opt.attach(guard)
         if self.traj is not None:
             # ~0.5 MB per frame at side 60: keep files to tens of MB by default
-            opt.attach(self.traj.write, interval=self.recording.interval or m.traj_interval)
+            opt.attach(self.write_frame, interval=self.recording.interval or m.traj_interval)
         ts = time.perf_counter()
         status, why = run_stage(opt, fmax, steps)
         if status in (Status.DEGENERATE, Status.DIVERGED):
@@ -325,7 +330,7 @@ class _Run:
         }
         if self.traj is not None:
             atoms.get_potential_energies()  # so the last frame carries per-node energies
-            self.traj.write()
+            self.write_frame()
 
     def result(self) -> RelaxResult:
         converged, message = self.converged, self.message
