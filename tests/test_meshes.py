@@ -112,8 +112,17 @@ def test_cli_export_writes_a_vtu_of_the_small_crescent(small_crescent_run, tmp_p
     out = tmp_path / "c.vtu"
     assert main(["export", str(small_crescent_run[0]), str(out)]) == 0
     mesh = meshio.read(out)
-    assert {"stretching_density", "bending_density"} <= set(mesh.point_data)
+    assert {"stretching_density", "bending_density", "displacement"} <= set(mesh.point_data)
     assert np.nanmax(np.abs(mesh.cell_data["mean_curvature"][0])) > 0.05  # the tip
+    # the hexagon keeps its rest state: the displacement is the state's own shape
+    from ase_sheet.analysis.state import load_state
+    from ase_sheet.mesh.lattice import rest_positions
+
+    state = load_state(small_crescent_run[0])
+    np.testing.assert_allclose(mesh.point_data["displacement"],
+                               state.positions - rest_positions(state.info["ase_sheet"]))
+    assert {"stress_1", "stress_2", "strain_xx", "moment_1"} <= set(mesh.cell_data)
+    assert np.nanmax(mesh.cell_data["stress_1"][0]) > 0  # stretched somewhere
     assert main(["export", str(tmp_path / "missing.traj"), str(out)]) == 2
 
 

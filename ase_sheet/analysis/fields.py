@@ -3,10 +3,12 @@ for ParaView (VTK / XDMF through meshio).
 
 Per node (point data): stretching, bending and external energy (k a^2) and their
 densities per area (k; the node's area is a third of its triangles' rest areas), and
-the displacement from the rest state where the sheet has one.  Per triangle (cell
-data): mean and Gaussian curvature and the principal curvatures (1/a, 1/a^2) from
-:func:`~.curvature.triangle_curvatures` (NaN on the boundary).  Works from the
-topology alone: any mesh, not only hexagons.
+the displacement from the flat rest state where the sheet keeps it (hexagonal and
+refined sheets).  Per triangle (cell data): mean and Gaussian curvature and the
+principal curvatures (1/a, 1/a^2) from :func:`~.curvature.triangle_curvatures` (NaN on
+the boundary), the strain, stress (force per rest length, k) and bending
+moments (k a) of :func:`~.strain.triangle_fields`.  Works from the topology alone: any
+mesh, not only hexagons.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ from pathlib import Path
 import numpy as np
 from ase import Atoms
 
-from ..mesh.lattice import Topology
+from ..mesh.lattice import Topology, rest_positions
 from ..outputs import check_output, replacing
 from .curvature import triangle_curvatures
+from .strain import triangle_fields
 
 
 def node_areas(atoms: Atoms) -> np.ndarray:
@@ -44,16 +47,35 @@ def node_areas(atoms: Atoms) -> np.ndarray:
 
 def sheet_fields(atoms: Atoms) -> tuple[dict, dict]:
     """(point data, cell data) of a sheet with a SheetCalculator: dicts of arrays, point
-    data (N,), cell data (T,), keyed as written to VTK."""
+    data (N,) (energies, densities, and the displacement (N, 3) from the flat rest state
+    where the sheet keeps it), cell data (T,) (curvatures; strain, stress and bending
+    moments: their components in the rest frame, principal values largest first, the
+    largest stress's direction: :mod:`.strain`), keyed as written to VTK."""
     parts = atoms.calc.get_node_energies(atoms)
     area = node_areas(atoms)
     point = {}
     for name, e in parts.items():
         point[f"{name}_energy"] = e
         point[f"{name}_density"] = e / area
+    desc = atoms.info.get("ase_sheet", {})
+    try:  # from the flat rest state, where the sheet keeps it
+        point["displacement"] = atoms.positions - rest_positions(desc)
+    except ValueError:
+        pass
     k = triangle_curvatures(atoms)
     cell = {"mean_curvature": 0.5 * (k.k1 + k.k2), "gaussian_curvature": k.k1 * k.k2,
             "k1": k.k1, "k2": k.k2}
+    try:
+        f = triangle_fields(atoms)
+    except ValueError:  # k or J per bond or hinge: no one continuum to take stress from
+        return point, cell
+    for name, t in (("strain", f.strain), ("stress", f.stress), ("moment", f.moments)):
+        cell[f"{name}_xx"], cell[f"{name}_yy"], cell[f"{name}_xy"] = (
+            t[:, 0, 0], t[:, 1, 1], t[:, 0, 1])
+    for name, v in (("strain", f.strain_principal), ("stress", f.stress_principal),
+                    ("moment", f.moment_principal)):
+        cell[f"{name}_1"], cell[f"{name}_2"] = v[:, 1], v[:, 0]  # largest first
+    cell["stress_angle"] = f.stress_angle
     return point, cell
 
 

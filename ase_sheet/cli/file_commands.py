@@ -89,8 +89,9 @@ def export(args) -> int:
         out = write_fields(out, atoms, overwrite=args.overwrite)
     except (OutputError, StateError, ImportError) as exc:
         return refused("export", exc)
-    print(f"wrote {out} ({len(atoms)} nodes; point data: energies and densities, cell "
-          "data: curvatures)")
+    print(f"wrote {out} ({len(atoms)} nodes; point data: energies, densities and the "
+          "displacement where the rest state is kept; cell data: curvatures, strain, stress "
+          "and bending moments)")
     return 0
 
 
