@@ -54,3 +54,25 @@ def test_the_registry_refuses_a_second_scene_under_a_taken_name():
     assert registered_scenes()["crescent"] is CrescentScene
     with pytest.raises(TypeError):
         register_scene(int)
+
+
+def test_a_parameters_minimum_is_exclusive_unless_asked_otherwise():
+    """docs/guide/your_own_scene.md: ``minimum`` is strict by default; with
+    ``exclusive=False`` the minimum itself is allowed."""
+    from ase_sheet.scenes import ParameterError, Scene, parameter
+
+    @dataclass(frozen=True)
+    class Bounded(Scene):
+        name = "bounded_test_scene"
+        strict: float = parameter(1.0, "strictly positive", minimum=0.0)
+        loose: float = parameter(1.0, "non-negative", minimum=0.0, exclusive=False)
+
+        def build(self, start=None):  # pragma: no cover - never built
+            raise NotImplementedError
+
+        def terms(self):  # pragma: no cover
+            return []
+
+    assert Bounded.create(loose=0.0).loose == 0.0
+    with pytest.raises(ParameterError, match="strict"):
+        Bounded.create(strict=0.0)

@@ -15,6 +15,7 @@ from ase import Atoms
 from ..calculator import SheetCalculator
 from ..constraints import restore
 from ..convergence import convergence_of
+from ..io import read_row
 from ..mesh.lattice import INFO_KEY, Topology
 
 
@@ -23,7 +24,8 @@ class StateError(ValueError):
 
 
 def load_state(source, frame: int = -1) -> Atoms:
-    """Atoms with a live SheetCalculator from an Atoms or a .traj path.
+    """Atoms with a live SheetCalculator (and their MirrorSymmetry restored) from an
+    Atoms, a .traj path or an ``ase.db`` row written by :func:`ase_sheet.io.write_row`.
 
     Raises :class:`StateError` naming the file and frame for a file ASE cannot read
     (truncated, corrupted, not a trajectory), a frame that is not an ase_sheet sheet,
@@ -33,6 +35,13 @@ def load_state(source, frame: int = -1) -> Atoms:
         where = "this state"
         atoms = source.copy()
         params = source.calc.parameters if source.calc is not None else None
+    elif hasattr(source, "toatoms") and hasattr(source, "calculator_parameters"):
+        where = f"db row {getattr(source, 'id', '?')}"
+        try:
+            atoms = read_row(source)
+        except ValueError as exc:
+            raise StateError(f"{where}: {exc}") from exc
+        params = source.get("calculator_parameters")
     else:
         import ase.io
 
