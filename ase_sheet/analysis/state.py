@@ -13,7 +13,9 @@ import numpy as np
 from ase import Atoms
 
 from ..calculator import SheetCalculator
+from ..constraints import restore
 from ..convergence import convergence_of
+from ..io import read_row
 from ..mesh.lattice import INFO_KEY, Topology
 
 
@@ -22,7 +24,8 @@ class StateError(ValueError):
 
 
 def load_state(source, frame: int = -1) -> Atoms:
-    """Atoms with a live SheetCalculator from an Atoms or a .traj path.
+    """Atoms with a live SheetCalculator (and their MirrorSymmetry restored) from an
+    Atoms, a .traj path or an ``ase.db`` row written by :func:`ase_sheet.io.write_row`.
 
     Raises :class:`StateError` naming the file and frame for a file ASE cannot read
     (truncated, corrupted, not a trajectory), a frame that is not an ase_sheet sheet,
@@ -32,6 +35,13 @@ def load_state(source, frame: int = -1) -> Atoms:
         where = "this state"
         atoms = source.copy()
         params = source.calc.parameters if source.calc is not None else None
+    elif hasattr(source, "toatoms") and hasattr(source, "calculator_parameters"):
+        where = f"db row {getattr(source, 'id', '?')}"
+        try:
+            atoms = read_row(source)
+        except ValueError as exc:
+            raise StateError(f"{where}: {exc}") from exc
+        params = source.get("calculator_parameters")
     else:
         import ase.io
 
@@ -46,6 +56,10 @@ def load_state(source, frame: int = -1) -> Atoms:
         if isinstance(atoms, list):
             raise StateError(f"{where}: one frame is needed, not a slice")
         params = atoms.calc.parameters if atoms.calc is not None else None
+    try:
+        restore(atoms)  # the constraints a frame keeps for ASE without ase_sheet
+    except ValueError as exc:
+        raise StateError(f"{where}: {exc}") from exc
     if INFO_KEY not in atoms.info:
         raise StateError(f"{where} is not an ase_sheet sheet (no '{INFO_KEY}' topology "
                          "in atoms.info)")
