@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..kernels.membrane import membrane_energy_forces, membrane_hessian
-from ..mesh.lattice import Topology, bond_indices
+from ..mesh.lattice import Topology, bond_indices, per_topology
 from ..mesh.refinement import SHAPE_TOL, closure_triangles, is_graded, triangle_sides
 from .base import BondedTerm, Bonding
 from .pattern import block_slots
@@ -129,17 +129,13 @@ def graded_moduli(topo: Topology) -> GradedModuli:
     )
 
 
-
 _GRADED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _SLOTS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _graded_of(topo: Topology) -> GradedModuli:
-    """graded_moduli(topo), once per topology (a study builds a calculator per point)."""
-    gm = _GRADED.get(topo)
-    if gm is None:
-        gm = _GRADED[topo] = graded_moduli(topo)
-    return gm
+    """graded_moduli(topo), once per topology."""
+    return per_topology(_GRADED, topo, graded_moduli)
 
 
 class ClosureMembrane(BondedTerm):

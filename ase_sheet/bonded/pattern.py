@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh.lattice import Topology
+from ..mesh.lattice import Topology, per_topology
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,10 +87,7 @@ _PATTERNS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 def pattern_of(topo: Topology) -> HessianPattern:
     """The Hessian pattern of a topology, built on first use and kept while it lives."""
-    pat = _PATTERNS.get(topo)
-    if pat is None:
-        pat = _PATTERNS[topo] = build_pattern(topo)
-    return pat
+    return per_topology(_PATTERNS, topo, build_pattern)
 
 
 def block_slots(pat: HessianPattern, p: np.ndarray, q: np.ndarray) -> np.ndarray:

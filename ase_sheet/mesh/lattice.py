@@ -295,3 +295,12 @@ def same_sheet(desc: dict | None, ref: dict) -> bool:
     if desc.get("lattice") == "hexagonal":
         return desc["side"] == ref["side"] and desc["spacing"] == ref["spacing"]
     return np.array_equal(desc["triangles"], ref["triangles"])
+
+
+def per_topology(cache, topo: Topology, build):
+    """``build(topo)`` once per topology: kept in ``cache`` (a WeakKeyDictionary) while
+    the topology lives (a study builds a calculator per point on one sheet)."""
+    value = cache.get(topo)
+    if value is None:
+        value = cache[topo] = build(topo)
+    return value
