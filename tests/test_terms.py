@@ -146,13 +146,14 @@ def test_the_contract_is_enforced_and_bad_descriptions_are_named(monkeypatch):
 
 
 def _shipped():
-    from ase_sheet import BodyForce, PlaneWall, RingSupport, SphereIndenter
+    from ase_sheet import BodyForce, PlaneWall, PointForce, RingSupport, SphereIndenter
 
     return {
         "PlaneWall": PlaneWall((0.0, 0.0, 0.0), (0.2, 0.1, 1.0), stiffness=3.0),
         "SphereIndenter": SphereIndenter((0.5, 0.3, -1.0), 2.0, stiffness=2.0),
         "RingSupport": RingSupport((0.2, -0.1, -0.3), 2.5, tube=0.6, stiffness=4.0),
         "BodyForce": BodyForce((0.01, -0.02, -0.03)),
+        "PointForce": PointForce([3, 17, 17], (0.02, 0.0, -0.05)),  # node 17 twice
     }
 
 

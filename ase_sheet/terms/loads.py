@@ -1,10 +1,43 @@
-"""Loads and ties: a uniform force on every node, springs between chosen node pairs."""
+"""Loads and ties: a force on chosen nodes, the same force on every node, springs
+between chosen node pairs."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from .base import ExternalTerm, _checked_positive, _checked_vector, node_block_triplets
+
+
+class PointForce(ExternalTerm):
+    """A dead force ``force`` (3,) on each of ``nodes`` (an index or a list): U = -force .
+    sum_n r_n (a point load on a plate: one node; energy / length)."""
+
+    def __init__(self, nodes, force):
+        self._n = np.atleast_1d(np.asarray(nodes, dtype=np.int64))
+        if self._n.ndim != 1 or len(self._n) == 0:
+            raise ValueError(f"nodes must be an index or a list of indices, got {nodes!r}")
+        self._f = _checked_vector("force", force)
+
+    nodes = property(lambda self: self._n.copy(), doc="indices of the loaded nodes")
+    force = property(lambda self: self._f, doc="(3,) force on each")
+
+    def check_nodes(self, n_nodes: int) -> None:
+        if self._n.min() < 0 or self._n.max() >= n_nodes:
+            raise ValueError(f"nodes {self._n.tolist()} are not all on a sheet of "
+                             f"{n_nodes} nodes")
+
+    def energy_forces(self, pos_t, forces_t, node_energies):
+        e = -(self._f @ pos_t[:, self._n])
+        np.add.at(forces_t, (slice(None), self._n), self._f[:, None])
+        if node_energies is not None:
+            np.add.at(node_energies, self._n, e)
+        return float(e.sum())
+
+    def hessian_blocks(self, positions, blocks):
+        pass  # linear in the positions
+
+    def todict(self):
+        return self.term_dict(nodes=self._n.tolist(), force=self._f.tolist())
 
 
 class BodyForce(ExternalTerm):
