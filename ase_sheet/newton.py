@@ -230,6 +230,11 @@ class SheetNewton(Optimizer):
         if self.radius is None:
             self.radius = max(np.sqrt(2.0 * abs(e0)), 1e-6)
         trace: list = []  # this step's CG iterations, for a retry with a smaller radius
+        # The trust region is in the preconditioner's norm: along a direction H (and so
+        # M) barely resists, a step of any radius is long, and only maxstep bounds it.
+        # A rejected step that maxstep cut shrinks that bound too (a sheet resting
+        # on a one-sided support has such a direction: it can lift off).
+        cap = self.maxstep
         for _ in range(50):
             replay = bool(trace)
             p, its, boundary = self._steihaug(H, g, self.radius, trace)
@@ -237,9 +242,10 @@ class SheetNewton(Optimizer):
                 self.cg_iterations += its
             dx = self.P @ p
             big = float(np.abs(dx).max())
-            if big > self.maxstep:
-                p *= self.maxstep / big
-                dx *= self.maxstep / big
+            capped = big > cap
+            if capped:
+                p *= cap / big
+                dx *= cap / big
             pred = float(g @ p + 0.5 * p @ (H @ p))
             atoms.set_positions((x0 + dx).reshape(-1, 3))
             self.force_calls += 1
@@ -266,6 +272,8 @@ class SheetNewton(Optimizer):
             self.rejected += 1
             atoms.set_positions(x0.reshape(-1, 3))
             self.radius *= self.shrink
+            if capped:
+                cap *= self.shrink
             if its > 1 and self.refactor_on_poor_step:
                 self._refactor(H)
                 trace.clear()  # a new preconditioner: new iterations

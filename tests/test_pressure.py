@@ -83,3 +83,27 @@ def test_a_clamped_plate_deflects_as_timoshenko_says():
     assert w0 / (p * R**4 / (64 * D)) == pytest.approx(1.0, abs=0.03)
     w_back, _ = _clamped_plate(16.0, -p)
     assert w_back == pytest.approx(-w0, rel=1e-6)
+
+
+def test_a_disc_on_a_ring_under_a_point_load_is_simply_supported():
+    """A disc resting on a RingSupport of radius R = 20 a (mirror-symmetric, pinned),
+    pushed down at its centre: Newton from the flat start converges (it used to reject
+    every step: the sheet may lift off the ring, a direction the preconditioner barely
+    resists, so only maxstep bounded the step), and the centre sinks below the ring by
+    (3 + nu_b) / (1 + nu_b) P R^2 / (16 pi D) = 4 P R^2 / (16 pi D) (Timoshenko &
+    Woinowsky-Krieger; nu_b = -1/3): 0.975 of it.  The plate's nu = 1/3 would predict
+    2.5 P R^2 / (16 pi D), 36 % below the measured sag."""
+    from ase_sheet import MirrorSymmetry, PointForce, RingSupport
+
+    R, P, J = 20.0, 1e-3, 1.0
+    a = meshes.disc(R + 1.0)
+    a.set_constraint(MirrorSymmetry.from_atoms(a, pin="center"))
+    r = np.hypot(a.positions[:, 0], a.positions[:, 1])
+    c = int(np.argmin(r))
+    a.calc = SheetCalculator(J=J, potentials=[
+        PointForce(c, (0, 0, -P)), RingSupport((0, 0, -0.5), R, tube=0.5, stiffness=50.0)])
+    assert relax(a, log=None, fmax=1e-11, prelude=None).converged
+    sag = a.positions[np.abs(r - R) < 0.5, 2].mean() - a.positions[c, 2]
+    D = np.sqrt(3.0) / 2.0 * J
+    assert sag / (4 * P * R**2 / (16 * np.pi * D)) == pytest.approx(1.0, abs=0.05)
+    assert sag / (2.5 * P * R**2 / (16 * np.pi * D)) > 1.5
