@@ -167,6 +167,7 @@ def test_relaxed_small_crescent_measurements(small_traj):
     assert 0 < r["beta"]["beta"] < np.pi
 
 
+@pytest.mark.slow  # two fresh interpreters drawing figures (5 s): CI's slow tier
 def test_cli_analyze_in_a_fresh_process(small_traj):
     cmd = [
         sys.executable,

@@ -89,6 +89,7 @@ def _fresh(script: str, arg, where) -> dict:
     return json.loads(out.stdout)
 
 
+@pytest.mark.slow  # three fresh interpreters (3.5 s): CI's slow tier
 def test_a_user_term_reports_its_net_force_and_survives_a_fresh_process(user_module):
     from ase.db import connect
     from ase.io.trajectory import Trajectory
