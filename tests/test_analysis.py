@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from ase_sheet import hexagonal_sheet
+from ase_sheet import SheetCalculator, hexagonal_sheet
 from ase_sheet.analysis.curvature import triangle_curvatures
 from ase_sheet.scenes.crescent import deformation_angle
 from ase_sheet.scenes.crescent.measure import fit_circle_tangent, top_share
@@ -189,3 +189,23 @@ def test_cli_analyze_in_a_fresh_process(small_traj):
     data = json.loads(small_traj.with_name("c_frame1_analysis.json").read_text())
     assert data["flags"]["converged"] is False
     assert "NOT converged" in out.stdout
+
+
+def test_a_crumpled_state_is_flagged_as_beyond_the_lattice():
+    """A gentle wave (radius of curvature 32 a) is a continuum; a sheet crumpled at the
+    lattice scale (random z of 0.8 a: curvatures up to ~1e2-1e3 / a) is flagged, with how
+    many triangles curve beyond their own spacing."""
+    from ase_sheet.analysis.state import state_summary
+
+    smooth = hexagonal_sheet(8)
+    smooth.calc = SheetCalculator(J=1.0)
+    smooth.positions[:, 2] = 0.5 * np.cos(smooth.positions[:, 0] / 4.0)
+    s = state_summary(smooth)
+    assert s["flags"]["lattice_continuum"] and s["curvature"]["beyond_lattice"] == 0
+    assert s["curvature"]["max_abs"] == pytest.approx(0.5 / 16, rel=0.01)
+    rough = hexagonal_sheet(8)
+    rough.calc = SheetCalculator(J=1.0)
+    rough.positions[:, 2] = 0.8 * np.random.default_rng(0).standard_normal(len(rough))
+    r = state_summary(rough)
+    assert not r["flags"]["lattice_continuum"] and r["curvature"]["beyond_lattice"] > 100
+    assert r["curvature"]["max_abs"] > 10

@@ -55,6 +55,13 @@ class Curvatures:
     def gaussian(self) -> np.ndarray:
         return self.c_uu * self.c_vv - self.c_uv**2
 
+    def beyond_lattice(self, spacing: np.ndarray | float = 1.0) -> np.ndarray:
+        """Valid triangles whose largest |principal curvature| exceeds 1 / ``spacing``
+        (scalar or (T,)): there the lattice is no continuum (paper Sec. III: radii of
+        curvature >> a), and a curvature of 1e4 / a measures the mesh, not a shape."""
+        k = np.maximum(np.abs(self.k1), np.abs(self.k2))
+        return self.valid & (np.nan_to_num(k) * spacing > 1.0)
+
     def quality(self) -> float:
         """max(|b2|, |b3|) over valid triangles."""
         if not self.valid.any():

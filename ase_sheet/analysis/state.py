@@ -17,6 +17,8 @@ from ..constraints import restore
 from ..convergence import convergence_of
 from ..io import read_row
 from ..mesh.lattice import INFO_KEY, Topology
+from ..mesh.refinement import triangle_sides
+from .curvature import triangle_curvatures
 
 
 class StateError(ValueError):
@@ -94,8 +96,14 @@ def to_json(result: dict) -> str:
 def state_summary(atoms: Atoms, scene: dict | None = None) -> dict:
     """The measurements every state has, whatever its scene: convergence (fmax and net
     force against their targets), the energy and its split (k a^2), the relaxation
-    record; JSON-ready."""
+    record, and how many triangles curve beyond the lattice (radius of curvature below
+    their own spacing: flag ``lattice_continuum`` False); JSON-ready."""
     conv = convergence_of(atoms)
+    curv = triangle_curvatures(atoms)
+    sides, _ = triangle_sides(Topology.from_atoms(atoms))
+    beyond = curv.beyond_lattice(sides.max(axis=1))  # each triangle's own spacing
+    largest = np.nanmax(np.maximum(np.abs(curv.k1), np.abs(curv.k2))) if curv.valid.any() \
+        else float("nan")
     return {
         "units": {"length": "a", "energy": "k a^2"},
         "scene": dict(scene or {}),
@@ -106,5 +114,7 @@ def state_summary(atoms: Atoms, scene: dict | None = None) -> dict:
             "energy_split": atoms.calc.get_energy_split(atoms),
             "relaxation": atoms.info.get("relaxation"),
         },
-        "flags": {"converged": conv["converged"], "converged_note": conv["note"]},
+        "curvature": {"max_abs": float(largest), "beyond_lattice": int(beyond.sum())},
+        "flags": {"converged": conv["converged"], "converged_note": conv["note"],
+                  "lattice_continuum": bool(not beyond.any())},
     }

@@ -67,6 +67,10 @@ def analyze(args) -> int:
         f"{'converged' if flags['converged'] else 'NOT converged'} ({flags['converged_note']})"
     )
     print(f"stationary point: {verdict.line()}")
+    curv = result.get("curvature")
+    if curv and not flags.get("lattice_continuum", True):
+        print(f"warning: {curv['beyond_lattice']} triangles curve beyond their lattice spacing "
+              f"(|k| up to {curv['max_abs']:.3g} / a): there the lattice is no continuum")
     if scene is not None:
         print(f"{scene.name}: {scene.check(atoms).message}")
         for line in scene.describe(result):
