@@ -100,7 +100,7 @@ def state_summary(atoms: Atoms, scene: dict | None = None) -> dict:
     their own spacing: flag ``lattice_continuum`` False); JSON-ready."""
     conv = convergence_of(atoms)
     curv = triangle_curvatures(atoms)
-    sides, _ = triangle_sides(Topology.from_atoms(atoms))
+    sides, _ = triangle_sides(atoms.calc.topology)  # bound to atoms: convergence_of ran it
     beyond = curv.beyond_lattice(sides.max(axis=1))  # each triangle's own spacing
     largest = np.nanmax(np.maximum(np.abs(curv.k1), np.abs(curv.k2))) if curv.valid.any() \
         else float("nan")

@@ -34,7 +34,8 @@ from ..material import (
     bending_modulus,
     young_modulus_2d,
 )
-from ..mesh.lattice import Topology, bond_indices, rest_positions
+from ..mesh.lattice import INFO_KEY, Topology, rest_positions, same_sheet
+from ..mesh.refinement import triangle_sides
 from .curvature import triangle_curvatures
 
 
@@ -60,10 +61,23 @@ class TriangleFields:
     global_frame: bool
 
 
-def rest_triangles(atoms: Atoms, rest: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+def _topology(atoms: Atoms) -> Topology:
+    """The sheet's topology: the calculator's, bound already, else rebuilt (a general
+    sheet's is derived from its triangles: worth doing once)."""
+    try:
+        topo = atoms.calc.topology
+    except (AttributeError, ValueError):
+        return Topology.from_atoms(atoms)
+    if same_sheet(atoms.info.get(INFO_KEY), topo.descriptor):
+        return topo
+    return Topology.from_atoms(atoms)
+
+
+def rest_triangles(atoms: Atoms, rest: np.ndarray | None = None,
+                   topo: Topology | None = None) -> tuple[np.ndarray, bool]:
     """((T, 3, 2) rest coordinates of each triangle's nodes, whether they are the flat
     sheet's own x, y); ``rest``: (N, 2) or (N, 3) flat rest positions to use."""
-    topo = Topology.from_atoms(atoms)
+    topo = topo if topo is not None else _topology(atoms)
     tri = topo.triangles
     if rest is not None:
         rest = np.asarray(rest, dtype=float)
@@ -77,9 +91,7 @@ def rest_triangles(atoms: Atoms, rest: np.ndarray | None = None) -> tuple[np.nda
         return flat[tri], True
     except ValueError:
         pass
-    ab = topo.rest_lengths[bond_indices(topo.bonds, topo.n_nodes, tri[:, 0], tri[:, 1])]
-    bc = topo.rest_lengths[bond_indices(topo.bonds, topo.n_nodes, tri[:, 1], tri[:, 2])]
-    ca = topo.rest_lengths[bond_indices(topo.bonds, topo.n_nodes, tri[:, 2], tri[:, 0])]
+    ab, bc, ca = triangle_sides(topo)[0].T
     out = np.zeros((len(tri), 3, 2))
     out[:, 1, 0] = ab
     cx = (ab**2 + ca**2 - bc**2) / (2 * ab)  # the law of cosines at the first node
@@ -92,8 +104,9 @@ def deformation_gradients(atoms: Atoms, rest: np.ndarray | None = None
                           ) -> tuple[np.ndarray, bool]:
     """((T, 3, 2) F of each triangle from its rest frame to its current positions,
     whether the rest frame is global)."""
-    rest, global_frame = rest_triangles(atoms, rest)
-    tri = Topology.from_atoms(atoms).triangles
+    topo = _topology(atoms)
+    rest, global_frame = rest_triangles(atoms, rest, topo)
+    tri = topo.triangles
     x = atoms.positions[tri]  # (T, 3, 3)
     dx = np.stack([x[:, 1] - x[:, 0], x[:, 2] - x[:, 0]], axis=2)  # (T, 3, 2)
     dX = np.stack([rest[:, 1] - rest[:, 0], rest[:, 2] - rest[:, 0]], axis=2)  # (T, 2, 2)
