@@ -15,6 +15,7 @@ from ase import Atoms
 from ase.constraints import FixAtoms, FixCartesian, FixedLine, FixedPlane
 
 from .constraints import MirrorSymmetry
+from .factorization import Factorizer
 
 #: ASE constraints whose ``adjust_forces`` projects each node's force on its own (a
 #: linear, node-by-node projection): :func:`reduction_matrix` reads that projection off
@@ -248,31 +249,47 @@ def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np
 PIVOT_FLOOR = 1e-12
 
 
+def shifted(H: sp.csr_matrix, sigma: float) -> sp.csr_matrix:
+    """H + sigma I (n, n) on H's own pattern when H stores its whole diagonal (a sum of
+    sparse matrices drops entries that come out exactly zero, and a factorisation's
+    analysis is kept per pattern)."""
+    H = sp.csr_matrix(H)
+    if not sigma:
+        return H
+    n = H.shape[0]
+    rows = np.repeat(np.arange(n), np.diff(H.indptr))
+    at = np.flatnonzero(H.indices == rows)
+    if len(at) != n:
+        return (H + sigma * sp.identity(n, format="csr")).tocsr()
+    M = H.copy()
+    M.data[at] += sigma
+    return M
+
+
 def shifted_factor(H: sp.csr_matrix, sigma: float, perm: np.ndarray, bound: bool = False,
-                   tries: int = 40):
+                   tries: int = 40, factorizer: Factorizer | None = None):
     """A sparse symmetric factorisation of M = H + sigma' I, positive definite, with the
     smallest sigma' of sigma, 10 sigma, ... (from 1e-9 of H's largest diagonal entry).
 
-    ``perm`` orders the unknowns (:func:`dissection_order`).  With ``bound``, when the
-    first try fails the shifts a Lanczos bound rules out are skipped (sigma below
-    -lambda_min(H) leaves M indefinite; the lowest Ritz value theta >= lambda_min):
-    the same shift, up to eight factorisations fewer from a far start.  Returns (LU of
-    M[perm][:, perm], M, sigma', factorisations tried, shifts skipped).
+    ``perm`` orders the unknowns (:func:`dissection_order`); ``factorizer`` (a
+    :class:`~ase_sheet.factorization.Factorizer` of H's pattern in that order, reused
+    across calls) picks the backend, by default the fastest available.  A pivot below
+    :data:`PIVOT_FLOOR` of the scale is a zero (a flat sheet on a support it only
+    touches: its vertical translation), and M's norm along it no norm: that is shifted
+    too.  With ``bound``, when the first try fails the shifts a Lanczos bound rules out
+    are skipped (sigma below -lambda_min(H) leaves M indefinite; the lowest Ritz value
+    theta >= lambda_min): the same shift, up to eight factorisations fewer from a far
+    start.  Returns (factor of M, M, sigma', factorisations tried, shifts skipped).
     """
-    from scipy.sparse.linalg import splu
-
     scale = float(np.abs(H.diagonal()).max()) or 1.0
-    eye = sp.identity(H.shape[0], format="csr")
+    if factorizer is None:
+        factorizer = Factorizer(H, perm, floor=PIVOT_FLOOR)
     skipped = 0
     for k in range(1, tries + 1):
-        M = (H + sigma * eye).tocsr() if sigma else H.tocsr()
-        lu = splu(M[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-        # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia;
-        # a pivot at round-off (a flat sheet on a support it only touches: its vertical
-        # translation) is a zero, and M's norm along it no norm: shift that too
-        if np.array_equal(lu.perm_r, lu.perm_c) and np.all(lu.U.diagonal() > PIVOT_FLOOR * scale):
-            return lu, M, sigma, k, skipped
+        M = shifted(H, sigma)
+        factor = factorizer(M)
+        if factor.definite():
+            return factor, M, sigma, k, skipped
         if sigma == 0.0 and bound and k == 1:
             floor = 0.99 * -_lowest_ritz_value(H)
             while max(10.0 * sigma, 1e-9 * scale) < floor:

@@ -24,7 +24,8 @@ import numpy as np
 import scipy.sparse as sp
 from ase import Atoms
 
-from .linalg import ReducedHessian, dissection_order, reduction_matrix
+from .factorization import Factorizer
+from .linalg import PIVOT_FLOOR, ReducedHessian, dissection_order, reduction_matrix, shifted
 
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
 #: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free
@@ -96,17 +97,15 @@ def rigid_motions(positions: np.ndarray) -> dict[str, np.ndarray]:
     return {n: v / np.linalg.norm(v) for n, v in out.items() if np.linalg.norm(v) > 0}
 
 
-def _factor(A: sp.csr_matrix, perm: np.ndarray):
-    """SuperLU of A in the order ``perm`` with symmetric pivoting: (lu, negatives), the
-    count of negative pivots being A's count of negative eigenvalues; None for the
-    count when SuperLU had to pivot off the diagonal."""
-    from scipy.sparse.linalg import splu
-
-    lu = splu(A[perm][:, perm].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-              options={"SymmetricMode": True})
-    if not np.array_equal(lu.perm_r, lu.perm_c):
-        return lu, None
-    return lu, int(np.count_nonzero(lu.U.diagonal() < 0))
+def _factor(factorizer: Factorizer, A: sp.csr_matrix):
+    """A's factor with symmetric pivoting: (factor, negatives), the count of negative
+    pivots being A's count of negative eigenvalues (Sylvester); None for the count when
+    the factorisation cannot tell (SuperLU pivoted off the diagonal, or a pivot at
+    round-off)."""
+    factor = factorizer(A)
+    if factor.negative is None or factor.small:
+        return factor, None
+    return factor, factor.negative
 
 
 def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
@@ -172,19 +171,17 @@ DENSE = 60
 def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order):
     """(index, the ``want`` lowest eigenvalues, their vectors) of ``A``: the index from
     the inertia of A + tol I, then shifts down to below the lowest eigenvalue and
-    shift-invert Lanczos there; index None when SuperLU pivoted off the diagonal."""
+    shift-invert Lanczos there; index None when the factor cannot tell."""
     from scipy.sparse.linalg import LinearOperator, eigsh
 
     n = A.shape[0]
     Pc = P.tocsc()
     node = Pc.indices[Pc.indptr[:-1]] // 3
     perm = order if order is not None and len(order) == n else _order(atoms, node, A)
-    iperm = np.empty_like(perm)
-    iperm[perm] = np.arange(n)
-    eye = sp.identity(n, format="csr")
+    factorizer = Factorizer(A, perm, floor=PIVOT_FLOOR)
     sigma, index = -tol, None
     for _ in range(40):  # down to a shift below the lowest eigenvalue
-        lu, negatives = _factor((A - sigma * eye).tocsr(), perm)
+        lu, negatives = _factor(factorizer, shifted(A, -sigma))
         if negatives is None:
             return None, None, None
         if index is None:
@@ -193,7 +190,7 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
             break
         sigma *= 10.0
     op = LinearOperator((n, n), dtype=float,
-                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()[perm])[iperm])
+                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()))
     v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
     vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
     order = np.argsort(vals)

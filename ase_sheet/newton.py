@@ -15,7 +15,14 @@ from ase import Atoms
 from ase.optimize.optimize import Optimizer
 
 from .convergence import net_external_force
-from .linalg import ReducedHessian, dissection_order, reduction_matrix, shifted_factor
+from .factorization import Factorizer
+from .linalg import (
+    PIVOT_FLOOR,
+    ReducedHessian,
+    dissection_order,
+    reduction_matrix,
+    shifted_factor,
+)
 
 #: Relative energy change below which an energy difference is taken as round-off: a
 #: sum of ~1e4-1e5 terms, each good to a few ulp, is good to ~1e-12 of its size.
@@ -27,12 +34,13 @@ class SheetNewton(Optimizer):
 
     Each step solves the trust-region subproblem min g.p + p.H.p/2, |p|_M <= Delta
     by Steihaug's truncated conjugate gradients (Nocedal & Wright, Alg. 7.2) in the
-    reduced coordinates, preconditioned by a sparse LU of M = H_ref + sigma I taken at
-    an earlier step.  The factorisation (~0.26 s at side 60) is reused while it keeps
-    CG short and refreshed otherwise; a sparse matrix-vector product and a triangular
-    solve (~12 ms) are all a CG iteration costs.  Negative curvature (away from the
+    reduced coordinates, preconditioned by a sparse symmetric factorisation of
+    M = H_ref + sigma I taken at an earlier step (:mod:`~ase_sheet.factorization`:
+    MKL PARDISO where it loads, else SuperLU).  The factorisation is reused while it
+    keeps CG short and refreshed otherwise; a sparse matrix-vector product and a
+    triangular solve are all a CG iteration costs.  Negative curvature (away from the
     minimum) ends CG at the trust boundary; sigma is raised until M is positive
-    definite, which the LU pivot signs show (with ``shift_bound``, from above a
+    definite, which the factor's pivot signs show (with ``shift_bound``, from above a
     Lanczos bound when the first factorisation finds H indefinite).  Near the
     minimum M = H, CG takes one iteration and the method is plain Newton (quadratic
     convergence).
@@ -87,6 +95,7 @@ class SheetNewton(Optimizer):
         self.PT = self.P.T.tocsr()
         self._reduce = ReducedHessian(self.P)
         self._perm = None  # fill-reducing order, from the first Hessian's pattern
+        self._factorizer = None  # its backend's analysis of that pattern, kept
         self.radius = None
         self.sigma = 0.0
         self._lu = None
@@ -116,6 +125,9 @@ class SheetNewton(Optimizer):
         """Drop the factorisation and the matrix it factored (their memory); a later
         step factors again."""
         self._lu = self._M = None
+        if self._factorizer is not None:
+            self._factorizer.release()
+            self._factorizer = None
 
     @property
     def order(self) -> np.ndarray | None:
@@ -141,11 +153,13 @@ class SheetNewton(Optimizer):
             P = self.P.tocsc()
             node = P.indices[P.indptr[:-1]] // 3
             self._perm = dissection_order(self.atoms.positions[node, :2], H)
-            self._iperm = np.empty_like(self._perm)
-            self._iperm[self._perm] = np.arange(len(self._perm))
+        if self._factorizer is None:
+            self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
         first = self.factorizations == 0
+        self._lu = None  # a backend keeps one factor per analysis: the old one goes
         lu, M, sigma, tries, skipped = shifted_factor(
-            H, self.sigma, self._perm, bound=self.shift_bound and first)
+            H, self.sigma, self._perm, bound=self.shift_bound and first,
+            factorizer=self._factorizer)
         self.factorizations += tries
         self.shifts_skipped += skipped
         self._lu, self._M = lu, M
@@ -179,10 +193,7 @@ class SheetNewton(Optimizer):
                     return z_new.copy(), it, False
             return trace[-1][3].copy(), len(trace), False
         record = trace.append if trace is not None else (lambda item: None)
-        lu, perm, iperm = self._lu, self._perm, self._iperm
-
-        def solve(v):
-            return lu.solve(v[perm])[iperm]
+        solve = self._lu.solve
 
         gnorm = float(np.linalg.norm(g))
         tol = min(0.5, np.sqrt(gnorm)) * gnorm

@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
     {"outputs", "budget", "trust", "compat", "faults"},
-    {"kernels", "mesh", "material"},
+    {"kernels", "mesh", "material", "factorization"},
     {"bonded", "terms"},
     {"constraints", "supports", "linalg", "io"},
     {"calculator", "convergence"},

@@ -237,7 +237,8 @@ def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
     assert ramp.shifts_skipped == 0
     assert ramp.factorizations == bounded.factorizations + bounded.shifts_skipped
     assert ramp.sigma == bounded.sigma > 0
-    assert np.array_equal(ramp._lu.U.data, bounded._lu.U.data)
+    v = np.random.default_rng(0).standard_normal(len(ramp.order))
+    assert np.array_equal(ramp._lu.solve(v), bounded._lu.solve(v))  # the same factor
     monkeypatch.setattr(linalg, "_lowest_ritz_value", lambda H: 100.0 * true_ritz(H))
     assert factor().sigma > bounded.sigma
     monkeypatch.setattr(linalg, "_lowest_ritz_value", true_ritz)

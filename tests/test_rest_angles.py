@@ -109,7 +109,11 @@ def test_a_sheet_curved_at_rest_relaxes_to_its_rest_shape(tmp_path):
     assert e_flat > 1e-3
     res = relax(sheet, fmax=1e-9)
     assert res.converged
-    assert sheet.get_potential_energy() < 1e-18 * max(e_flat, 1.0) + 1e-20
+    # at the rest shape every term is a difference at round-off: |E| of a few ulp of
+    # the terms' scale (+-6.9e-18 = 2^-57, seen with either factorisation backend),
+    # twelve orders below the flat start's
+    assert abs(sheet.get_potential_energy()) < 1e-14 * e_flat
+    assert np.abs(sheet.get_forces()).max() < 1e-12
     theta = dihedral_angles(sheet)
     assert np.allclose(np.abs(theta), np.abs(rest["rest_angles"]), atol=1e-8)
     # the record: rest angles travel with the calculator through a .traj
@@ -118,7 +122,7 @@ def test_a_sheet_curved_at_rest_relaxes_to_its_rest_shape(tmp_path):
     calc = SheetCalculator.from_parameters(back.calc.parameters)
     assert np.allclose(calc.parameters["rest_angles"], rest["rest_angles"], atol=0)
     back.calc = calc
-    assert back.get_potential_energy() < 1e-18
+    assert abs(back.get_potential_energy() - sheet.get_potential_energy()) <= 1e-20
 
 
 def test_bad_rest_angles_are_refused(rough):

@@ -1,0 +1,280 @@
+"""Sparse symmetric factorisations behind one face: SuperLU (SciPy, always there) and
+MKL PARDISO (the ``mkl`` wheel, where it installs), each giving a solve and the
+inertia of the matrix it factored.
+
+``Factorizer(pattern, perm)`` is made once per sparsity pattern and order;
+``factorizer(M)`` factors a matrix of that pattern and returns a :class:`Factor`.
+PARDISO's analysis (symbolic factorisation in the given order) is done once per
+``Factorizer`` and reused by every numeric factorisation after it, and it stores one
+triangle of the factor, not L and U (docs/benchmarks/factorization.md).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import sys
+
+import numpy as np
+import scipy.sparse as sp
+
+#: The environment variable that picks a backend ("superlu" or "pardiso"); unset, the
+#: fastest available (PARDISO where MKL loads, else SuperLU).
+BACKEND_VARIABLE = "ASE_SHEET_FACTORIZATION"
+BACKENDS = ("pardiso", "superlu")
+
+
+class Factor:
+    """A factorisation of a symmetric M = L D L^T in a fill-reducing order.
+
+    ``solve(b)`` (n,) -> M^-1 b in the original order; ``positive``, ``negative``,
+    ``small``: counts of D's positive and negative pivots and of those below the
+    floor in size (None when the factorisation cannot tell: SuperLU pivoted off the
+    diagonal); ``entries``: numbers the factor stores."""
+
+    backend = ""
+
+    def solve(self, b: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def definite(self) -> bool:
+        """M is positive definite with every pivot above the floor."""
+        return self.negative == 0 and self.small == 0
+
+    positive: int | None
+    negative: int | None
+    small: int | None
+    entries: int
+
+
+class _SuperLUFactor(Factor):
+    backend = "superlu"
+
+    def __init__(self, M: sp.csr_matrix, perm: np.ndarray, iperm: np.ndarray, floor: float):
+        from scipy.sparse.linalg import splu
+
+        self._lu = lu = splu(M[perm][:, perm].tocsc(), permc_spec="NATURAL",
+                             diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        self._perm, self._iperm = perm, iperm
+        self.entries = int(lu.L.nnz + lu.U.nnz)
+        if np.array_equal(lu.perm_r, lu.perm_c):
+            # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia
+            d = lu.U.diagonal()
+            self.small = int(np.count_nonzero(np.abs(d) <= floor))
+            self.negative = int(np.count_nonzero(d < -floor))
+            self.positive = len(d) - self.small - self.negative
+        else:
+            self.positive = self.negative = self.small = None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        return self._lu.solve(np.asarray(b, dtype=float)[self._perm])[self._iperm]
+
+
+def _mkl_library():
+    """MKL's single dynamic library, from the ``mkl`` wheel (sys.prefix/lib) or the
+    loader's path; None where there is none."""
+    candidates = sorted(glob.glob(os.path.join(sys.prefix, "lib", "libmkl_rt.so*")), key=len)
+    candidates += sorted(glob.glob(os.path.join(sys.prefix, "Library", "bin", "mkl_rt*.dll")))
+    candidates += ["libmkl_rt.so.3", "libmkl_rt.so.2", "libmkl_rt.so"]
+    for path in candidates:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        if hasattr(lib, "pardiso"):
+            return lib
+    return None
+
+
+_MKL: list = []  # [library or None], looked up once
+
+
+def mkl():
+    """MKL's library (None where it does not load), loaded on first use.
+
+    Intel's OpenMP threads spin for 200 ms after each parallel region by default,
+    taking a core from the Python thread between solves: the standard cold start ran
+    10.4 s so and 8.6 s with ``KMP_BLOCKTIME=0`` (docs/benchmarks/factorization.md),
+    which is set here unless the environment sets it (read when the runtime starts)."""
+    if not _MKL:
+        os.environ.setdefault("KMP_BLOCKTIME", "0")
+        _MKL.append(_mkl_library())
+    return _MKL[0]
+
+
+def available_backends() -> tuple[str, ...]:
+    """The backends this machine has, fastest first."""
+    return tuple(b for b in BACKENDS if b == "superlu" or mkl() is not None)
+
+
+def default_backend() -> str:
+    """``$ASE_SHEET_FACTORIZATION`` if set (an unavailable one is an error), else the
+    fastest available."""
+    asked = os.environ.get(BACKEND_VARIABLE, "").strip().lower()
+    if asked:
+        if asked not in BACKENDS:
+            raise ValueError(f"{BACKEND_VARIABLE}={asked!r}: choose one of {BACKENDS}")
+        if asked not in available_backends():
+            raise RuntimeError(f"{BACKEND_VARIABLE}={asked!r}, but MKL's libmkl_rt does not "
+                               "load here: pip install mkl, or unset the variable")
+        return asked
+    return available_backends()[0]
+
+
+_INT = ctypes.c_int32
+_P_INT = ctypes.POINTER(_INT)
+_P_DBL = ctypes.POINTER(ctypes.c_double)
+
+
+class _Pardiso:
+    """One MKL PARDISO handle for real symmetric indefinite matrices (mtype -2) of one
+    pattern, analysed once in the order given (Intel oneMKL reference, "pardiso",
+    iparm numbering there one-based, here zero-based)."""
+
+    MTYPE = -2
+
+    def __init__(self, lib, upper: sp.csr_matrix, perm: np.ndarray | None, floor_exponent: int):
+        self._call = lib.pardiso
+        self._call.restype = None
+        self.n = upper.shape[0]
+        self.pt = np.zeros(64, dtype=np.int64)
+        iparm = np.zeros(64, dtype=np.int32)
+        iparm[0] = 1  # these settings, not the defaults
+        iparm[1] = 2  # METIS, where no order is given
+        iparm[4] = 0 if perm is None else 1  # the order is given in perm
+        iparm[7] = 0  # iterative refinement only after perturbed pivots
+        iparm[9] = floor_exponent  # pivots below 10^-this of the norm are perturbed, counted
+        iparm[10] = 0  # no scaling, no matching: D's signs stay M's inertia
+        iparm[12] = 0
+        iparm[17] = -1  # report the factor's entries
+        iparm[20] = 1  # Bunch-Kaufman 1x1 and 2x2 pivots
+        iparm[34] = 1  # zero-based indices
+        self.iparm = iparm
+        self.ia = np.ascontiguousarray(upper.indptr, dtype=np.int32)
+        self.ja = np.ascontiguousarray(upper.indices, dtype=np.int32)
+        # PARDISO's perm[k] is the k-th unknown in its order (zero-based, as the indices)
+        self.perm = np.ascontiguousarray(np.arange(self.n) if perm is None else perm,
+                                         dtype=np.int32)
+        self.data = np.ascontiguousarray(upper.data, dtype=float)
+        self._run(11, self.data)
+
+    def _run(self, phase: int, a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray | None:
+        x = np.zeros(self.n) if b is not None else None
+        bb = b if b is not None else np.zeros(1)
+        xx = x if x is not None else np.zeros(1)
+        err = _INT(0)
+        self._call(self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+                   ctypes.byref(_INT(1)), ctypes.byref(_INT(1)), ctypes.byref(_INT(self.MTYPE)),
+                   ctypes.byref(_INT(phase)), ctypes.byref(_INT(self.n)),
+                   a.ctypes.data_as(_P_DBL), self.ia.ctypes.data_as(_P_INT),
+                   self.ja.ctypes.data_as(_P_INT), self.perm.ctypes.data_as(_P_INT),
+                   ctypes.byref(_INT(1)), self.iparm.ctypes.data_as(_P_INT),
+                   ctypes.byref(_INT(0)), bb.ctypes.data_as(_P_DBL), xx.ctypes.data_as(_P_DBL),
+                   ctypes.byref(err))
+        if err.value != 0:
+            raise RuntimeError(f"MKL PARDISO phase {phase} failed with error {err.value}")
+        return x
+
+    def release(self) -> None:
+        if self.pt.any():
+            try:
+                self._run(-1, self.data)
+            finally:
+                self.pt[:] = 0
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:  # noqa: BLE001 - at interpreter exit MKL may be gone
+            pass
+
+
+class _PardisoFactor(Factor):
+    backend = "pardiso"
+
+    def __init__(self, handle: _Pardiso, data: np.ndarray):
+        self._h, self._data = handle, data
+        handle.data = data
+        handle._run(22, data)
+        ip = handle.iparm
+        self.small = int(ip[13])
+        self.positive, self.negative = int(ip[21]), int(ip[22])
+        self.entries = int(ip[17])
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if self._h.data is not self._data:
+            raise RuntimeError("this factor was replaced by a later factorisation of its "
+                               "Factorizer")
+        return self._h._run(33, self._data, np.ascontiguousarray(b, dtype=float))
+
+
+class Factorizer:
+    """Factorisations of symmetric matrices of one sparsity ``pattern`` (n, n), in the
+    fill-reducing order ``perm`` (n,), by ``backend`` (default :func:`default_backend`).
+
+    ``floor``: pivots of size below ``floor`` times M's largest diagonal entry count as
+    ``small`` (PARDISO perturbs them and counts them; the floor is rounded to a power of
+    ten there).  With PARDISO the factor of the latest call replaces the one before."""
+
+    def __init__(self, pattern: sp.spmatrix, perm: np.ndarray, backend: str | None = None,
+                 floor: float = 1e-12):
+        self.backend = default_backend() if backend is None else backend
+        if self.backend not in available_backends():
+            raise RuntimeError(f"factorization backend {self.backend!r} is not available "
+                               f"here (available: {available_backends()})")
+        self.perm = np.asarray(perm)
+        self.iperm = np.empty_like(self.perm)
+        self.iperm[self.perm] = np.arange(len(self.perm))
+        self.floor = float(floor)
+        self._pardiso: _Pardiso | None = None
+        self._shape = pattern.shape
+        if self.backend == "pardiso":
+            upper = _upper(pattern)
+            self._upper_pattern = (upper.indptr.copy(), upper.indices.copy())
+            self._pardiso = _Pardiso(mkl(), upper, self.perm,
+                                     int(round(-np.log10(self.floor))))
+
+    def __call__(self, M: sp.spmatrix) -> Factor:
+        M = sp.csr_matrix(M)
+        if M.shape != self._shape:
+            raise ValueError(f"matrix of shape {M.shape}, the Factorizer's is {self._shape}")
+        if self._pardiso is None:
+            scale = float(np.abs(M.diagonal()).max()) or 1.0
+            return _SuperLUFactor(M, self.perm, self.iperm, self.floor * scale)
+        upper = _upper(M)
+        indptr, indices = self._upper_pattern
+        if np.array_equal(upper.indptr, indptr) and np.array_equal(upper.indices, indices):
+            data = upper.data
+        else:  # fewer entries stored (a sum that dropped exact zeros): scatter into the pattern
+            n = self._shape[0]
+            known = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+            given = np.repeat(np.arange(n, dtype=np.int64), np.diff(upper.indptr)) * n \
+                + upper.indices
+            at = np.searchsorted(known, given)
+            if np.any(at >= len(known)) or not np.array_equal(known[np.minimum(
+                    at, len(known) - 1)], given):
+                raise ValueError("the matrix has entries outside the Factorizer's pattern")
+            data = np.zeros(len(known))
+            data[at] = upper.data
+        return _PardisoFactor(self._pardiso, np.ascontiguousarray(data, dtype=float))
+
+    def release(self) -> None:
+        """Free the backend's memory (PARDISO's analysis and factor)."""
+        if self._pardiso is not None:
+            self._pardiso.release()
+            self._pardiso = None
+
+
+def _upper(M: sp.spmatrix) -> sp.csr_matrix:
+    """The upper triangle of M, sorted, with every diagonal entry stored (PARDISO's
+    form; stored zeros kept: the pattern is the matrix's, not its values')."""
+    C = sp.triu(M, format="coo")
+    n = M.shape[0]
+    rows = np.concatenate([C.row, np.arange(n)])
+    cols = np.concatenate([C.col, np.arange(n)])
+    vals = np.concatenate([C.data, np.zeros(n)])
+    U = sp.csr_matrix((vals, (rows, cols)), shape=M.shape)
+    U.sum_duplicates()
+    U.sort_indices()
+    return U

@@ -1,0 +1,103 @@
+"""The factorisation backends: the same solves and inertia from SuperLU and PARDISO,
+the floor on pivots, the pattern kept, bad choices refused."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from ase_sheet import factorization
+from ase_sheet.factorization import BACKEND_VARIABLE, Factorizer, available_backends
+
+BACKENDS = available_backends()
+
+
+def path_laplacian(n: int = 200) -> sp.csr_matrix:
+    lap = sp.diags([-np.ones(n - 1), 2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1]).tolil()
+    lap[0, 0] = lap[n - 1, n - 1] = 1.0
+    return lap.tocsr()
+
+
+def grid_matrix(m: int = 30, shift: float = 0.0) -> sp.csr_matrix:
+    """A 2-D five-point Laplacian (m^2 unknowns), with a random symmetric perturbation
+    of its off-diagonal values so that no two eigenvalues coincide, plus ``shift`` I."""
+    one = path_laplacian(m)
+    A = (sp.kron(one, sp.identity(m)) + sp.kron(sp.identity(m), one)).tocsr()
+    rng = np.random.default_rng(1)
+    off = sp.triu(A, 1)
+    off.data *= 1 - 0.3 * rng.random(off.nnz)  # diagonally dominant: positive definite
+    A = (off + off.T + sp.diags(A.diagonal())).tocsr()
+    return (A + shift * sp.identity(A.shape[0])).tocsr()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_solves_and_inertia_agree_with_dense_algebra(backend):
+    """On an indefinite matrix (a grid Laplacian shifted below 7 of its eigenvalues) the
+    solve matches numpy's to 1e-10 and the inertia counts numpy's eigenvalues; in a
+    nested-dissection order as in any other."""
+    A = grid_matrix(20)
+    w = np.linalg.eigvalsh(A.toarray())
+    shift = 0.5 * (w[6] + w[7])  # between the 7th and 8th eigenvalue
+    M = (A - shift * sp.identity(A.shape[0])).tocsr()
+    b = np.random.default_rng(0).standard_normal(M.shape[0])
+    exact = np.linalg.solve(M.toarray(), b)
+    for perm in (np.arange(M.shape[0]), np.random.default_rng(2).permutation(M.shape[0])):
+        f = Factorizer(M, perm, backend=backend)(M)
+        assert f.backend == backend
+        assert np.linalg.norm(f.solve(b) - exact) <= 1e-10 * np.linalg.norm(exact)
+        assert (f.negative, f.positive, f.small) == (7, M.shape[0] - 7, 0)
+        assert not f.definite()
+    control = Factorizer(A, np.arange(A.shape[0]), backend=backend)(A + 1e-3 * sp.identity(
+        A.shape[0]))
+    assert control.definite() and control.negative == 0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_pivot_below_the_floor_is_counted_small(backend):
+    """A singular path Laplacian plus 1e-15 of its scale has a pivot at round-off: not
+    definite.  Control: plus 1e-3 it is."""
+    lap = path_laplacian()
+    fz = Factorizer(lap, np.arange(lap.shape[0]), backend=backend, floor=1e-12)
+    assert fz(lap + 1e-15 * sp.identity(lap.shape[0])).small == 1
+    assert fz(lap + 1e-3 * sp.identity(lap.shape[0])).definite()
+
+
+@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
+def test_pardiso_keeps_its_analysis_and_refuses_other_patterns():
+    """One Factorizer factors many matrices of its pattern, also one whose sum dropped
+    exact zeros (a subset of the pattern); a later factor replaces the earlier (its solve
+    is refused), and a matrix with entries outside the pattern is refused."""
+    A = grid_matrix(10, shift=1.0)
+    n = A.shape[0]
+    fz = Factorizer(A, np.arange(n), backend="pardiso")
+    b = np.ones(n)
+    first = fz(A)
+    x = first.solve(b)
+    B = A.copy()
+    B.data[B.indices != np.repeat(np.arange(n), np.diff(B.indptr))] = 0.0
+    B.eliminate_zeros()  # the diagonal only: a subset of the pattern
+    second = fz(B)
+    assert np.allclose(second.solve(b), b / B.diagonal(), rtol=1e-12)
+    with pytest.raises(RuntimeError, match="replaced"):
+        first.solve(b)
+    assert np.allclose(fz(A).solve(b), x, rtol=1e-12)
+    wider = (A + sp.csr_matrix(([1.0, 1.0], ([0, n - 1], [n - 1, 0])), shape=A.shape)).tocsr()
+    with pytest.raises(ValueError, match="outside"):
+        fz(wider)
+    fz.release()
+
+
+def test_the_backend_is_chosen_by_the_environment(monkeypatch):
+    """The variable picks the backend; an unknown name, or PARDISO where MKL does not
+    load, is an error, not a silent fallback."""
+    A = grid_matrix(5, shift=1.0)
+    monkeypatch.setenv(BACKEND_VARIABLE, "superlu")
+    assert Factorizer(A, np.arange(A.shape[0])).backend == "superlu"
+    monkeypatch.setenv(BACKEND_VARIABLE, "umfpack")
+    with pytest.raises(ValueError, match="umfpack"):
+        Factorizer(A, np.arange(A.shape[0]))
+    monkeypatch.setenv(BACKEND_VARIABLE, "pardiso")
+    monkeypatch.setattr(factorization, "_MKL", [None])
+    with pytest.raises(RuntimeError, match="pip install mkl"):
+        Factorizer(A, np.arange(A.shape[0]))
+    monkeypatch.delenv(BACKEND_VARIABLE)
+    assert Factorizer(A, np.arange(A.shape[0])).backend == "superlu"  # the fallback
