@@ -31,7 +31,9 @@ class Factor:
     ``solve(b)`` (n,) -> M^-1 b in the original order; ``positive``, ``negative``,
     ``small``: counts of D's positive and negative pivots and of those below the
     floor in size (None when the factorisation cannot tell: SuperLU pivoted off the
-    diagonal); ``entries``: numbers the factor stores."""
+    diagonal); ``entries``: numbers the factor stores; ``nbytes``: the memory it
+    holds (SuperLU: L and U's values and row indices; PARDISO: its own report of the
+    analysis and factor's permanent memory)."""
 
     backend = ""
 
@@ -46,6 +48,7 @@ class Factor:
     negative: int | None
     small: int | None
     entries: int
+    nbytes: int
 
 
 class _SuperLUFactor(Factor):
@@ -57,7 +60,8 @@ class _SuperLUFactor(Factor):
         self._lu = lu = splu(M[perm][:, perm].tocsc(), permc_spec="NATURAL",
                              diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         self._perm, self._iperm = perm, iperm
-        self.entries = int(lu.L.nnz + lu.U.nnz)
+        self.entries = int(lu.nnz)  # SuperLU's count, its supernodes' padding included
+        self.nbytes = 12 * self.entries  # a value and a row index each
         if np.array_equal(lu.perm_r, lu.perm_c):
             # symmetric pivoting: U's diagonal is D of M = L D L^T, so its signs are M's inertia
             d = lu.U.diagonal()
@@ -201,6 +205,7 @@ class _PardisoFactor(Factor):
         self.small = int(ip[13])
         self.positive, self.negative = int(ip[21]), int(ip[22])
         self.entries = int(ip[17])
+        self.nbytes = 1024 * int(ip[16])  # iparm(17): KiB kept after factorisation
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         if self._h.data is not self._data:
@@ -230,8 +235,16 @@ class Factorizer:
         self._pardiso: _Pardiso | None = None
         self._shape = pattern.shape
         if self.backend == "pardiso":
+            pattern = _sorted_csr(pattern)
             upper = _upper(pattern)
             self._upper_pattern = (upper.indptr.copy(), upper.indices.copy())
+            # a matrix of the pattern itself (SheetNewton's every one): its upper
+            # triangle is a mask of its values, no copy of the matrix (memory at 10^6 nodes)
+            self._full_pattern = (pattern.indptr.copy(), pattern.indices.copy())
+            rows = np.repeat(np.arange(pattern.shape[0]), np.diff(pattern.indptr))
+            self._mask = pattern.indices >= rows
+            if int(self._mask.sum()) != len(upper.indices):  # a diagonal entry not stored
+                self._mask = None
             self._pardiso = _Pardiso(mkl(), upper, self.perm,
                                      int(round(-np.log10(self.floor))))
 
@@ -242,6 +255,12 @@ class Factorizer:
         if self._pardiso is None:
             scale = float(np.abs(M.diagonal()).max()) or 1.0
             return _SuperLUFactor(M, self.perm, self.iperm, self.floor * scale)
+        M = _sorted_csr(M)
+        full = self._full_pattern
+        if (self._mask is not None and np.array_equal(M.indptr, full[0])
+                and np.array_equal(M.indices, full[1])):
+            return _PardisoFactor(self._pardiso, np.ascontiguousarray(M.data[self._mask],
+                                                                      dtype=float))
         upper = _upper(M)
         indptr, indices = self._upper_pattern
         if np.array_equal(upper.indptr, indptr) and np.array_equal(upper.indices, indices):
@@ -264,6 +283,13 @@ class Factorizer:
         if self._pardiso is not None:
             self._pardiso.release()
             self._pardiso = None
+
+
+def _sorted_csr(M: sp.spmatrix) -> sp.csr_matrix:
+    M = sp.csr_matrix(M)
+    if not M.has_sorted_indices:
+        M = M.sorted_indices()
+    return M
 
 
 def _upper(M: sp.spmatrix) -> sp.csr_matrix:
