@@ -26,6 +26,19 @@ NEWTON_PEAK = 1.52 * 2**30
 NEWTON_NODES = 43_561
 NEWTON_EXPONENT = 1.15
 
+#: The same with MKL PARDISO's factorisation: the million-node crescent (side 592, its
+#: level 0), growing as N^1 (its uniform levels at 263,737 and 1,053,169 nodes: N^0.97).
+PARDISO_PEAK = 18.61 * 2**30
+PARDISO_NODES = 1_053_169
+PARDISO_EXPONENT = 1.0
+
+#: The same for each factorisation backend (``ase_sheet.factorization``): SuperLU's
+#: above; MKL PARDISO's from the million-node run's levels (docs/guide/memory.md).
+NEWTON_PEAKS = {
+    "superlu": (NEWTON_PEAK, NEWTON_NODES, NEWTON_EXPONENT),
+    "pardiso": (PARDISO_PEAK, PARDISO_NODES, PARDISO_EXPONENT),
+}
+
 #: Peak bytes per node of a first-order relaxation (L-BFGS, FIRE, CG: O(N) vectors,
 #: no Hessian), the whole process at side 120 (about 6 kB), taken low.
 FIRST_ORDER_BYTES_PER_NODE = 3000
@@ -60,10 +73,12 @@ def available_bytes() -> int:
         return 2**62  # unknown: no limit
 
 
-def relaxation_bytes(nodes: float, method: str = "newton") -> float:
-    """Estimated peak bytes of relaxing a sheet of ``nodes`` nodes with ``method``."""
+def relaxation_bytes(nodes: float, method: str = "newton", backend: str = "superlu") -> float:
+    """Estimated peak bytes of relaxing a sheet of ``nodes`` nodes with ``method``
+    (Newton's factorisation by ``backend``: "superlu" or "pardiso")."""
     if method == "newton":
-        return NEWTON_PEAK * (nodes / NEWTON_NODES) ** NEWTON_EXPONENT
+        peak, n0, p = NEWTON_PEAKS[backend]
+        return peak * (nodes / n0) ** p
     return FIRST_ORDER_BYTES_PER_NODE * nodes
 
 
@@ -97,12 +112,12 @@ def require_build(nodes: float, what: str) -> None:
     require(BUILD_BYTES_PER_NODE * nodes, f"{what}: a sheet of {nodes:.3g} nodes")
 
 
-def require_relaxation(nodes: float, method: str, what: str) -> None:
+def require_relaxation(nodes: float, method: str, what: str, backend: str = "superlu") -> None:
     """Refuse to relax ``what`` (e.g. "the crescent's sheet"), a sheet of ``nodes``
-    nodes, with ``method`` when it cannot fit."""
+    nodes, with ``method`` (Newton's factorisation by ``backend``) when it cannot fit."""
     hint = ""
     if method == "newton":
         hint = (f"a first-order method (cg, lbfgs, fire) needs about "
                 f"{_gib(relaxation_bytes(nodes, 'cg'))}")
-    require(relaxation_bytes(nodes, method),
+    require(relaxation_bytes(nodes, method, backend),
             f"relaxing {what} ({nodes:.3g} nodes) with {method}", hint)

@@ -111,10 +111,12 @@ class ReducedHessian:
     H's values: which entries of H add (with which signs) into which entry of the
     reduced matrix is worked out once per pattern of H and reused while the pattern
     stays (a calculator's Hessian keeps its pattern): a sixth of the time of the two
-    general sparse products it replaces (docs/benchmarks/cold_start.md)."""
+    general sparse products it replaces (docs/benchmarks/cold_start.md); above
+    :data:`REDUCTION_MAP_MAX` entries of H, those two products (memory)."""
 
     def __init__(self, P: sp.spmatrix):
         self.P = sp.csr_matrix(P)
+        self._PT: sp.csr_matrix | None = None
         self._pattern: tuple[np.ndarray, np.ndarray] | None = None
 
     def _build(self, H: sp.csr_matrix) -> None:
@@ -165,6 +167,12 @@ class ReducedHessian:
 
     def __call__(self, H: sp.spmatrix) -> sp.csr_matrix:
         H = sp.csr_matrix(H)
+        if H.nnz > REDUCTION_MAP_MAX:
+            if self._PT is None:
+                self._PT = self.P.T.tocsr()
+            out = (self._PT @ H @ self.P).tocsr()
+            out.sort_indices()
+            return out
         if not H.has_sorted_indices:
             H = H.sorted_indices()
         known = self._pattern
@@ -206,6 +214,12 @@ def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
 #: study's every point builds a new SheetNewton on the same sheet (the map takes ~0.13 s
 #: at side 60, a few Newton steps' saving).  A hit is confirmed array by array.
 _REDUCTIONS: dict = {}
+
+#: Hessians with more entries than this are reduced by two sparse products instead of
+#: the map: the map's construction needs ~70 bytes per entry of H at once and keeps 12
+#: (at 10^6 nodes, 8 GB and 1.5 GB), the products ~12 at once and none kept
+#: (docs/benchmarks/factorization.md).
+REDUCTION_MAP_MAX = 60_000_000
 
 
 def _fingerprint(A: sp.csr_matrix, with_data: bool = False) -> tuple:

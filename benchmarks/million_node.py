@@ -106,7 +106,7 @@ def main(argv=None) -> int:
     say("| quantity | value |")
     say("|---|---|")
     say(f"| nodes | {len(atoms)} |")
-    say(f"| status | {result.status}: {result.message} |")
+    say(f"| status | {result.status} {result.message} |")
     say(f"| verdict | {(result.verdict or {}).get('kind')} |")
     say(f"| fmax (constrained) k a | {np.sqrt((atoms.get_forces() ** 2).sum(1)).max():.2e} |")
     say(f"| largest force component, unconstrained, k a | {np.abs(f).max():.2e} |")

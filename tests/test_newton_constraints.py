@@ -86,12 +86,19 @@ def test_reduction_matrix_columns_span_exactly_the_allowed_motions():
     assert P.shape[1] == 3 * len(atoms) - len(rim(atoms))
 
 
+@pytest.mark.parametrize("products", [False, True], ids=["map", "products"])
 @pytest.mark.parametrize("mirror", [False, True], ids=["alone", "with MirrorSymmetry"])
 @pytest.mark.parametrize("name", list(CONSTRAINTS))
-def test_the_reduced_hessian_is_p_transpose_h_p_and_follows_a_new_pattern(name, mirror):
+def test_the_reduced_hessian_is_p_transpose_h_p_and_follows_a_new_pattern(
+        name, mirror, products, monkeypatch):
     """ReducedHessian(P)(H) equals the dense P^T H P (oblique constraints give P rows
     with several entries), and a Hessian with another pattern (an extra coupling) is
-    reduced by a new map, not the stale one."""
+    reduced by a new map, not the stale one; the same by the two sparse products used
+    above REDUCTION_MAP_MAX entries (no map built)."""
+    from ase_sheet import linalg
+
+    if products:
+        monkeypatch.setattr(linalg, "REDUCTION_MAP_MAX", 0)
     atoms = sheet()
     cons = [CONSTRAINTS[name](atoms)]
     if mirror:
@@ -112,6 +119,7 @@ def test_the_reduced_hessian_is_p_transpose_h_p_and_follows_a_new_pattern(name, 
     np.testing.assert_allclose(reduce(H + extra).toarray(), dense2, rtol=0,
                                atol=1e-13 * np.abs(dense2).max())
     np.testing.assert_allclose(reduce(H).toarray(), dense, rtol=0, atol=1e-13 * np.abs(dense).max())
+    assert (reduce._pattern is None) == products
 
 
 def test_a_new_newton_on_the_same_sheet_reuses_the_reduction_and_another_p_does_not():

@@ -77,7 +77,9 @@ def build_pattern(topo: Topology) -> HessianPattern:
     indptr = np.empty(n3 + 1, dtype=np.int64)
     indptr[:-1] = (9 * first[:, None] + 3 * r[None, :] * degree[:, None]).ravel()
     indptr[-1] = 9 * len(blocks)
-    bs, hs, ns = np.split(at[which.ravel()], np.cumsum(sizes)[:-1])
+    # 32-bit slots while they can (the hinges' are 432 per node: 1.7 GB fewer at 10^6 nodes)
+    slot = np.int32 if 9 * len(blocks) < 2**31 else np.int64
+    bs, hs, ns = np.split(at.astype(slot)[which.ravel()], np.cumsum(sizes)[:-1])
     return HessianPattern(shape=(n3, n3), indptr=indptr, indices=indices,
                           bond_slots=bs, hinge_slots=hs, node_slots=ns)
 

@@ -14,6 +14,7 @@ from pathlib import Path
 from .. import __version__
 from ..budget import SheetTooLarge, require_relaxation
 from ..convergence import DEFAULT_FMAX
+from ..factorization import default_backend
 from ..modes import verdict_line
 from ..outputs import OutputError, check_output, check_outputs, write_text
 from ..relaxation import METHODS, ConvergenceWarning, Recording
@@ -34,7 +35,8 @@ def relax_scene_command(args) -> int:
     nodes = scene.estimated_nodes()
     try:
         if nodes is not None:
-            require_relaxation(nodes, args.method, f"the {scene.name}'s sheet")
+            require_relaxation(nodes, args.method, f"the {scene.name}'s sheet",
+                               default_backend())
         return _relax_scene(args, scene, out, json_path)
     except SheetTooLarge as exc:  # the estimate above, or a mesh builder's own
         return refused(scene.name, exc)

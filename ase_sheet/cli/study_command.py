@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from ..budget import SheetTooLarge, require_relaxation
+from ..factorization import default_backend
 from ..outputs import OutputError, write_text
 from ..studies.run import process_pool
 from ..studies.store import StoreError, check_store
@@ -40,7 +41,7 @@ def _check_study_memory(study, workers: int | None) -> None:
     scene = study.scene()
     n = min(workers or os.cpu_count() or 1, len(study.all_series()))
     require_relaxation(n * scene.estimated_nodes(), "newton",
-                       f"{n} study workers' sheets (side {study.side})")
+                       f"{n} study workers' sheets (side {study.side})", default_backend())
 
 
 def _run_study(args, study, out: Path, db: str) -> int:
