@@ -216,7 +216,7 @@ def _lowest_ritz_value(H: sp.csr_matrix, steps: int = 100) -> float:
 _REDUCTIONS: dict = {}
 
 #: Hessians with more entries than this are reduced by two sparse products instead of
-#: the map: the map's construction needs ~70 bytes per entry of H at once and keeps 12
+#: the map: the map's construction needs ~60 bytes per entry of H at once and keeps 12
 #: (at 10^6 nodes, 8 GB and 1.5 GB), the products ~12 at once and none kept
 #: (docs/benchmarks/factorization.md).
 REDUCTION_MAP_MAX = 60_000_000

@@ -14,9 +14,10 @@ every backend factors the same positive definite matrix; fill depends on the pat
 only).  Columns: evaluation (energy and forces, the second call), Hessian (the
 calculator's, second call), reduction (P^T H P, second call), ordering
 (``dissection_order``), analysis (PARDISO's symbolic factorisation; SuperLU has none),
-factorisation, one solve, factor entries, one SheetNewton step from the start (its
-factorisations in brackets), peak memory.  Exponents are fitted over the sides of
-each backend (log-log least squares on nodes).
+factorisation, one solve, factor entries, one SheetNewton step from the start with
+``shift_bound`` (as a coarse level starts; its factorisations in brackets), peak
+memory.  Exponents are fitted over the sides of each backend (log-log least squares
+on nodes).
 """
 
 from __future__ import annotations
@@ -93,7 +94,8 @@ def child(side: int, backend: str) -> dict:
     del f, M, x
     fz.release()
     os.environ["ASE_SHEET_FACTORIZATION"] = backend
-    opt = SheetNewton(atoms, logfile=None)
+    # as a coarse level starts: the Lanczos bound skips the shifts that cannot work
+    opt = SheetNewton(atoms, logfile=None, shift_bound=True)
     t = time.perf_counter()
     opt.step()
     out["newton_step"] = time.perf_counter() - t

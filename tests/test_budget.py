@@ -46,6 +46,19 @@ def test_newton_and_first_order_estimates_grow_as_measured():
     assert budget.relaxation_bytes(n, "cg") < budget.relaxation_bytes(n) / 10
 
 
+def test_the_newton_estimate_follows_the_factorisation_backend():
+    """The crescent at side 500 (751,501 nodes) is refused under 24 GiB with SuperLU's
+    estimate and fits with PARDISO's (the million-node run measured 18.6 GiB at
+    1,053,169 nodes); an unknown backend is an error, not a guess."""
+    n = budget.hexagon_nodes(500)
+    limit = 24 * 2**30
+    assert budget.relaxation_bytes(n, "newton", "superlu") > limit
+    assert budget.relaxation_bytes(n, "newton", "pardiso") < limit
+    assert budget.relaxation_bytes(budget.PARDISO_NODES, "newton", "pardiso") < limit
+    with pytest.raises(KeyError):
+        budget.relaxation_bytes(n, "newton", "umfpack")
+
+
 @pytest.mark.parametrize("args", [["crescent", "--side", "100000"],
                                   ["dcone", "--radius", "100000"],
                                   ["crescent", "--side", "2000", "--method", "cg"],

@@ -24,6 +24,7 @@ from ase import Atoms
 
 from ..constraints import portable
 from ..convergence import DEFAULT_FMAX, net_external_force
+from ..factorization import mkl
 from ..faults import NonFinitePositions
 from ..modes import lowest_modes
 from ..newton import SheetNewton
@@ -159,6 +160,9 @@ def relax(
         if blas_threads is not None:
             from threadpoolctl import threadpool_limits
 
+            # MKL loaded first: threadpoolctl limits only the libraries already loaded,
+            # and PARDISO's threads would otherwise follow the machine's cores
+            mkl()
             limits.enter_context(threadpool_limits(limits=blas_threads, user_api="blas"))
         run.execute()
         run.record()
