@@ -44,7 +44,7 @@ def child(dump: str) -> None:
         wall = time.perf_counter() - t
         verdict = rec.get("verdict") or {}
         rows.append({"A": a, "wall": wall, "steps": rec.get("steps"),
-                     "verdict": verdict.get("kind"), "verdict_s": verdict.get("seconds"),
+                     "verdict": verdict.get("kind"), "verdict_s": verdict.get("wall_time"),
                      "energy": rec.get("energy"), "fmax": rec.get("fmax"),
                      "converged": rec.get("converged")})
         positions.append(atoms.positions.copy())
