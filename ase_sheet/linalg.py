@@ -259,6 +259,27 @@ def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np
     return np.concatenate(out)
 
 
+#: Fill-reducing orders by the pattern of the matrix they order (the sheet and its
+#: constraints): a study relaxes and certifies every point on one sheet, and the order
+#: takes 0.17 s at side 60, more than a factorisation.  Any order gives the same
+#: solves to round-off and the same inertia; one from a neighbouring state's positions
+#: is only as fast or slower.
+_ORDERS: dict = {}
+
+
+def order_for(xy: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
+    """:func:`dissection_order` of ``graph``'s unknowns at ``xy`` (n, 2), or the one
+    already worked out for a matrix of the same pattern (the last two kept)."""
+    key = (graph.shape, graph.nnz, zlib.crc32(np.ascontiguousarray(graph.indptr)),
+           zlib.crc32(np.ascontiguousarray(graph.indices)))
+    perm = _ORDERS.get(key)
+    if perm is None:
+        perm = _ORDERS[key] = dissection_order(xy, graph)
+        while len(_ORDERS) > 2:
+            del _ORDERS[next(iter(_ORDERS))]
+    return perm
+
+
 #: Pivots below this fraction of H's largest diagonal entry count as zeros.
 PIVOT_FLOOR = 1e-12
 

@@ -17,7 +17,6 @@ undetermined.
 from __future__ import annotations
 
 import time
-import zlib
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -25,7 +24,7 @@ import scipy.sparse as sp
 from ase import Atoms
 
 from .factorization import Factorizer
-from .linalg import PIVOT_FLOOR, ReducedHessian, dissection_order, reduction_matrix, shifted
+from .linalg import PIVOT_FLOOR, ReducedHessian, order_for, reduction_matrix, shifted
 
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
 #: reduced Hessian (k): curvatures within it of zero are not told from zero.  Free
@@ -177,7 +176,8 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
     n = A.shape[0]
     Pc = P.tocsc()
     node = Pc.indices[Pc.indptr[:-1]] // 3
-    perm = order if order is not None and len(order) == n else _order(atoms, node, A)
+    perm = (order if order is not None and len(order) == n
+            else order_for(atoms.positions[node, :2], A))
     factorizer = Factorizer(A, perm, floor=PIVOT_FLOOR)
     sigma, index = -tol, None
     for _ in range(40):  # down to a shift below the lowest eigenvalue
@@ -195,23 +195,6 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
     vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
     order = np.argsort(vals)
     return index, vals[order], vecs[:, order]
-
-
-#: Fill-reducing orders by the reduced Hessian's pattern (the sheet and its
-#: constraints): a study certifies every point on one sheet, and the order takes 0.2 s
-#: at side 60, as long as the factorisation.  Any order gives the same inertia and
-#: eigenvalues, so one from a neighbouring state's positions is only as fast or slower.
-_ORDERS: dict = {}
-
-
-def _order(atoms: Atoms, node: np.ndarray, A: sp.csr_matrix) -> np.ndarray:
-    key = (A.shape, A.nnz, zlib.crc32(A.indptr), zlib.crc32(A.indices))
-    perm = _ORDERS.get(key)
-    if perm is None:
-        perm = _ORDERS[key] = dissection_order(atoms.positions[node, :2], A)
-        while len(_ORDERS) > 2:
-            del _ORDERS[next(iter(_ORDERS))]
-    return perm
 
 
 def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:

@@ -19,7 +19,7 @@ from .factorization import Factorizer
 from .linalg import (
     PIVOT_FLOOR,
     ReducedHessian,
-    dissection_order,
+    order_for,
     reduction_matrix,
     shifted_factor,
 )
@@ -70,6 +70,12 @@ class SheetNewton(Optimizer):
     # path can end in another local minimum, so the default keeps the path the published
     # states were computed with (docs/results/paper_study.md).
     refactor_on_poor_step = True
+    # CG iterations after which the preconditioner is refreshed at the next point, per
+    # factorisation backend: about a factorisation's cost in solves at side 60 (SuperLU
+    # 0.29 s against 8-11 ms a solve, PARDISO 0.07-0.11 s).  With PARDISO, 20 -> 10
+    # took a continuation point from 1.85-2.02 s to 1.30-1.38 s (5: 1.28 s;
+    # docs/benchmarks/factorization.md).
+    refactor_cg = {"superlu": 20, "pardiso": 10}
 
     def __init__(
         self,
@@ -152,7 +158,7 @@ class SheetNewton(Optimizer):
             # each unknown sits at its node's (x, y): the first row of its column in P
             P = self.P.tocsc()
             node = P.indices[P.indptr[:-1]] // 3
-            self._perm = dissection_order(self.atoms.positions[node, :2], H)
+            self._perm = order_for(self.atoms.positions[node, :2], H)
         if self._factorizer is None:
             self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
         first = self.factorizations == 0
@@ -277,7 +283,8 @@ class SheetNewton(Optimizer):
                     self.radius *= self.grow
                 elif rho < 0.25:
                     self.radius *= self.shrink
-                if its >= self.max_cg // 2 or (self.refactor_on_poor_step and rho < 0.25):
+                limit = min(self.refactor_cg[self._factorizer.backend], self.max_cg // 2)
+                if its >= limit or (self.refactor_on_poor_step and rho < 0.25):
                     self._lu = None  # CG struggled: refactor at the next point
                 return
             self.rejected += 1
