@@ -126,10 +126,10 @@ def relax(
     (:func:`~ase_sheet.modes.lowest_modes`: minimum, saddle, undetermined); a saddle is
     not converged, and Newton steps off it along its lowest mode (the lower of both
     signs) and goes on, up to :data:`MAX_ESCAPES` times; ``certify="verdict"`` stops
-    at the saddle, False gives no verdict.  ``blas_threads``: threads the BLAS may use
-    meanwhile (None: as they are; one keeps the summation order, so a run's path does
-    not depend on the machine's cores, and two runs side by side do not slow each
-    other, ``benchmarks/bench_parallel.py``).  ``options``: the method's own (the
+    at the saddle, False gives no verdict.  ``blas_threads``: threads the BLAS and MKL
+    PARDISO may use meanwhile (None: as they are; one keeps the summation order, so a
+    run's path does not depend on the machine's cores, and two runs side by side do
+    not slow each other, ``benchmarks/bench_parallel.py``).  ``options``: the method's own (the
     table's), and ``stall_window``: steps without progress (no energy decrease beyond
     round-off, no new lowest fmax) after which a stage stops "stalled".
 
