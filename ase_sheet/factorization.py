@@ -25,6 +25,10 @@ BACKEND_VARIABLE = "ASE_SHEET_FACTORIZATION"
 BACKENDS = ("pardiso", "superlu")
 
 
+class PatternError(ValueError):
+    """A matrix with entries outside its Factorizer's pattern (make a new Factorizer)."""
+
+
 class Factor:
     """A factorisation of a symmetric M = L D L^T in a fill-reducing order.
 
@@ -273,7 +277,7 @@ class Factorizer:
             at = np.searchsorted(known, given)
             if np.any(at >= len(known)) or not np.array_equal(known[np.minimum(
                     at, len(known) - 1)], given):
-                raise ValueError("the matrix has entries outside the Factorizer's pattern")
+                raise PatternError("the matrix has entries outside the Factorizer's pattern")
             data = np.zeros(len(known))
             data[at] = upper.data
         return _PardisoFactor(self._pardiso, np.ascontiguousarray(data, dtype=float))

@@ -15,7 +15,7 @@ from ase import Atoms
 from ase.optimize.optimize import Optimizer
 
 from .convergence import net_external_force
-from .factorization import Factorizer
+from .factorization import Factorizer, PatternError
 from .linalg import (
     PIVOT_FLOOR,
     ReducedHessian,
@@ -163,9 +163,16 @@ class SheetNewton(Optimizer):
             self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
         first = self.factorizations == 0
         self._lu = None  # a backend keeps one factor per analysis: the old one goes
-        lu, M, sigma, tries, skipped = shifted_factor(
-            H, self.sigma, self._perm, bound=self.shift_bound and first,
-            factorizer=self._factorizer)
+        try:
+            lu, M, sigma, tries, skipped = shifted_factor(
+                H, self.sigma, self._perm, bound=self.shift_bound and first,
+                factorizer=self._factorizer)
+        except PatternError:  # a term's couplings moved (contacts): analyse the new pattern
+            self._factorizer.release()
+            self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
+            lu, M, sigma, tries, skipped = shifted_factor(
+                H, self.sigma, self._perm, bound=self.shift_bound and first,
+                factorizer=self._factorizer)
         self.factorizations += tries
         self.shifts_skipped += skipped
         self._lu, self._M = lu, M

@@ -81,7 +81,7 @@ def test_pardiso_keeps_its_analysis_and_refuses_other_patterns():
         first.solve(b)
     assert np.allclose(fz(A).solve(b), x, rtol=1e-12)
     wider = (A + sp.csr_matrix(([1.0, 1.0], ([0, n - 1], [n - 1, 0])), shape=A.shape)).tocsr()
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(factorization.PatternError, match="outside"):
         fz(wider)
     fz.release()
 
@@ -101,3 +101,27 @@ def test_the_backend_is_chosen_by_the_environment(monkeypatch):
         Factorizer(A, np.arange(A.shape[0]))
     monkeypatch.delenv(BACKEND_VARIABLE)
     assert Factorizer(A, np.arange(A.shape[0])).backend == "superlu"  # the fallback
+
+
+@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
+def test_newton_analyses_a_new_pattern_when_a_term_adds_couplings():
+    """SheetNewton's factorizer was made for the first Hessian's pattern; a Hessian with
+    a coupling outside it (a term whose couplings move) is factored after a new
+    analysis, not refused."""
+    from ase_sheet import SheetCalculator, hexagonal_sheet
+    from ase_sheet.newton import SheetNewton
+
+    atoms = hexagonal_sheet(4)
+    atoms.calc = SheetCalculator(J=1.0)
+    atoms.positions[:, 2] += 0.01 * np.sin(atoms.positions[:, 0])
+    opt = SheetNewton(atoms, logfile=None)
+    H = opt._reduce(atoms.calc.get_hessian(atoms))
+    opt._refactor(H)
+    first = opt._factorizer
+    n = H.shape[0]
+    extra = sp.csr_matrix(([1e-3, 1e-3], ([0, n - 1], [n - 1, 0])), shape=H.shape)
+    opt._refactor((H + extra).tocsr())
+    assert opt._factorizer is not first
+    b = np.ones(n)
+    M = opt._M
+    assert np.linalg.norm(M @ opt._lu.solve(b) - b) <= 1e-9 * np.linalg.norm(b)
