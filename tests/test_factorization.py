@@ -104,12 +104,14 @@ def test_the_backend_is_chosen_by_the_environment(monkeypatch):
 
 
 @pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
-def test_newton_analyses_a_new_pattern_when_a_term_adds_couplings():
-    """SheetNewton's factorizer was made for the first Hessian's pattern; a Hessian with
-    a coupling outside it (a term whose couplings move) is factored after a new
-    analysis, not refused."""
+def test_newton_analyses_a_new_pattern_when_a_term_adds_couplings(monkeypatch):
+    """SheetNewton's PARDISO factorizer was made for the first Hessian's pattern; a
+    Hessian with a coupling outside it (a term whose couplings move) is factored after
+    a new analysis, not refused."""
     from ase_sheet import SheetCalculator, hexagonal_sheet
     from ase_sheet.newton import SheetNewton
+
+    monkeypatch.setenv(BACKEND_VARIABLE, "pardiso")  # also where CI asks for SuperLU
 
     atoms = hexagonal_sheet(4)
     atoms.calc = SheetCalculator(J=1.0)
