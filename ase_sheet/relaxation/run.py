@@ -160,9 +160,7 @@ def relax(
         if blas_threads is not None:
             from threadpoolctl import threadpool_limits
 
-            # MKL loaded first: threadpoolctl limits only the libraries already loaded,
-            # and PARDISO's threads would otherwise follow the machine's cores
-            mkl()
+            mkl()  # loaded first: threadpoolctl limits only libraries already loaded
             limits.enter_context(threadpool_limits(limits=blas_threads, user_api="blas"))
         run.execute()
         run.record()
