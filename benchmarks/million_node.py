@@ -90,12 +90,15 @@ def main(argv=None) -> int:
 
     say = Lines()
     peak = Peak()
-    log = Tee(peak, sys.stdout, *([open(args.log, "w")] if args.log else []))
+    logfile = open(args.log, "w") if args.log else None  # noqa: SIM115 - closed below
+    log = Tee(peak, sys.stdout, *([logfile] if logfile else []))
     sc = scene(args.side)
     t0 = time.perf_counter()
     atoms, result, check, coarse, _ = cold_relax(sc, log=log, fmax=1e-9,
                                                  blas_threads=args.threads)
     wall = time.perf_counter() - t0
+    if logfile:
+        logfile.close()
     rss = max(peak.reset(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20)
     f = atoms.get_forces()
     net = net_external_force(atoms)
