@@ -105,3 +105,15 @@ def test_per_hinge_and_per_bond_arrays(small_loaded):
     f = atoms.get_forces()
     err = np.abs(fd_forces(atoms) - f).max() / np.abs(f).max()
     assert err <= 1e-6
+
+
+def test_bending_hessian_is_symmetric_to_the_bit(small_loaded):
+    """The hinge kernel writes each off-diagonal block once and its mirror as the
+    transpose: H = H^T exactly (a product M^T Hf M summed entry by entry is symmetric
+    only to round-off, ~1e-18 here), so matrix-vector products and PARDISO's upper
+    triangle see one matrix."""
+    atoms = small_loaded
+    atoms.calc = SheetCalculator(**TERMS["hinges"])
+    hess = atoms.calc.get_hessian(atoms)
+    assert abs(hess).max() > 1e-3
+    assert abs(hess - hess.T).max() == 0.0

@@ -67,6 +67,43 @@ def scatter_hinge(Hl, scale, slots, base, data):
                     data[row[3 * r + c]] += scale * Hl[3 * p + r, 3 * q + c]
 
 
+@njit(**JIT, inline="always")
+def normal_curvature_upper(Hl, g1, g2, K1, K2, ca, cb, cc, cd):
+    """:func:`normal_curvature` on the blocks (p, q > p) only: the diagonal blocks
+    gain nothing (a_p b_p - b_p a_p = 0)."""
+    K1[:, :] = 0.0
+    K2[:, :] = 0.0
+    _skew_into(K1, 0, 0, g1, -1.0)
+    _skew_into(K2, 0, 0, g2, -1.0)
+    for p in range(4):
+        for q in range(p + 1, 4):
+            w1 = ca[p] * cb[q] - cb[p] * ca[q]
+            w2 = cc[p] * cd[q] - cd[p] * cc[q]
+            if w1 != 0.0 or w2 != 0.0:
+                for r in range(3):
+                    for c in range(3):
+                        Hl[3 * p + r, 3 * q + c] += w1 * K1[r, c] + w2 * K2[r, c]
+
+
+@njit(**JIT, inline="always")
+def scatter_upper(Hl, scale, slots, base, data):
+    """:func:`scatter_hinge` from Hl's upper triangle: block (q, p) is written as the
+    transpose of block (p, q), so the assembled Hessian is symmetric to the bit."""
+    for p in range(4):
+        diag = slots[base + 5 * p]
+        for r in range(3):
+            for c in range(3):
+                data[diag[3 * r + c]] += scale * Hl[3 * p + min(r, c), 3 * p + max(r, c)]
+        for q in range(p + 1, 4):
+            up = slots[base + 4 * p + q]
+            lo = slots[base + 4 * q + p]
+            for r in range(3):
+                for c in range(3):
+                    x = scale * Hl[3 * p + r, 3 * q + c]
+                    data[up[3 * r + c]] += x
+                    data[lo[3 * c + r]] += x
+
+
 @njit(**JIT)
 def hinge_hessian(pos, hinges, J, slots, data):
     """Add the exact bending Hessian into CSR ``data``; ``slots`` is (16H, 9), blocks
@@ -138,17 +175,42 @@ def hinge_hessian(pos, hinges, J, slots, data):
         # M = dn/dr (6 x 12): dn1 = [A]x dB - [B]x dA ; dn2 = [C]x dD - [D]x dC
         M[:, :] = 0.0
         normal_jacobian(M, A, B, C, D, ca, cb, cc, cd)
+        # T = Hf M: node 2 moves n1 only (M's rows 0-2), node 3 n2 only (rows 3-5)
         for r in range(6):
-            for c in range(12):
+            for c in range(6):
                 s = 0.0
                 for m in range(6):
                     s += Hf[r, m] * M[m, c]
                 T[r, c] = s
-        for r in range(12):
-            for c in range(12):
+            for c in range(6, 9):
+                s = 0.0
+                for m in range(3):
+                    s += Hf[r, m] * M[m, c]
+                T[r, c] = s
+            for c in range(9, 12):
+                s = 0.0
+                for m in range(3, 6):
+                    s += Hf[r, m] * M[m, c]
+                T[r, c] = s
+        # Hl = M^T T, its upper triangle only (the Hessian is symmetric: the lower
+        # triangle is written as its mirror, exactly)
+        for r in range(6):
+            for c in range(r, 12):
                 s = 0.0
                 for m in range(6):
                     s += M[m, r] * T[m, c]
                 Hl[r, c] = s
-        normal_curvature(Hl, g1, g2, K1, K2, ca, cb, cc, cd)
-        scatter_hinge(Hl, -J[h * jstride], slots, 16 * h, data)  # E = J (1 - f)
+        for r in range(6, 9):
+            for c in range(r, 12):
+                s = 0.0
+                for m in range(3):
+                    s += M[m, r] * T[m, c]
+                Hl[r, c] = s
+        for r in range(9, 12):
+            for c in range(r, 12):
+                s = 0.0
+                for m in range(3, 6):
+                    s += M[m, r] * T[m, c]
+                Hl[r, c] = s
+        normal_curvature_upper(Hl, g1, g2, K1, K2, ca, cb, cc, cd)
+        scatter_upper(Hl, -J[h * jstride], slots, 16 * h, data)  # E = J (1 - f)
