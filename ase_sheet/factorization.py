@@ -7,6 +7,9 @@ inertia of the matrix it factored.
 PARDISO's analysis (symbolic factorisation in the given order) is done once per
 ``Factorizer`` and reused by every numeric factorisation after it, and it stores one
 triangle of the factor, not L and U (docs/benchmarks/factorization.md).
+:func:`factorizer_for` hands out a recycled Factorizer of the same pattern and order
+where one is idle (:meth:`Factorizer.recycle`), so that the relaxations and verdicts of
+one sheet share one analysis.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import ctypes
 import glob
 import os
 import sys
+import zlib
 
 import numpy as np
 import scipy.sparse as sp
@@ -187,9 +191,16 @@ class _Pardiso:
     def release(self) -> None:
         if self.pt.any():
             try:
-                self._run(-1, self.data)
+                self._run(-1, np.zeros(1) if self.data is None else self.data)
             finally:
                 self.pt[:] = 0
+
+    def free_factor(self) -> None:
+        """Free the numeric factor, keep the analysis (phase 0); a factor made before
+        can no longer solve."""
+        if self.pt.any() and self.data is not None:
+            self._run(0, self.data)
+            self.data = None
 
     def __del__(self):
         try:
@@ -214,7 +225,7 @@ class _PardisoFactor(Factor):
     def solve(self, b: np.ndarray) -> np.ndarray:
         if self._h.data is not self._data:
             raise RuntimeError("this factor was replaced by a later factorisation of its "
-                               "Factorizer")
+                               "Factorizer, or freed")
         return self._h._run(33, self._data, np.ascontiguousarray(b, dtype=float))
 
 
@@ -237,6 +248,7 @@ class Factorizer:
         self.iperm[self.perm] = np.arange(len(self.perm))
         self.floor = float(floor)
         self._pardiso: _Pardiso | None = None
+        self._key = None  # where factorizer_for keeps it when recycled
         self._shape = pattern.shape
         if self.backend == "pardiso":
             pattern = _sorted_csr(pattern)
@@ -287,6 +299,60 @@ class Factorizer:
         if self._pardiso is not None:
             self._pardiso.release()
             self._pardiso = None
+
+    def _same(self, pattern: sp.csr_matrix, perm: np.ndarray) -> bool:
+        full = self._full_pattern
+        return (pattern.shape == self._shape and np.array_equal(perm, self.perm)
+                and np.array_equal(pattern.indptr, full[0])
+                and np.array_equal(pattern.indices, full[1]))
+
+    def recycle(self) -> None:
+        """Done with this Factorizer: its factor is freed (a factor it gave can no longer
+        solve) and, where it came from :func:`factorizer_for`, its analysis kept for
+        the next caller of the same pattern and order; otherwise :meth:`release`."""
+        key = self._key
+        if self._pardiso is None or key is None:
+            self.release()
+            return
+        self._pardiso.free_factor()
+        other = _IDLE.pop(key, None)
+        if other is not None and other is not self:
+            other.release()
+        _IDLE[key] = self
+        while len(_IDLE) > IDLE_KEPT:
+            _IDLE.pop(next(iter(_IDLE))).release()
+
+
+#: Recycled Factorizers by backend, floor, pattern and order (:func:`factorizer_for`),
+#: the last :data:`IDLE_KEPT` kept: an analysis costs ~40 ms at side 60 (the Hessian's
+#: upper triangle and PARDISO's symbolic phase), paid otherwise by every relaxation
+#: and every verdict on the same sheet.
+_IDLE: dict = {}
+IDLE_KEPT = 2
+
+
+def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None = None,
+                   floor: float = 1e-12) -> Factorizer:
+    """A :class:`Factorizer` of ``pattern`` in ``perm``: a recycled one of the same
+    backend, floor, pattern and order if one is idle (its analysis reused: the same
+    factors to the bit), else a new one.  Give it back with :meth:`Factorizer.recycle`."""
+    backend = default_backend() if backend is None else backend
+    if backend != "pardiso":  # SuperLU keeps no analysis
+        return Factorizer(pattern, perm, backend, floor)
+    pattern = _sorted_csr(pattern)
+    order = np.ascontiguousarray(perm, dtype=np.int64)
+    key = (backend, float(floor), pattern.shape, pattern.nnz,
+           zlib.crc32(np.ascontiguousarray(pattern.indptr, dtype=np.int64)),
+           zlib.crc32(np.ascontiguousarray(pattern.indices, dtype=np.int32)),
+           zlib.crc32(order))
+    found = _IDLE.pop(key, None)
+    if found is not None and not found._same(pattern, order):  # a checksum collision
+        found.release()
+        found = None
+    if found is None or found._pardiso is None:
+        found = Factorizer(pattern, perm, backend, floor)
+    found._key = key
+    return found
 
 
 def _sorted_csr(M: sp.spmatrix) -> sp.csr_matrix:

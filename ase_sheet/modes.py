@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 from ase import Atoms
 
-from .factorization import Factorizer
+from .factorization import Factorizer, factorizer_for
 from .linalg import PIVOT_FLOOR, ReducedHessian, order_for, reduction_matrix, shifted
 
 #: Default tolerance on an eigenvalue, relative to the largest diagonal entry of the
@@ -178,21 +178,24 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
     node = Pc.indices[Pc.indptr[:-1]] // 3
     perm = (order if order is not None and len(order) == n
             else order_for(atoms.positions[node, :2], A))
-    factorizer = Factorizer(A, perm, floor=PIVOT_FLOOR)
-    sigma, index = -tol, None
-    for _ in range(40):  # down to a shift below the lowest eigenvalue
-        lu, negatives = _factor(factorizer, shifted(A, -sigma))
-        if negatives is None:
-            return None, None, None
-        if index is None:
-            index = negatives  # eigenvalues below -tol
-        if negatives == 0:
-            break
-        sigma *= 10.0
-    op = LinearOperator((n, n), dtype=float,
-                        matvec=lambda v: lu.solve(np.asarray(v, float).ravel()))
-    v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
-    vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
+    factorizer = factorizer_for(A, perm, floor=PIVOT_FLOOR)
+    try:
+        sigma, index = -tol, None
+        for _ in range(40):  # down to a shift below the lowest eigenvalue
+            lu, negatives = _factor(factorizer, shifted(A, -sigma))
+            if negatives is None:
+                return None, None, None
+            if index is None:
+                index = negatives  # eigenvalues below -tol
+            if negatives == 0:
+                break
+            sigma *= 10.0
+        op = LinearOperator((n, n), dtype=float,
+                            matvec=lambda v: lu.solve(np.asarray(v, float).ravel()))
+        v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
+        vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
+    finally:
+        factorizer.recycle()
     order = np.argsort(vals)
     return index, vals[order], vecs[:, order]
 

@@ -15,7 +15,7 @@ from ase import Atoms
 from ase.optimize.optimize import Optimizer
 
 from .convergence import net_external_force
-from .factorization import Factorizer, PatternError
+from .factorization import PatternError, factorizer_for
 from .linalg import (
     PIVOT_FLOOR,
     ReducedHessian,
@@ -129,10 +129,12 @@ class SheetNewton(Optimizer):
     # ------------------------------------------------------------- convergence
     def release(self) -> None:
         """Drop the factorisation and the matrix it factored (their memory); a later
-        step factors again."""
+        step factors again.  The analysis of the pattern is recycled
+        (:func:`~ase_sheet.factorization.factorizer_for`): the verdict and the next
+        relaxation of the sheet reuse it."""
         self._lu = self._M = None
         if self._factorizer is not None:
-            self._factorizer.release()
+            self._factorizer.recycle()
             self._factorizer = None
 
     @property
@@ -160,7 +162,7 @@ class SheetNewton(Optimizer):
             node = P.indices[P.indptr[:-1]] // 3
             self._perm = order_for(self.atoms.positions[node, :2], H)
         if self._factorizer is None:
-            self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
+            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR)
         first = self.factorizations == 0
         self._lu = None  # a backend keeps one factor per analysis: the old one goes
         try:
@@ -169,7 +171,7 @@ class SheetNewton(Optimizer):
                 factorizer=self._factorizer)
         except PatternError:  # a term's couplings moved (contacts): analyse the new pattern
             self._factorizer.release()
-            self._factorizer = Factorizer(H, self._perm, floor=PIVOT_FLOOR)
+            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR)
             lu, M, sigma, tries, skipped = shifted_factor(
                 H, self.sigma, self._perm, bound=self.shift_bound and first,
                 factorizer=self._factorizer)

@@ -86,6 +86,44 @@ def test_pardiso_keeps_its_analysis_and_refuses_other_patterns():
     fz.release()
 
 
+
+@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
+def test_a_recycled_analysis_is_handed_out_again_for_its_pattern_and_order_only():
+    """factorizer_for gives back the recycled Factorizer of the same pattern and order
+    (its factors solve to the bit as a fresh analysis's), frees its factor (an old
+    factor's solve is refused), and gives a new one for another order or pattern, or
+    while the first is in use; at most IDLE_KEPT are kept."""
+    from ase_sheet.factorization import _IDLE, IDLE_KEPT, factorizer_for
+
+    _IDLE.clear()
+    A = grid_matrix(12, shift=1.0)
+    n = A.shape[0]
+    perm = np.random.default_rng(3).permutation(n)
+    b = np.random.default_rng(4).standard_normal(n)
+    fresh = Factorizer(A, perm, backend="pardiso")
+    x = fresh(A).solve(b)
+    fresh.recycle()  # not from factorizer_for: released, not kept
+    assert fresh._pardiso is None and not _IDLE
+    first = factorizer_for(A, perm, backend="pardiso")
+    assert factorizer_for(A, perm, backend="pardiso") is not first  # in use: a new one
+    old = first(A)
+    first.recycle()
+    with pytest.raises(RuntimeError, match="freed"):
+        old.solve(b)
+    again = factorizer_for(A, perm, backend="pardiso")
+    assert again is first
+    assert np.array_equal(again(A).solve(b), x)
+    again.recycle()
+    assert factorizer_for(A, np.arange(n), backend="pardiso") is not first
+    wider = (A + sp.csr_matrix(([1.0, 1.0], ([0, n - 1], [n - 1, 0])), shape=A.shape)).tocsr()
+    assert factorizer_for(wider, perm, backend="pardiso") is not first
+    for k in range(IDLE_KEPT + 2):
+        factorizer_for(grid_matrix(5 + k, 1.0), np.arange((5 + k) ** 2),
+                       backend="pardiso").recycle()
+    assert len(_IDLE) == IDLE_KEPT and first not in _IDLE.values()
+    assert first._pardiso is None  # the oldest idle one was released
+    _IDLE.clear()
+
 def test_the_backend_is_chosen_by_the_environment(monkeypatch):
     """The variable picks the backend; an unknown name, or PARDISO where MKL does not
     load, is an error, not a silent fallback."""

@@ -240,6 +240,8 @@ class _Run:
             opt.attach(self.write_frame, interval=self.recording.interval or m.traj_interval)
         ts = time.perf_counter()
         status, why = run_stage(opt, fmax, steps)
+        if isinstance(opt, SheetNewton):
+            opt.release()  # the factor's memory; its analysis kept for the next user
         if status in (Status.DEGENERATE, Status.DIVERGED):
             atoms.positions = guard.good  # the last finite state, not the broken one
         note = ""
