@@ -10,7 +10,9 @@ symmetric pivoting: the signs of the factor's diagonal are the inertia (Sylveste
 law), so the number of eigenvalues below ``-tol`` is exact whatever Lanczos finds.
 The lowest eigenpairs then come from shift-invert Lanczos (ARPACK) on that factor.
 Rigid motions the constraints leave free and the energy does not resist are
-recognised and named; other eigenvalues within ``tol`` of zero leave the verdict
+recognised (their curvature corrected for the residual forces) and named, and the
+index is counted beside them (on their complement, from the same factor and one
+solve per motion); other eigenvalues within ``tol`` of zero leave the verdict
 undetermined.
 """
 
@@ -41,10 +43,11 @@ class Verdict:
     """What a state is (:func:`lowest_modes`).
 
     ``kind``: "minimum", "saddle" or "undetermined"; ``index``: eigenvalues below
-    ``-tol`` (a saddle's index; exact, from the inertia); ``lowest``: the lowest
-    eigenvalues found (k, ascending, recognised zero modes included); ``zero_modes``:
-    the rigid motions left free that cost no energy; ``tol`` (k); ``note``: why, in
-    words; ``modes``: (m, N, 3) the mode shapes of ``lowest`` (unit norm), not stored.
+    ``-tol`` beside the free rigid motions (a saddle's index; exact, from the inertia);
+    ``lowest``: the lowest eigenvalues found (k, ascending, recognised zero modes
+    included); ``zero_modes``: the rigid motions left free that cost no energy; ``tol``
+    (k); ``note``: why, in words; ``modes``: (m, N, 3) the mode shapes of ``lowest``
+    (unit norm), not stored.
     """
 
     kind: str
@@ -134,13 +137,19 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     scale = float(np.abs(A.diagonal()).max()) or 1.0
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
     zero = _zero_modes(atoms, P, Hr, m, tol)
+    W = _free_directions(atoms, P, m, zero)
     # past the free rigid motions, so that a soft mode beyond them is seen
     want = int(min(max(k, 2, len(zero) + 1), n))
     if n <= DENSE:
         w, V = np.linalg.eigh(A.toarray())
-        index, vals, vecs = int(np.count_nonzero(w < -tol)), w[:want], V[:, :want]
+        vals, vecs = w[:want], V[:, :want]
+        if W is None:
+            index = int(np.count_nonzero(w < -tol))
+        else:  # on the complement of the free rigid motions
+            Z = np.linalg.qr(W, mode="complete")[0][:, W.shape[1]:]
+            index = int(np.count_nonzero(np.linalg.eigvalsh(Z.T @ A.toarray() @ Z) < -tol))
     else:
-        index, vals, vecs = _lowest_sparse(atoms, P, A, tol, min(want, n - 1), order)
+        index, vals, vecs = _lowest_sparse(atoms, P, A, tol, min(want, n - 1), order, W)
         if index is None:
             return Verdict("undetermined", 0, [], [], tol, "the factorisation pivoted off "
                            "the diagonal: no inertia", time.perf_counter() - t0)
@@ -156,7 +165,8 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
                 "no rigid motion: flat to this tolerance, not shown to be a minimum")
     else:
         kind = "minimum"
-        note = f"no eigenvalue below {-tol:.1e} k" + (
+        beside = " beside the free rigid motions" if np.any(vals < -tol) else ""
+        note = f"no eigenvalue below {-tol:.1e} k{beside}" + (
             f"; free rigid motions: {', '.join(zero)}" if zero else "")
     return Verdict(kind, int(index), [float(v) for v in vals], zero, tol, note,
                    time.perf_counter() - t0, full)
@@ -167,9 +177,11 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
 DENSE = 60
 
 
-def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order):
+def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order,
+                   W: np.ndarray | None = None):
     """(index, the ``want`` lowest eigenvalues, their vectors) of ``A``: the index from
-    the inertia of A + tol I, then shifts down to below the lowest eigenvalue and
+    the inertia of A + tol I (on the complement of W's free rigid motions,
+    :func:`_index_beside`), then shifts down to below the lowest eigenvalue and
     shift-invert Lanczos there; index None when the factor cannot tell."""
     from scipy.sparse.linalg import LinearOperator, eigsh
 
@@ -185,8 +197,8 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
             lu, negatives = _factor(factorizer, shifted(A, -sigma))
             if negatives is None:
                 return None, None, None
-            if index is None:
-                index = negatives  # eigenvalues below -tol
+            if index is None:  # eigenvalues below -tol
+                index = _index_beside(negatives, lu.solve, W)
             if negatives == 0:
                 break
             sigma *= 10.0
@@ -201,13 +213,49 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
 
 
 def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
-    """The rigid motions the reduction keeps (dx = P dq exactly) whose curvature is
-    within ``tol`` of zero."""
+    """The rigid motions the reduction keeps (dx = P dq exactly) that cost no energy:
+    whose curvature, corrected for the residual forces, is within ``tol`` of zero.
+
+    A rotation-invariant energy is constant along a rotation x(theta), so along its
+    straight tangent u = dx/dtheta it curves by u.H.u = -g.(d^2x/dtheta^2) (g the
+    gradient): zero only where the forces vanish.  A free sheet relaxed to fmax 1e-9
+    has rotations curving by ~1e-11 k so (the boat of tests/test_meshes.py); the sum
+    u.H.u + g.(d^2x/dtheta^2) is zero to round-off for any state."""
+    g = -atoms.get_forces(apply_constraint=False)
+    c = atoms.positions - atoms.positions.mean(axis=0)
     out = []
     for name, u in rigid_motions(atoms.positions).items():
         q = (P.T @ u.ravel()) / m  # least squares: P's columns are orthogonal
         if np.linalg.norm(P @ q - u.ravel()) > 1e-8:
             continue  # the constraints forbid it
-        if abs(q @ (Hr @ q)) / (q @ (m * q)) <= tol:
+        curvature = float(q @ (Hr @ q))
+        if name.startswith("rotation"):
+            axis = np.eye(3)[RIGID_MOTIONS.index(name) - 3]
+            speed = np.linalg.norm(np.cross(axis, c))  # u's normalisation
+            curvature += float(np.sum(g * np.cross(axis, np.cross(axis, c)))) / speed**2
+        if abs(curvature) / (q @ (m * q)) <= tol:
             out.append(name)
     return out
+
+
+def _free_directions(atoms: Atoms, P, m: np.ndarray, zero: list[str]) -> np.ndarray | None:
+    """(n, k) orthonormal columns spanning the free rigid motions ``zero`` in the
+    scaled reduced coordinates (y = sqrt(m) q, |y| = |dx|); None when there are none."""
+    if not zero:
+        return None
+    motions = rigid_motions(atoms.positions)
+    W = np.stack([np.sqrt(m) * ((P.T @ motions[name].ravel()) / m) for name in zero], axis=1)
+    return np.linalg.qr(W)[0]
+
+
+def _index_beside(negatives: int, solve, W: np.ndarray | None) -> int:
+    """Eigenvalues below -tol of A on the complement of W's columns, from B = A + tol I's
+    count of negative pivots and k solves with B: the inertia of B + c W W^T is
+    In(B) + In(-I/c - W^T B^-1 W) - In(-I/c) (Haynsworth's additivity of Schur
+    complements), so as c grows its negatives are negatives(B) + positives(G) - k,
+    G = W^T B^-1 W."""
+    if W is None:
+        return negatives
+    G = W.T @ np.column_stack([solve(w) for w in W.T])
+    positives = int(np.count_nonzero(np.linalg.eigvalsh(0.5 * (G + G.T)) > 0))
+    return negatives + positives - W.shape[1]

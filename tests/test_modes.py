@@ -106,6 +106,30 @@ def test_rigid_motions_left_free_are_named_not_taken_for_softness():
     assert lowest_modes(sym, k=6).zero_modes == ["translation z", "rotation about y"]
 
 
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_free_rotations_curved_by_residual_forces_are_no_saddle(monkeypatch, dense):
+    """A free flat disc pulled in by 1e-6 is stable in every internal direction, but its
+    residual forces curve the straight tangents of its rotations (u.H.u = -g.d2x/dtheta2,
+    ~ -1e-7 k here): counted plainly the state is a saddle of index 3 (the control);
+    corrected for the forces, the three rotations are free rigid motions and the
+    index beside them is 0, in the dense and the sparse path."""
+    from ase_sheet import modes
+
+    if not dense:
+        monkeypatch.setattr(modes, "DENSE", 0)
+    disc = meshes.disc(4.0)
+    disc.positions[:, :2] *= 1 - 1e-6
+    disc.calc = SheetCalculator(thickness=0.2)
+    v = lowest_modes(disc, k=8)
+    Hr, P = reduced_hessian(disc)
+    d = 1.0 / np.sqrt((P.T @ P).diagonal())
+    plain = np.linalg.eigvalsh(np.diag(d) @ Hr.toarray() @ np.diag(d))
+    assert int(np.sum(plain < -v.tol)) == 3  # what an uncorrected count says
+    assert v.kind == "minimum" and v.index == 0 and len(v.zero_modes) == 6
+    assert "beside the free rigid motions" in v.note
+    np.testing.assert_allclose(v.lowest, plain[:8], atol=1e-10)
+
 def test_the_small_crescent_is_a_minimum(small_relaxed):
     atoms, _ = small_relaxed
     v = lowest_modes(atoms)
