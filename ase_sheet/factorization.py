@@ -139,16 +139,23 @@ _P_INT = ctypes.POINTER(_INT)
 _P_DBL = ctypes.POINTER(ctypes.c_double)
 
 
+class _NotPositiveDefinite(RuntimeError):
+    """PARDISO's Cholesky met a pivot <= 0 (its error -4)."""
+
+
 class _Pardiso:
-    """One MKL PARDISO handle for real symmetric indefinite matrices (mtype -2) of one
-    pattern, analysed once in the order given (Intel oneMKL reference, "pardiso",
-    iparm numbering there one-based, here zero-based)."""
+    """One MKL PARDISO handle for real symmetric matrices of one pattern, analysed once
+    in the order given (Intel oneMKL reference, "pardiso", iparm numbering there
+    one-based, here zero-based): indefinite (mtype -2, Bunch-Kaufman, the inertia
+    counted) or positive definite (mtype 2, Cholesky, the pivots read back by
+    ``pardiso_getdiag``)."""
 
-    MTYPE = -2
-
-    def __init__(self, lib, upper: sp.csr_matrix, perm: np.ndarray | None, floor_exponent: int):
+    def __init__(self, lib, upper: sp.csr_matrix, perm: np.ndarray | None, floor_exponent: int,
+                 mtype: int = -2):
+        self._lib = lib
         self._call = lib.pardiso
         self._call.restype = None
+        self.mtype = int(mtype)
         self.n = upper.shape[0]
         self.pt = np.zeros(64, dtype=np.int64)
         iparm = np.zeros(64, dtype=np.int32)
@@ -162,6 +169,7 @@ class _Pardiso:
         iparm[17] = -1  # report the factor's entries
         iparm[20] = 1  # Bunch-Kaufman 1x1 and 2x2 pivots
         iparm[34] = 1  # zero-based indices
+        iparm[55] = 1 if self.mtype == 2 else 0  # the factor's diagonal kept for getdiag
         self.iparm = iparm
         self.ia = np.ascontiguousarray(upper.indptr, dtype=np.int32)
         self.ja = np.ascontiguousarray(upper.indices, dtype=np.int32)
@@ -177,16 +185,29 @@ class _Pardiso:
         xx = x if x is not None else np.zeros(1)
         err = _INT(0)
         self._call(self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-                   ctypes.byref(_INT(1)), ctypes.byref(_INT(1)), ctypes.byref(_INT(self.MTYPE)),
+                   ctypes.byref(_INT(1)), ctypes.byref(_INT(1)), ctypes.byref(_INT(self.mtype)),
                    ctypes.byref(_INT(phase)), ctypes.byref(_INT(self.n)),
                    a.ctypes.data_as(_P_DBL), self.ia.ctypes.data_as(_P_INT),
                    self.ja.ctypes.data_as(_P_INT), self.perm.ctypes.data_as(_P_INT),
                    ctypes.byref(_INT(1)), self.iparm.ctypes.data_as(_P_INT),
                    ctypes.byref(_INT(0)), bb.ctypes.data_as(_P_DBL), xx.ctypes.data_as(_P_DBL),
                    ctypes.byref(err))
+        if err.value == -4 and self.mtype == 2 and phase == 22:
+            raise _NotPositiveDefinite("a pivot <= 0")
         if err.value != 0:
             raise RuntimeError(f"MKL PARDISO phase {phase} failed with error {err.value}")
         return x
+
+    def pivots(self) -> np.ndarray:
+        """(n,) the pivots of the last factorisation (mtype 2: those of L D L^T with
+        L's diagonal ones, as ``pardiso_getdiag`` returns them)."""
+        df, da, err = np.zeros(self.n), np.zeros(self.n), _INT(0)
+        self._lib.pardiso_getdiag(self.pt.ctypes.data_as(ctypes.c_void_p),
+                                  df.ctypes.data_as(_P_DBL), da.ctypes.data_as(_P_DBL),
+                                  ctypes.byref(_INT(1)), ctypes.byref(err))
+        if err.value != 0:
+            raise RuntimeError(f"MKL pardiso_getdiag failed with error {err.value}")
+        return df
 
     def release(self) -> None:
         if self.pt.any():
@@ -212,17 +233,37 @@ class _Pardiso:
 class _PardisoFactor(Factor):
     backend = "pardiso"
 
-    def __init__(self, handle: _Pardiso, data: np.ndarray):
+    def __init__(self, handle: _Pardiso, data: np.ndarray, floor: float = 0.0):
         self._h, self._data = handle, data
         handle.data = data
-        handle._run(22, data)
         ip = handle.iparm
-        self.small = int(ip[13])
-        self.positive, self.negative = int(ip[21]), int(ip[22])
         self.entries = int(ip[17])
         self.nbytes = 1024 * int(ip[16])  # iparm(17): KiB kept after factorisation
+        if handle.mtype == 2:
+            try:
+                handle._run(22, data)
+            except _NotPositiveDefinite:
+                handle.data = None  # no factor: a solve is refused
+                self.positive = self.negative = self.small = None
+                self.definite_failed = True
+                return
+            d = handle.pivots()
+            self.small = int(np.count_nonzero(np.abs(d) <= floor))
+            self.negative = int(np.count_nonzero(d < -floor))
+            self.positive = len(d) - self.small - self.negative
+            return
+        handle._run(22, data)
+        self.small = int(ip[13])
+        self.positive, self.negative = int(ip[21]), int(ip[22])
+
+    definite_failed = False
+
+    def definite(self) -> bool:
+        return not self.definite_failed and super().definite()
 
     def solve(self, b: np.ndarray) -> np.ndarray:
+        if self.definite_failed:
+            raise RuntimeError("the matrix is not positive definite: no factor to solve with")
         if self._h.data is not self._data:
             raise RuntimeError("this factor was replaced by a later factorisation of its "
                                "Factorizer, or freed")
@@ -235,10 +276,14 @@ class Factorizer:
 
     ``floor``: pivots of size below ``floor`` times M's largest diagonal entry count as
     ``small`` (PARDISO perturbs them and counts them; the floor is rounded to a power of
-    ten there).  With PARDISO the factor of the latest call replaces the one before."""
+    ten there).  With PARDISO the factor of the latest call replaces the one before.
+    ``definite``: the matrices are meant to be positive definite (a preconditioner):
+    PARDISO factors them by Cholesky (1.15x faster to factor, 1.15-1.3x to solve at
+    side 60 than Bunch-Kaufman, docs/benchmarks/factorization.md), and a matrix that is
+    not gets a factor with ``definite()`` False and no inertia (``negative`` None)."""
 
     def __init__(self, pattern: sp.spmatrix, perm: np.ndarray, backend: str | None = None,
-                 floor: float = 1e-12):
+                 floor: float = 1e-12, definite: bool = False):
         self.backend = default_backend() if backend is None else backend
         if self.backend not in available_backends():
             raise RuntimeError(f"factorization backend {self.backend!r} is not available "
@@ -247,6 +292,7 @@ class Factorizer:
         self.iperm = np.empty_like(self.perm)
         self.iperm[self.perm] = np.arange(len(self.perm))
         self.floor = float(floor)
+        self.definite = bool(definite)
         self._pardiso: _Pardiso | None = None
         self._key = None  # where factorizer_for keeps it when recycled
         self._shape = pattern.shape
@@ -262,7 +308,8 @@ class Factorizer:
             if int(self._mask.sum()) != len(upper.indices):  # a diagonal entry not stored
                 self._mask = None
             self._pardiso = _Pardiso(mkl(), upper, self.perm,
-                                     int(round(-np.log10(self.floor))))
+                                     int(round(-np.log10(self.floor))),
+                                     mtype=2 if self.definite else -2)
 
     def __call__(self, M: sp.spmatrix) -> Factor:
         M = sp.csr_matrix(M)
@@ -272,11 +319,13 @@ class Factorizer:
             scale = float(np.abs(M.diagonal()).max()) or 1.0
             return _SuperLUFactor(M, self.perm, self.iperm, self.floor * scale)
         M = _sorted_csr(M)
+        floor = (self.floor * (float(np.abs(M.diagonal()).max()) or 1.0)
+                 if self.definite else 0.0)
         full = self._full_pattern
         if (self._mask is not None and np.array_equal(M.indptr, full[0])
                 and np.array_equal(M.indices, full[1])):
             return _PardisoFactor(self._pardiso, np.ascontiguousarray(M.data[self._mask],
-                                                                      dtype=float))
+                                                                      dtype=float), floor)
         upper = _upper(M)
         indptr, indices = self._upper_pattern
         if np.array_equal(upper.indptr, indptr) and np.array_equal(upper.indices, indices):
@@ -292,7 +341,7 @@ class Factorizer:
                 raise PatternError("the matrix has entries outside the Factorizer's pattern")
             data = np.zeros(len(known))
             data[at] = upper.data
-        return _PardisoFactor(self._pardiso, np.ascontiguousarray(data, dtype=float))
+        return _PardisoFactor(self._pardiso, np.ascontiguousarray(data, dtype=float), floor)
 
     def release(self) -> None:
         """Free the backend's memory (PARDISO's analysis and factor)."""
@@ -332,16 +381,17 @@ IDLE_KEPT = 2
 
 
 def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None = None,
-                   floor: float = 1e-12) -> Factorizer:
+                   floor: float = 1e-12, definite: bool = False) -> Factorizer:
     """A :class:`Factorizer` of ``pattern`` in ``perm``: a recycled one of the same
-    backend, floor, pattern and order if one is idle (its analysis reused: the same
-    factors to the bit), else a new one.  Give it back with :meth:`Factorizer.recycle`."""
+    backend, floor, kind (``definite``), pattern and order if one is idle (its analysis
+    reused: the same factors to the bit), else a new one.  Give it back with
+    :meth:`Factorizer.recycle`."""
     backend = default_backend() if backend is None else backend
     if backend != "pardiso":  # SuperLU keeps no analysis
-        return Factorizer(pattern, perm, backend, floor)
+        return Factorizer(pattern, perm, backend, floor, definite)
     pattern = _sorted_csr(pattern)
     order = np.ascontiguousarray(perm, dtype=np.int64)
-    key = (backend, float(floor), pattern.shape, pattern.nnz,
+    key = (backend, float(floor), bool(definite), pattern.shape, pattern.nnz,
            zlib.crc32(np.ascontiguousarray(pattern.indptr, dtype=np.int64)),
            zlib.crc32(np.ascontiguousarray(pattern.indices, dtype=np.int32)),
            zlib.crc32(order))
@@ -350,7 +400,7 @@ def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None =
         found.release()
         found = None
     if found is None or found._pardiso is None:
-        found = Factorizer(pattern, perm, backend, floor)
+        found = Factorizer(pattern, perm, backend, floor, definite)
     found._key = key
     return found
 

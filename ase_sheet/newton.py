@@ -162,7 +162,8 @@ class SheetNewton(Optimizer):
             node = P.indices[P.indptr[:-1]] // 3
             self._perm = order_for(self.atoms.positions[node, :2], H)
         if self._factorizer is None:
-            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR)
+            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR,
+                                              definite=True)
         first = self.factorizations == 0
         self._lu = None  # a backend keeps one factor per analysis: the old one goes
         try:
@@ -171,7 +172,8 @@ class SheetNewton(Optimizer):
                 factorizer=self._factorizer)
         except PatternError:  # a term's couplings moved (contacts): analyse the new pattern
             self._factorizer.release()
-            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR)
+            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR,
+                                              definite=True)
             lu, M, sigma, tries, skipped = shifted_factor(
                 H, self.sigma, self._perm, bound=self.shift_bound and first,
                 factorizer=self._factorizer)

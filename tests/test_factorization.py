@@ -51,15 +51,42 @@ def test_solves_and_inertia_agree_with_dense_algebra(backend):
     assert control.definite() and control.negative == 0
 
 
+@pytest.mark.parametrize("definite", [False, True])
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_a_pivot_below_the_floor_is_counted_small(backend):
+def test_a_pivot_below_the_floor_is_counted_small(backend, definite):
     """A singular path Laplacian plus 1e-15 of its scale has a pivot at round-off: not
-    definite.  Control: plus 1e-3 it is."""
+    definite (PARDISO's Cholesky accepts that pivot, 1.8e-13: the floor must catch it).
+    Control: plus 1e-3 it is."""
     lap = path_laplacian()
-    fz = Factorizer(lap, np.arange(lap.shape[0]), backend=backend, floor=1e-12)
+    fz = Factorizer(lap, np.arange(lap.shape[0]), backend=backend, floor=1e-12,
+                    definite=definite)
     assert fz(lap + 1e-15 * sp.identity(lap.shape[0])).small == 1
     assert fz(lap + 1e-3 * sp.identity(lap.shape[0])).definite()
 
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_definite_factorizer_says_when_a_matrix_is_not(backend):
+    """With ``definite`` (Cholesky in PARDISO) an indefinite matrix gets no factor:
+    definite() False and, with PARDISO, no inertia and a refused solve; the same
+    Factorizer then factors a definite matrix of the pattern, whose solve matches
+    numpy's to 1e-10."""
+    A = grid_matrix(12)
+    n = A.shape[0]
+    w = np.linalg.eigvalsh(A.toarray())
+    fz = Factorizer(A, np.random.default_rng(2).permutation(n), backend=backend,
+                    definite=True)
+    bad = fz((A - 0.5 * (w[2] + w[3]) * sp.identity(n)).tocsr())
+    assert not bad.definite()
+    if backend == "pardiso":
+        assert bad.negative is None
+        with pytest.raises(RuntimeError, match="not positive definite"):
+            bad.solve(np.ones(n))
+    good = fz((A + 1e-3 * sp.identity(n)).tocsr())
+    assert good.definite() and good.negative == 0 and good.small == 0
+    b = np.random.default_rng(0).standard_normal(n)
+    exact = np.linalg.solve((A + 1e-3 * sp.identity(n)).toarray(), b)
+    assert np.linalg.norm(good.solve(b) - exact) <= 1e-10 * np.linalg.norm(exact)
 
 @pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
 def test_pardiso_keeps_its_analysis_and_refuses_other_patterns():
