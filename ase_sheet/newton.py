@@ -188,24 +188,28 @@ class SheetNewton(Optimizer):
                   trace: list | None = None) -> tuple[np.ndarray, int, bool]:
         """Truncated PCG for the trust-region step: (p, iterations, hit boundary).
 
+        The M-norms of the iterate and the direction follow from CG's own scalars
+        (Conn, Gould & Toint, Trust-Region Methods, Sec. 7.5.1: |z + a d|_M^2,
+        z.M.d and d.M.d by recurrence), so an iteration costs one product with H and
+        one solve, no product with M.
         ``trace``: a list that receives each iteration's (z, d, d.H.d, z_new, |z_new|_M^2,
-        converged); given back non-empty (the same H, g and preconditioner, a smaller
-        radius: a rejected step), the iterations are replayed from it instead of
-        recomputed — the same arithmetic, so the same step bit for bit, without solves.
+        converged, (z.M.z, z.M.d, d.M.d)); given back non-empty (the same H, g and
+        preconditioner, a smaller radius: a rejected step), the iterations are replayed
+        from it instead of recomputed — the same arithmetic, so the same step bit for
+        bit, without solves.
         """
-        M = self._M
 
-        def to_boundary(z, d):
+        def to_boundary(norms):
             # tau >= 0 with |z + tau d|_M = radius
-            Md, Mz = M @ d, M @ z
-            a, b, c = d @ Md, 2 * (z @ Md), z @ Mz - radius**2
+            zz, zd, dd = norms
+            a, b, c = dd, 2 * zd, zz - radius**2
             return (-b + np.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a)
 
         if trace:
             # a smaller radius ends the same iterations at or before where they ended
-            for it, (z, d, dHd, z_new, zz, done) in enumerate(trace, 1):
+            for it, (z, d, dHd, z_new, zz, done, norms) in enumerate(trace, 1):
                 if dHd <= 0 or zz >= radius**2:
-                    return z + to_boundary(z, d) * d, it, True
+                    return z + to_boundary(norms) * d, it, True
                 if done:
                     return z_new.copy(), it, False
             return trace[-1][3].copy(), len(trace), False
@@ -219,27 +223,34 @@ class SheetNewton(Optimizer):
         y = solve(r)
         d = -y
         ry = float(r @ y)
+        zMz, zMd, dMd = 0.0, 0.0, ry  # d = -y: d.M.d = y.r
 
         for it in range(1, self.max_cg + 1):
+            norms = (zMz, zMd, dMd)
             Hd = H @ d
             dHd = float(d @ Hd)
             if dHd <= 0:
-                record((z, d, dHd, None, np.inf, False))
-                return z + to_boundary(z, d) * d, it, True
+                record((z, d, dHd, None, np.inf, False, norms))
+                return z + to_boundary(norms) * d, it, True
             alpha = ry / dHd
             z_new = z + alpha * d
-            zz = float(z_new @ (M @ z_new))
+            zz = zMz + 2 * alpha * zMd + alpha**2 * dMd
             if zz >= radius**2:
-                record((z, d, dHd, z_new, zz, False))
-                return z + to_boundary(z, d) * d, it, True
+                record((z, d, dHd, z_new, zz, False, norms))
+                return z + to_boundary(norms) * d, it, True
             r = r + alpha * Hd
             done = float(np.linalg.norm(r)) <= tol
-            record((z, d, dHd, z_new, zz, done))
+            record((z, d, dHd, z_new, zz, done, norms))
             if done:  # a copy: the caller scales its step in place, the trace keeps it
                 return z_new.copy(), it, False
             y = solve(r)
             ry_new = float(r @ y)
-            d = -y + (ry_new / ry) * d
+            beta = ry_new / ry
+            d = -y + beta * d
+            # z_new.M.y_new = z_new.r_new = 0 and d.M.y_new = d.r_new = 0 in exact CG
+            zMd = beta * (zMd + alpha * dMd)
+            dMd = ry_new + beta**2 * dMd
+            zMz = zz
             ry = ry_new
             z = z_new
         return z.copy(), self.max_cg, False

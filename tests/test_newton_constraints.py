@@ -219,6 +219,18 @@ def test_a_retry_with_a_smaller_radius_replays_the_cg_iterations_bit_for_bit():
         steps.append(replayed[0])
     assert all(not np.array_equal(a, b) for a, b in zip(steps[:-1], steps[1:], strict=True))
     assert all(np.linalg.norm(s) < np.linalg.norm(big) + 1e-12 for s in steps)
+    # the M-norms CG carries by recurrence are the explicit ones, |z|_M^2 = z.M.z, to
+    # 1e-9 (control: a direction's own norm is not its iterate's, so the entries differ)
+    M = opt._M
+    for z, d, _, z_new, zz, _, (zMz, zMd, dMd) in trace:
+        assert zz == pytest.approx(z_new @ (M @ z_new), rel=1e-9)
+        assert zMz == pytest.approx(z @ (M @ z), rel=1e-9, abs=1e-12 * zz)
+        assert zMd == pytest.approx(z @ (M @ d), rel=1e-9, abs=1e-9 * np.sqrt(zz * dMd))
+        assert dMd == pytest.approx(d @ (M @ d), rel=1e-9)
+    assert trace[1][4] != pytest.approx(trace[1][6][2], rel=1e-3)
+    for radius in (0.3 * norms[0], 0.5 * (norms[1] + norms[2])):  # a boundary step's norm
+        p, _, boundary = opt._steihaug(H, g, radius)
+        assert boundary and np.sqrt(p @ (M @ p)) == pytest.approx(radius, rel=1e-9)
 
 
 def test_a_lanczos_bound_skips_only_shifts_that_cannot_work(monkeypatch):
