@@ -185,14 +185,18 @@ class Study:
         raise KeyError(name)
 
     def all_series(self) -> list[Series]:
-        """Every series, in submission order among those whose seeds are stored."""
-        modes = ("rule", "beta")
+        """Every series, in submission order among those whose seeds are stored: the
+        cold starts, the reference solves, then every sweep's beta series before the
+        rule series.  A beta series solves A at each point (2-4 relaxations a point,
+        ~1.6x a rule series' work), and submitting the longer series first lets the
+        workers' last series end together (the longest-first rule of list scheduling:
+        the paper study's span 122.8 -> ~115 s on 2 workers, docs/benchmarks/factorization.md)."""
         refs = [self.ref_series(s) for s in self.sweeps if s.amplitude is None]
-        known = [self.series(s, m) for s in self.sweeps if s.amplitude is not None
-                 for m in modes]
-        solved = [self.series(s, m) for s in self.sweeps if s.amplitude is None for m in modes]
+        known = [s for s in self.sweeps if s.amplitude is not None]
+        solved = [s for s in self.sweeps if s.amplitude is None]
+        sweeps = [self.series(s, m) for m in ("beta", "rule") for s in (*known, *solved)]
         checks = [self.check_series(c) for c in self.checks]
-        return [self.seed, *checks, *refs, *known, *solved]
+        return [self.seed, *checks, *refs, *sweeps]
 
 
 #: Thickness grid: log-uniform, ratio 1.27, through the reference h = 0.102 a
