@@ -18,6 +18,7 @@ import ctypes
 import glob
 import os
 import sys
+import threading
 import zlib
 
 import numpy as np
@@ -115,6 +116,12 @@ def mkl():
     return _MKL[0]
 
 
+def mkl_threads() -> int:
+    """The threads MKL may use now (threadpoolctl's limits set it); 1 without MKL."""
+    lib = mkl()
+    return int(lib.MKL_Get_Max_Threads()) if lib is not None else 1
+
+
 def available_backends() -> tuple[str, ...]:
     """The backends this machine has, fastest first."""
     return tuple(b for b in BACKENDS if b == "superlu" or mkl() is not None)
@@ -133,6 +140,13 @@ def default_backend() -> str:
         return asked
     return available_backends()[0]
 
+
+#: Every PARDISO call of the process holds it: two threads calling PARDISO at once (on
+#: handles of their own) hung or crashed with the ``mkl`` wheel here, e.g. a garbage
+#: collection in a Dask client's thread releasing a handle while the main thread
+#: factors (tests/test_factorization.py).  Re-entrant: a collection inside a call's
+#: argument set-up may release another handle in the same thread.
+_PARDISO_LOCK = threading.RLock()
 
 _INT = ctypes.c_int32
 _P_INT = ctypes.POINTER(_INT)
@@ -178,20 +192,34 @@ class _Pardiso:
                                          dtype=np.int32)
         self.data = np.ascontiguousarray(upper.data, dtype=float)
         self._run(11, self.data)
+        self.threads = mkl_threads()
+
+    def prepare(self) -> None:
+        """Analyse again when MKL may now use fewer threads than the analysis did: a
+        factorisation with fewer crashed (an analysis on 2 threads, then a
+        factorisation under relax()'s one-thread limit: a segmentation fault)."""
+        threads = mkl_threads()
+        if threads < self.threads:
+            data = self.data if self.data is not None else np.zeros(len(self.ja))
+            self.release()
+            self._run(11, data)
+            self.threads = threads
 
     def _run(self, phase: int, a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray | None:
         x = np.zeros(self.n) if b is not None else None
         bb = b if b is not None else np.zeros(1)
         xx = x if x is not None else np.zeros(1)
         err = _INT(0)
-        self._call(self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-                   ctypes.byref(_INT(1)), ctypes.byref(_INT(1)), ctypes.byref(_INT(self.mtype)),
-                   ctypes.byref(_INT(phase)), ctypes.byref(_INT(self.n)),
-                   a.ctypes.data_as(_P_DBL), self.ia.ctypes.data_as(_P_INT),
-                   self.ja.ctypes.data_as(_P_INT), self.perm.ctypes.data_as(_P_INT),
-                   ctypes.byref(_INT(1)), self.iparm.ctypes.data_as(_P_INT),
-                   ctypes.byref(_INT(0)), bb.ctypes.data_as(_P_DBL), xx.ctypes.data_as(_P_DBL),
-                   ctypes.byref(err))
+        args = (self.pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+                ctypes.byref(_INT(1)), ctypes.byref(_INT(1)), ctypes.byref(_INT(self.mtype)),
+                ctypes.byref(_INT(phase)), ctypes.byref(_INT(self.n)),
+                a.ctypes.data_as(_P_DBL), self.ia.ctypes.data_as(_P_INT),
+                self.ja.ctypes.data_as(_P_INT), self.perm.ctypes.data_as(_P_INT),
+                ctypes.byref(_INT(1)), self.iparm.ctypes.data_as(_P_INT),
+                ctypes.byref(_INT(0)), bb.ctypes.data_as(_P_DBL), xx.ctypes.data_as(_P_DBL),
+                ctypes.byref(err))
+        with _PARDISO_LOCK:
+            self._call(*args)
         if err.value == -4 and self.mtype == 2 and phase == 22:
             raise _NotPositiveDefinite("a pivot <= 0")
         if err.value != 0:
@@ -202,9 +230,10 @@ class _Pardiso:
         """(n,) the pivots of the last factorisation (mtype 2: those of L D L^T with
         L's diagonal ones, as ``pardiso_getdiag`` returns them)."""
         df, da, err = np.zeros(self.n), np.zeros(self.n), _INT(0)
-        self._lib.pardiso_getdiag(self.pt.ctypes.data_as(ctypes.c_void_p),
-                                  df.ctypes.data_as(_P_DBL), da.ctypes.data_as(_P_DBL),
-                                  ctypes.byref(_INT(1)), ctypes.byref(err))
+        with _PARDISO_LOCK:
+            self._lib.pardiso_getdiag(self.pt.ctypes.data_as(ctypes.c_void_p),
+                                      df.ctypes.data_as(_P_DBL), da.ctypes.data_as(_P_DBL),
+                                      ctypes.byref(_INT(1)), ctypes.byref(err))
         if err.value != 0:
             raise RuntimeError(f"MKL pardiso_getdiag failed with error {err.value}")
         return df
@@ -216,12 +245,11 @@ class _Pardiso:
             finally:
                 self.pt[:] = 0
 
-    def free_factor(self) -> None:
-        """Free the numeric factor, keep the analysis (phase 0); a factor made before
-        can no longer solve."""
-        if self.pt.any() and self.data is not None:
-            self._run(0, self.data)
-            self.data = None
+    def retire_factor(self) -> None:
+        """A factor made before can no longer solve (its memory stays until the next
+        factorisation or the release: PARDISO's phase 0, which would free it, hung and
+        crashed beside another thread's PARDISO calls, a GC's release among them)."""
+        self.data = None
 
     def __del__(self):
         try:
@@ -237,6 +265,7 @@ class _PardisoFactor(Factor):
         self._h, self._data = handle, data
         handle.data = data
         ip = handle.iparm
+        handle.prepare()
         self.entries = int(ip[17])
         self.nbytes = 1024 * int(ip[16])  # iparm(17): KiB kept after factorisation
         if handle.mtype == 2:
@@ -266,7 +295,7 @@ class _PardisoFactor(Factor):
             raise RuntimeError("the matrix is not positive definite: no factor to solve with")
         if self._h.data is not self._data:
             raise RuntimeError("this factor was replaced by a later factorisation of its "
-                               "Factorizer, or freed")
+                               "Factorizer, or the Factorizer was recycled")
         return self._h._run(33, self._data, np.ascontiguousarray(b, dtype=float))
 
 
@@ -356,28 +385,43 @@ class Factorizer:
                 and np.array_equal(pattern.indices, full[1]))
 
     def recycle(self) -> None:
-        """Done with this Factorizer: its factor is freed (a factor it gave can no longer
-        solve) and, where it came from :func:`factorizer_for`, its analysis kept for
-        the next caller of the same pattern and order; otherwise :meth:`release`."""
+        """Done with this Factorizer: a factor it gave can no longer solve, and where it
+        came from :func:`factorizer_for` and its factor holds at most
+        :data:`RECYCLE_MAX_BYTES`, its analysis is kept (with that factor's memory) for
+        the next caller of the same pattern and order in this thread; otherwise
+        :meth:`release`."""
         key = self._key
-        if self._pardiso is None or key is None:
+        handle = self._pardiso
+        if (handle is None or key is None
+                or 1024 * int(handle.iparm[16]) > RECYCLE_MAX_BYTES):
             self.release()
             return
-        self._pardiso.free_factor()
-        other = _IDLE.pop(key, None)
+        handle.retire_factor()
+        idle = _idle()
+        other = idle.pop(key, None)
         if other is not None and other is not self:
             other.release()
-        _IDLE[key] = self
-        while len(_IDLE) > IDLE_KEPT:
-            _IDLE.pop(next(iter(_IDLE))).release()
+        idle[key] = self
+        while len(idle) > IDLE_KEPT:
+            idle.pop(next(iter(idle))).release()
 
 
-#: Recycled Factorizers by backend, floor, pattern and order (:func:`factorizer_for`),
-#: the last :data:`IDLE_KEPT` kept: an analysis costs ~40 ms at side 60 (the Hessian's
-#: upper triangle and PARDISO's symbolic phase), paid otherwise by every relaxation
-#: and every verdict on the same sheet.
-_IDLE: dict = {}
+#: Recycled Factorizers by backend, floor, kind, pattern and order, per thread
+#: (:func:`factorizer_for`), the last :data:`IDLE_KEPT` kept: an analysis costs ~40 ms
+#: at side 60 (the Hessian's upper triangle and PARDISO's symbolic phase), paid
+#: otherwise by every relaxation and every verdict on the same sheet.
+_LOCAL = threading.local()
 IDLE_KEPT = 2
+#: Largest factor (bytes, PARDISO's own count) an idle Factorizer may hold: 36 MB at
+#: side 60; a sheet whose factor is larger is released (its analysis is a small part
+#: of one factorisation there, and two idle factors of 10^6 nodes would not fit).
+RECYCLE_MAX_BYTES = 256 * 2**20
+
+
+def _idle() -> dict:
+    if not hasattr(_LOCAL, "idle"):
+        _LOCAL.idle = {}
+    return _LOCAL.idle
 
 
 def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None = None,
@@ -391,11 +435,11 @@ def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None =
         return Factorizer(pattern, perm, backend, floor, definite)
     pattern = _sorted_csr(pattern)
     order = np.ascontiguousarray(perm, dtype=np.int64)
-    key = (backend, float(floor), bool(definite), pattern.shape, pattern.nnz,
+    key = (backend, mkl_threads(), float(floor), bool(definite), pattern.shape, pattern.nnz,
            zlib.crc32(np.ascontiguousarray(pattern.indptr, dtype=np.int64)),
            zlib.crc32(np.ascontiguousarray(pattern.indices, dtype=np.int32)),
            zlib.crc32(order))
-    found = _IDLE.pop(key, None)
+    found = _idle().pop(key, None)
     if found is not None and not found._same(pattern, order):  # a checksum collision
         found.release()
         found = None

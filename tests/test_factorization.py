@@ -115,14 +115,17 @@ def test_pardiso_keeps_its_analysis_and_refuses_other_patterns():
 
 
 @pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
-def test_a_recycled_analysis_is_handed_out_again_for_its_pattern_and_order_only():
+def test_a_recycled_analysis_is_handed_out_again_for_its_pattern_and_order_only(monkeypatch):
     """factorizer_for gives back the recycled Factorizer of the same pattern and order
-    (its factors solve to the bit as a fresh analysis's), frees its factor (an old
-    factor's solve is refused), and gives a new one for another order or pattern, or
-    while the first is in use; at most IDLE_KEPT are kept."""
-    from ase_sheet.factorization import _IDLE, IDLE_KEPT, factorizer_for
+    (its factors solve to the bit as a fresh analysis's; an old factor's solve is
+    refused), and a new one for another order or pattern, while the first is in use,
+    in another thread, or when its factor is above RECYCLE_MAX_BYTES; at most
+    IDLE_KEPT are kept."""
+    import threading
 
-    _IDLE.clear()
+    from ase_sheet import factorization as fz
+
+    fz._idle().clear()
     A = grid_matrix(12, shift=1.0)
     n = A.shape[0]
     perm = np.random.default_rng(3).permutation(n)
@@ -130,26 +133,98 @@ def test_a_recycled_analysis_is_handed_out_again_for_its_pattern_and_order_only(
     fresh = Factorizer(A, perm, backend="pardiso")
     x = fresh(A).solve(b)
     fresh.recycle()  # not from factorizer_for: released, not kept
-    assert fresh._pardiso is None and not _IDLE
-    first = factorizer_for(A, perm, backend="pardiso")
-    assert factorizer_for(A, perm, backend="pardiso") is not first  # in use: a new one
+    assert fresh._pardiso is None and not fz._idle()
+    first = fz.factorizer_for(A, perm, backend="pardiso")
+    assert fz.factorizer_for(A, perm, backend="pardiso") is not first  # in use: a new one
     old = first(A)
     first.recycle()
-    with pytest.raises(RuntimeError, match="freed"):
+    with pytest.raises(RuntimeError, match="recycled"):
         old.solve(b)
-    again = factorizer_for(A, perm, backend="pardiso")
+    elsewhere = []
+    worker = threading.Thread(target=lambda: elsewhere.append(
+        fz.factorizer_for(A, perm, backend="pardiso")))
+    worker.start()
+    worker.join()
+    assert elsewhere[0] is not first  # the idle ones are this thread's
+    again = fz.factorizer_for(A, perm, backend="pardiso")
     assert again is first
     assert np.array_equal(again(A).solve(b), x)
     again.recycle()
-    assert factorizer_for(A, np.arange(n), backend="pardiso") is not first
+    assert fz.factorizer_for(A, np.arange(n), backend="pardiso") is not first
     wider = (A + sp.csr_matrix(([1.0, 1.0], ([0, n - 1], [n - 1, 0])), shape=A.shape)).tocsr()
-    assert factorizer_for(wider, perm, backend="pardiso") is not first
-    for k in range(IDLE_KEPT + 2):
-        factorizer_for(grid_matrix(5 + k, 1.0), np.arange((5 + k) ** 2),
-                       backend="pardiso").recycle()
-    assert len(_IDLE) == IDLE_KEPT and first not in _IDLE.values()
+    assert fz.factorizer_for(wider, perm, backend="pardiso") is not first
+    for k in range(fz.IDLE_KEPT + 2):
+        fz.factorizer_for(grid_matrix(5 + k, 1.0), np.arange((5 + k) ** 2),
+                          backend="pardiso").recycle()
+    assert len(fz._idle()) == fz.IDLE_KEPT and first not in fz._idle().values()
     assert first._pardiso is None  # the oldest idle one was released
-    _IDLE.clear()
+    monkeypatch.setattr(fz, "RECYCLE_MAX_BYTES", 0)
+    big = fz.factorizer_for(A, perm, backend="pardiso")
+    big(A)
+    big.recycle()
+    assert big._pardiso is None and big not in fz._idle().values()
+    fz._idle().clear()
+
+
+@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
+def test_pardiso_calls_from_two_threads_finish():
+    """One thread recycling and refactoring while another makes and releases its own
+    Factorizers (what a garbage collection in a Dask client's thread does): both
+    finish, 2 s here.  Without the process's PARDISO lock the two hung every time
+    (the 60 s timeout below), and in the fast tier a release from another thread
+    crashed a verdict's factorisation."""
+    import threading
+
+    from ase_sheet.factorization import factorizer_for
+
+    A, B = grid_matrix(44, shift=1.0), grid_matrix(14, shift=1.0)
+    stop, done = threading.Event(), []
+
+    def other():
+        while not stop.is_set():
+            f = Factorizer(B, np.arange(B.shape[0]), backend="pardiso")
+            f(B).solve(np.ones(B.shape[0]))
+            f.release()
+
+    def main():
+        perm = np.arange(A.shape[0])
+        for _ in range(300):
+            f = factorizer_for(A, perm, backend="pardiso")
+            f(A).solve(np.ones(A.shape[0]))
+            f.recycle()
+        done.append(True)
+
+    threads = [threading.Thread(target=t, daemon=True) for t in (other, main)]
+    for t in threads:
+        t.start()
+    threads[1].join(timeout=60)
+    stop.set()
+    threads[0].join(timeout=10)
+    assert done and not threads[0].is_alive()
+
+
+@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
+def test_an_analysis_on_more_threads_is_redone_before_a_factorisation_on_fewer():
+    """PARDISO analysed on 2 threads and then factoring under a one-thread limit (a
+    Factorizer made outside relax() and used inside it, or recycled so) crashed the
+    process; the Factorizer now analyses again first, and solves as before."""
+    from threadpoolctl import threadpool_limits
+
+    from ase_sheet.factorization import mkl_threads
+
+    A = grid_matrix(40, shift=1.0)
+    n = A.shape[0]
+    b = np.random.default_rng(5).standard_normal(n)
+    with threadpool_limits(2, user_api="blas"):
+        if mkl_threads() < 2:
+            pytest.skip("one core: no analysis on two threads")
+        fz = Factorizer(A, np.random.default_rng(6).permutation(n), backend="pardiso")
+        x = fz(A).solve(b)
+        assert fz._pardiso.threads == 2
+    with threadpool_limits(1, user_api="blas"):
+        y = fz(A).solve(b)
+        assert fz._pardiso.threads == 1
+    assert np.linalg.norm(y - x) <= 1e-12 * np.linalg.norm(x)
 
 def test_the_backend_is_chosen_by_the_environment(monkeypatch):
     """The variable picks the backend; an unknown name, or PARDISO where MKL does not
