@@ -176,6 +176,13 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
 #: ARPACK needs k < n).
 DENSE = 60
 
+#: ARPACK's relative tolerance on the shift-inverted eigenvalues, with a Lanczos basis
+#: of max(2 k + 8, 12) vectors: on the standard state (k = 2, relax()'s verdict) 13
+#: solves instead of the 21 of the defaults (tol 0, i.e. machine precision, basis 20),
+#: the eigenvalues equal to 5e-16 relative (round-off in them is ~1e-9 for the
+#: lowest: the solve's backward error eps |A| over lambda 2e-8).
+ARPACK_TOL = 1e-12
+
 
 def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order,
                    W: np.ndarray | None = None):
@@ -205,7 +212,8 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
         op = LinearOperator((n, n), dtype=float,
                             matvec=lambda v: lu.solve(np.asarray(v, float).ravel()))
         v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
-        vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0)
+        vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0,
+                           ncv=min(n, max(2 * want + 8, 12)), tol=ARPACK_TOL)
     finally:
         factorizer.recycle()
     order = np.argsort(vals)
