@@ -179,7 +179,7 @@ DENSE = 60
 #: ARPACK's relative tolerance on the shift-inverted eigenvalues, with a Lanczos basis
 #: of max(2 k + 8, 12) vectors: on the standard state (k = 2, relax()'s verdict) 13
 #: solves instead of the 21 of the defaults (tol 0, i.e. machine precision, basis 20),
-#: the eigenvalues equal to 5e-16 relative (round-off in them is ~1e-9 for the
+#: the eigenvalues the same to 1e-15 relative (round-off in them is ~3e-8 for the
 #: lowest: the solve's backward error eps |A| over lambda 2e-8).
 ARPACK_TOL = 1e-12
 
