@@ -38,16 +38,16 @@ def normal_jacobian(M, A, B, C, D, ca, cb, cc, cd):
 
 
 @njit(**JIT, inline="always")
-def normal_curvature(Hl, g1, g2, K1, K2, ca, cb, cc, cd):
+def normal_curvature(Hl, g1, g2, K1, K2, ca, cb, cc, cd, upper=False):
     """Add to Hl (12, 12) the second derivatives of n1 = A x B, n2 = C x D contracted
     with g1, g2 (the gradients in n1, n2): block (p, q) gains (a_p b_q - b_p a_q) K
-    with K = -[g]x."""
+    with K = -[g]x; ``upper``: the blocks q > p only (the diagonal ones gain nothing)."""
     K1[:, :] = 0.0
     K2[:, :] = 0.0
     _skew_into(K1, 0, 0, g1, -1.0)
     _skew_into(K2, 0, 0, g2, -1.0)
     for p in range(4):
-        for q in range(4):
+        for q in range(p + 1 if upper else 0, 4):
             w1 = ca[p] * cb[q] - cb[p] * ca[q]
             w2 = cc[p] * cd[q] - cd[p] * cc[q]
             if w1 != 0.0 or w2 != 0.0:
@@ -65,24 +65,6 @@ def scatter_hinge(Hl, scale, slots, base, data):
             for r in range(3):
                 for c in range(3):
                     data[row[3 * r + c]] += scale * Hl[3 * p + r, 3 * q + c]
-
-
-@njit(**JIT, inline="always")
-def normal_curvature_upper(Hl, g1, g2, K1, K2, ca, cb, cc, cd):
-    """:func:`normal_curvature` on the blocks (p, q > p) only: the diagonal blocks
-    gain nothing (a_p b_p - b_p a_p = 0)."""
-    K1[:, :] = 0.0
-    K2[:, :] = 0.0
-    _skew_into(K1, 0, 0, g1, -1.0)
-    _skew_into(K2, 0, 0, g2, -1.0)
-    for p in range(4):
-        for q in range(p + 1, 4):
-            w1 = ca[p] * cb[q] - cb[p] * ca[q]
-            w2 = cc[p] * cd[q] - cd[p] * cc[q]
-            if w1 != 0.0 or w2 != 0.0:
-                for r in range(3):
-                    for c in range(3):
-                        Hl[3 * p + r, 3 * q + c] += w1 * K1[r, c] + w2 * K2[r, c]
 
 
 @njit(**JIT, inline="always")
@@ -212,5 +194,5 @@ def hinge_hessian(pos, hinges, J, slots, data):
                 for m in range(3, 6):
                     s += M[m, r] * T[m, c]
                 Hl[r, c] = s
-        normal_curvature_upper(Hl, g1, g2, K1, K2, ca, cb, cc, cd)
+        normal_curvature(Hl, g1, g2, K1, K2, ca, cb, cc, cd, True)
         scatter_upper(Hl, -J[h * jstride], slots, 16 * h, data)  # E = J (1 - f)
