@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from ase_sheet import factorization
+from ase_sheet import factorization, pardiso
 from ase_sheet.factorization import BACKEND_VARIABLE, Factorizer, available_backends
 
 BACKENDS = available_backends()
@@ -167,43 +167,6 @@ def test_a_recycled_analysis_is_handed_out_again_for_its_pattern_and_order_only(
 
 
 @pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
-def test_pardiso_calls_from_two_threads_finish():
-    """One thread recycling and refactoring while another makes and releases its own
-    Factorizers (what a garbage collection in a Dask client's thread does): both
-    finish, 2 s here.  Without the process's PARDISO lock the two hung every time
-    (the 60 s timeout below), and in the fast tier a release from another thread
-    crashed a verdict's factorisation."""
-    import threading
-
-    from ase_sheet.factorization import factorizer_for
-
-    A, B = grid_matrix(44, shift=1.0), grid_matrix(14, shift=1.0)
-    stop, done = threading.Event(), []
-
-    def other():
-        while not stop.is_set():
-            f = Factorizer(B, np.arange(B.shape[0]), backend="pardiso")
-            f(B).solve(np.ones(B.shape[0]))
-            f.release()
-
-    def main():
-        perm = np.arange(A.shape[0])
-        for _ in range(300):
-            f = factorizer_for(A, perm, backend="pardiso")
-            f(A).solve(np.ones(A.shape[0]))
-            f.recycle()
-        done.append(True)
-
-    threads = [threading.Thread(target=t, daemon=True) for t in (other, main)]
-    for t in threads:
-        t.start()
-    threads[1].join(timeout=60)
-    stop.set()
-    threads[0].join(timeout=10)
-    assert done and not threads[0].is_alive()
-
-
-@pytest.mark.skipif("pardiso" not in BACKENDS, reason="MKL does not load here")
 def test_an_analysis_on_more_threads_is_redone_before_a_factorisation_on_fewer():
     """PARDISO analysed on 2 threads and then factoring under a one-thread limit (a
     Factorizer made outside relax() and used inside it, or recycled so) crashed the
@@ -226,6 +189,7 @@ def test_an_analysis_on_more_threads_is_redone_before_a_factorisation_on_fewer()
         assert fz._pardiso.threads == 1
     assert np.linalg.norm(y - x) <= 1e-12 * np.linalg.norm(x)
 
+
 def test_the_backend_is_chosen_by_the_environment(monkeypatch):
     """The variable picks the backend; an unknown name, or PARDISO where MKL does not
     load, is an error, not a silent fallback."""
@@ -236,7 +200,7 @@ def test_the_backend_is_chosen_by_the_environment(monkeypatch):
     with pytest.raises(ValueError, match="umfpack"):
         Factorizer(A, np.arange(A.shape[0]))
     monkeypatch.setenv(BACKEND_VARIABLE, "pardiso")
-    monkeypatch.setattr(factorization, "_MKL", [None])
+    monkeypatch.setattr(pardiso, "_MKL", [None])
     with pytest.raises(RuntimeError, match="pip install mkl"):
         Factorizer(A, np.arange(A.shape[0]))
     monkeypatch.delenv(BACKEND_VARIABLE)

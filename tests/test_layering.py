@@ -13,7 +13,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).parents[1] / "ase_sheet"
 
 LAYERS = [
-    {"outputs", "budget", "trust", "compat", "faults"},
+    {"outputs", "budget", "trust", "compat", "faults", "pardiso"},
     {"kernels", "mesh", "material", "factorization"},
     {"bonded", "terms"},
     {"constraints", "supports", "linalg", "io"},
