@@ -366,11 +366,9 @@ class _Run:
 
 
 def _verdict(atoms: Atoms, opt):
-    """The verdict on ``atoms``, reusing the optimiser's fill-reducing order; the
-    optimiser's own factor is released first, so that two factorisations of a large
-    sheet are never held at once."""
-    if isinstance(opt, SheetNewton):
-        opt.release()
+    """The verdict on ``atoms``, reusing the optimiser's fill-reducing order (its factor
+    was released at the end of its stage, so that two factorisations of a large sheet
+    are never held at once)."""
     return lowest_modes(atoms, k=1, order=getattr(opt, "order", None))
 
 
