@@ -158,9 +158,9 @@ class Pardiso:
                 self.pt[:] = 0
 
     def retire_factor(self) -> None:
-        """A factor made before can no longer solve (its memory stays until the next
-        factorisation or the release: PARDISO's phase 0, which would free it, hung and
-        crashed beside another thread's PARDISO calls, a GC's release among them)."""
+        """A factor made before can no longer solve; its memory stays until the next
+        factorisation or the release (PARDISO's phase 0 would free it: dropped while a
+        crash was chased whose cause was the thread count, not brought back)."""
         self.data = None
 
     def __del__(self):
