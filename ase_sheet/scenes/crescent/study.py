@@ -190,7 +190,8 @@ class Study:
         rule series.  A beta series solves A at each point (2-4 relaxations a point,
         ~1.6x a rule series' work), and submitting the longer series first lets the
         workers' last series end together (the longest-first rule of list scheduling:
-        the paper study's span 122.8 -> ~115 s on 2 workers, docs/benchmarks/factorization.md)."""
+        a simulation of the paper study's schedule from one run's point times: 119.0 ->
+        114.6 s on 2 workers, docs/benchmarks/factorization.md)."""
         refs = [self.ref_series(s) for s in self.sweeps if s.amplitude is None]
         known = [s for s in self.sweeps if s.amplitude is not None]
         solved = [s for s in self.sweeps if s.amplitude is None]
