@@ -111,31 +111,28 @@ class _PardisoFactor(Factor):
     def __init__(self, handle: Pardiso, data: np.ndarray, floor: float = 0.0):
         self._h, self._data = handle, data
         handle.data = data
-        ip = handle.iparm
         handle.prepare()
+        ip = handle.iparm
+        try:
+            handle._run(22, data)
+        except NotPositiveDefinite:  # Cholesky only: no factor, no inertia
+            handle.data = None
+            self.positive = self.negative = self.small = None
+            self.definite_failed = True
         self.entries = int(ip[17])
         self.nbytes = 1024 * int(ip[16])  # iparm(17): KiB kept after factorisation
+        if self.definite_failed:
+            return
         if handle.mtype == 2:
-            try:
-                handle._run(22, data)
-            except NotPositiveDefinite:
-                handle.data = None  # no factor: a solve is refused
-                self.positive = self.negative = self.small = None
-                self.definite_failed = True
-                return
             d = handle.pivots()
             self.small = int(np.count_nonzero(np.abs(d) <= floor))
             self.negative = int(np.count_nonzero(d < -floor))
             self.positive = len(d) - self.small - self.negative
-            return
-        handle._run(22, data)
-        self.small = int(ip[13])
-        self.positive, self.negative = int(ip[21]), int(ip[22])
+        else:
+            self.small = int(ip[13])
+            self.positive, self.negative = int(ip[21]), int(ip[22])
 
-    definite_failed = False
-
-    def definite(self) -> bool:
-        return not self.definite_failed and super().definite()
+    definite_failed = False  # a Cholesky that met a pivot <= 0 (definite() False: no inertia)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         if self.definite_failed:
