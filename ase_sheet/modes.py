@@ -136,8 +136,11 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
                        time.perf_counter() - t0)
     scale = float(np.abs(A.diagonal()).max()) or 1.0
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
-    zero = _zero_modes(atoms, P, Hr, m, tol)
-    W = _free_directions(atoms, P, m, zero)
+    free = _zero_modes(atoms, P, Hr, m, tol)
+    zero = list(free)
+    # the free rigid motions in A's coordinates (y = sqrt(m) q, |y| = |dx|), orthonormal
+    W = np.linalg.qr(np.stack([np.sqrt(m) * q for q in free.values()], axis=1))[0] \
+        if free else None
     # past the free rigid motions, so that a soft mode beyond them is seen
     want = int(min(max(k, 2, len(zero) + 1), n))
     if n <= DENSE:
@@ -220,9 +223,10 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
     return index, vals[order], vecs[:, order]
 
 
-def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
-    """The rigid motions the reduction keeps (dx = P dq exactly) that cost no energy:
-    whose curvature, corrected for the residual forces, is within ``tol`` of zero.
+def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> dict[str, np.ndarray]:
+    """Name -> reduced coordinates q (|P q| = 1) of the rigid motions the reduction
+    keeps (dx = P dq exactly) that cost no energy: whose curvature, corrected for the
+    residual forces, is within ``tol`` of zero.
 
     A rotation-invariant energy is constant along a rotation x(theta), so along its
     straight tangent u = dx/dtheta it curves by u.H.u = -g.(d^2x/dtheta^2) (g the
@@ -231,7 +235,7 @@ def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
     u.H.u + g.(d^2x/dtheta^2) is zero to round-off for any state."""
     g = -atoms.get_forces(apply_constraint=False)
     c = atoms.positions - atoms.positions.mean(axis=0)
-    out = []
+    out = {}
     for name, u in rigid_motions(atoms.positions).items():
         q = (P.T @ u.ravel()) / m  # least squares: P's columns are orthogonal
         if np.linalg.norm(P @ q - u.ravel()) > 1e-8:
@@ -242,18 +246,8 @@ def _zero_modes(atoms: Atoms, P, Hr, m: np.ndarray, tol: float) -> list[str]:
             speed = np.linalg.norm(np.cross(axis, c))  # u's normalisation
             curvature += float(np.sum(g * np.cross(axis, np.cross(axis, c)))) / speed**2
         if abs(curvature) / (q @ (m * q)) <= tol:
-            out.append(name)
+            out[name] = q
     return out
-
-
-def _free_directions(atoms: Atoms, P, m: np.ndarray, zero: list[str]) -> np.ndarray | None:
-    """(n, k) orthonormal columns spanning the free rigid motions ``zero`` in the
-    scaled reduced coordinates (y = sqrt(m) q, |y| = |dx|); None when there are none."""
-    if not zero:
-        return None
-    motions = rigid_motions(atoms.positions)
-    W = np.stack([np.sqrt(m) * ((P.T @ motions[name].ravel()) / m) for name in zero], axis=1)
-    return np.linalg.qr(W)[0]
 
 
 def _index_beside(negatives: int, solve, W: np.ndarray | None) -> int:
