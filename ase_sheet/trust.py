@@ -6,7 +6,9 @@ code a crafted file points at (a module in the current folder, a standard-librar
 module with side effects), which plain ``ase.io.read`` of the same file never does.
 So a module named by a file is imported only when it is
 
-* ase_sheet's own (``ase_sheet`` and its submodules),
+* one of ase_sheet's own modules that define terms and scenes (:data:`OWN_MODULES`: a
+  list, not a prefix; ``ase_sheet.cli.__main__``, say, runs the command line when
+  imported, and a file must never make that happen),
 * offered by an installed package through an entry point of group
   ``ase_sheet.scenes`` or ``ase_sheet.terms``,
 * named by the user: in ``ASE_SHEET_MODULES`` (or ``ASE_SHEET_SCENES``), comma-separated,
@@ -29,6 +31,16 @@ ENV = ("ASE_SHEET_MODULES", "ASE_SHEET_SCENES")
 
 #: Entry-point groups whose modules installed packages offer.
 ENTRY_POINT_GROUPS = ("ase_sheet.scenes", "ase_sheet.terms")
+
+#: ase_sheet's modules that define terms and scenes: the only ones of its own a file may
+#: name (``tests/test_untrusted_files.py`` checks the list against the classes defined).
+#: Importing any of them only defines and registers classes.
+OWN_MODULES = frozenset({
+    "ase_sheet.terms",
+    "ase_sheet.scenes.crescent.scene",
+    "ase_sheet.scenes.ridge",
+    "ase_sheet.scenes.dcone",
+})
 
 _ALLOWED: set[str] = set()
 
@@ -71,7 +83,8 @@ def _check_name(name) -> str:
 
 
 def is_own(module: str) -> bool:
-    return module == "ase_sheet" or module.startswith("ase_sheet.")
+    """Whether ``module`` is one of :data:`OWN_MODULES`."""
+    return module in OWN_MODULES
 
 
 def trusted(module: str) -> bool:

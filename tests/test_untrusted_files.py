@@ -127,3 +127,51 @@ def test_python_m_from_the_folder_of_a_crafted_module(tmp_path):
     assert out.returncode == 2, out.stderr
     assert "which is not imported" in out.stderr and "Traceback" not in out.stderr
     assert not (tmp_path / "IMPORTED").exists()
+
+
+def _subclasses(cls):
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _subclasses(sub)
+
+
+def test_own_modules_are_the_ones_that_define_terms_and_scenes():
+    """OWN_MODULES is a list: it must hold every module of ours a stored record names
+    (else our own states stop loading), and nothing else of ours."""
+    from inspect import isabstract
+
+    from ase_sheet.scenes import registered_scenes
+    from ase_sheet.terms import ExternalTerm
+    from ase_sheet.trust import OWN_MODULES, is_own
+
+    named = {c.__module__ for c in _subclasses(ExternalTerm)
+             if c.__module__.startswith("ase_sheet") and not isabstract(c)
+             and not c.__name__.startswith("_")}
+    named |= {c.__module__ for c in registered_scenes().values()
+              if c.__module__.startswith("ase_sheet")}
+    assert named == set(OWN_MODULES)
+    for module in ("ase_sheet.cli.__main__", "ase_sheet.cli", "ase_sheet.studies.run",
+                   "ase_sheet"):
+        assert not is_own(module)  # the negative control: a prefix would pass them
+
+
+def test_a_file_naming_the_command_line_module_runs_nothing(tmp_path, monkeypatch):
+    """A term record naming ``ase_sheet.cli.__main__`` ran the command line with the
+    calling process's argv from ``load_state``: now refused, and nothing runs."""
+    from ase_sheet.analysis.state import StateError, load_state
+
+    monkeypatch.delenv("ASE_SHEET_MODULES", raising=False)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["x", "crescent", "--side", "8", "-o", "ran.traj"])
+    sys.modules.pop("ase_sheet.cli.__main__", None)
+    path = _crafted_traj(tmp_path / "c.traj", term_module="ase_sheet.cli.__main__")
+    with pytest.raises(StateError, match="'ase_sheet.cli.__main__', which is not imported"):
+        load_state(path)
+    assert "ase_sheet.cli.__main__" not in sys.modules
+    assert not (tmp_path / "ran.traj").exists()
+    # and importing it, as a user trusting it would, has no side effect
+    import importlib
+
+    importlib.import_module("ase_sheet.cli.__main__")
+    assert not (tmp_path / "ran.traj").exists()
+    sys.modules.pop("ase_sheet.cli.__main__", None)
