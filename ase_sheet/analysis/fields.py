@@ -99,17 +99,17 @@ def write_fields(path: str | Path, atoms: Atoms, overwrite: bool = False) -> Pat
     topo = Topology.from_atoms(atoms)
     mesh = meshio.Mesh(atoms.get_positions(), [("triangle", topo.triangles)],
                        point_data=point, cell_data={k: [v] for k, v in cell.items()})
-    return write_mesh(path, mesh)
+    return write_mesh(path, mesh, overwrite)
 
 
-def write_mesh(path: Path, mesh) -> Path:
+def write_mesh(path: Path, mesh, overwrite: bool = True) -> Path:
     """``mesh.write(path)`` (a meshio Mesh) through a temporary file; XDMF inline, so
     that the file is one file (its HDF5 companion would be named after the temporary
     file)."""
     options = {"data_format": "XML"} if path.suffix.lower() in (".xdmf", ".xmf") else {}
-    with replacing(path) as tmp:
+    with replacing(path, overwrite) as tmp:
         mesh.write(tmp, **options)
-    return path
+    return tmp.written
 
 
 def band_energies(atoms: Atoms, coordinate: np.ndarray, edges: np.ndarray) -> dict:

@@ -32,7 +32,7 @@ def write_mode_shapes(path, atoms: Atoms, verdict, overwrite: bool = False) -> P
     if suffix == ".traj":
         from ase.io.trajectory import Trajectory
 
-        with replacing(path) as tmp, Trajectory(str(tmp), "w") as traj:
+        with replacing(path, overwrite) as tmp, Trajectory(str(tmp), "w") as traj:
             frame = atoms.copy()
             frame.calc = None
             traj.write(portable(frame))
@@ -42,11 +42,11 @@ def write_mode_shapes(path, atoms: Atoms, verdict, overwrite: bool = False) -> P
                 frame.positions = atoms.positions + AMPLITUDE * mode / np.abs(mode).max()
                 frame.info.update(mode=i, eigenvalue=float(value))
                 traj.write(portable(frame))
-        return path
+        return tmp.written
     import meshio
 
     topo = Topology.from_atoms(atoms)
     point = {f"mode_{i}": np.asarray(m) for i, m in enumerate(modes)}
     mesh = meshio.Mesh(atoms.get_positions(), [("triangle", topo.triangles)],
                        point_data=point)
-    return write_mesh(path, mesh)
+    return write_mesh(path, mesh, overwrite)

@@ -21,7 +21,11 @@ store or option exits with 2 naming it (:mod:`ase_sheet.outputs`,
 from __future__ import annotations
 
 import argparse
+import errno
+import sys
+import warnings
 
+from ..outputs import OutputMoved, quiet
 from ..scenes import load_plugins, registered_scenes
 from ..studies.registry import registered_studies, study_factory
 from .common import count, margin, nonnegative, positive
@@ -91,7 +95,51 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
+    """Run one command; its exit status (0 done, 1 done but not converged or checked,
+    2 refused, 130 interrupted).  Progress output to a reader that has gone stops
+    quietly and the work goes on; a full disk or a file-size limit is one line."""
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = quiet(sys.stdout), quiet(sys.stderr)
+    command = "ase-sheet"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", OutputMoved)
+            show = warnings.showwarning
+            warnings.showwarning = _one_line(show)
+            args = parse_args(argv)
+            command = f"ase-sheet {args.command}"
+            return _dispatch(args)
+    except KeyboardInterrupt:
+        print(f"\n{command}: interrupted (finished files are kept; a study resumes "
+              "from its store)", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRORS:
+            raise
+        print(f"{command}: error: cannot write {exc.filename or ''}: {exc.strerror} "
+              "(files written before are kept)", file=sys.stderr)
+        return 2
+    finally:
+        sys.stdout.flush()
+        sys.stdout, sys.stderr = streams
+
+
+#: errno values of a write the machine refuses: the disk full, a quota, a file-size limit
+#: (``ulimit -f``), a read-only file system
+_WRITE_ERRORS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def _one_line(show):
+    def showwarning(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, OutputMoved):
+            print(f"ase-sheet: warning: {message}", file=sys.stderr)
+        else:
+            show(message, category, filename, lineno, file, line)
+
+    return showwarning
+
+
+def _dispatch(args) -> int:
     if args.command == "study":
         return study(args)
     if getattr(args, "scene_class", None) is not None:
@@ -103,5 +151,3 @@ def main(argv=None) -> int:
     if args.command == "export":
         return export(args)
     return 2  # pragma: no cover
-
-

@@ -59,7 +59,7 @@ def analyze(args) -> int:
     if args.modes and verdict.modes is not None:
         verdict.modes, verdict.lowest = verdict.modes[:args.modes], verdict.lowest[:args.modes]
         figures.append(str(write_mode_shapes(modes_path, atoms, verdict, args.overwrite)))
-    write_text(json_path, to_json(result))
+    json_path = write_text(json_path, to_json(result), args.overwrite)
     flags = result["flags"]
     state = result["state"]
     print(

@@ -79,7 +79,8 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
         atoms, result, check, coarse, (history, search_error) = cold_relax(
             scene, levels, args.start, prepare=prepare, log=log, method=args.method,
-            fmax=args.fmax, trajectory=Recording(str(out), overwrite=args.overwrite))
+            fmax=args.fmax,
+            trajectory=Recording(str(out), overwrite=args.overwrite, checked=True))
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:
@@ -89,9 +90,12 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
             error = str(exc)
     clean = None if measurements is None else {
         k: v for k, v in measurements.items() if not k.startswith("_")}
+    if result.trajectory and Path(result.trajectory) != out:  # another run took the path
+        out = Path(result.trajectory)
+        json_path = out.with_suffix(".json")
     summary = _summary(scene, atoms, result, check, coarse, clean, error, history,
                        search_error, out)
-    write_text(json_path, json.dumps(summary, indent=2))
+    json_path = write_text(json_path, json.dumps(summary, indent=2), args.overwrite)
     _print_outcome(scene, result, check, coarse, measurements, error, held, search_error,
                    summary)
     print(f"wrote {out} and {json_path}")

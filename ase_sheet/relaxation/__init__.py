@@ -2,7 +2,8 @@
 
 from .guards import Status
 from .methods import METHODS, Method, make_optimizer
-from .run import MAX_ESCAPES, ConvergenceWarning, Log, Prelude, Recording, RelaxResult, relax
+from .options import Log, Prelude, Recording
+from .run import MAX_ESCAPES, ConvergenceWarning, RelaxResult, relax
 
 __all__ = ["MAX_ESCAPES", "METHODS", "ConvergenceWarning", "Log", "Method", "Prelude",
            "Recording", "RelaxResult", "Status", "make_optimizer", "relax"]

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import sys
 import time
 import warnings
 from contextlib import ExitStack
@@ -32,38 +31,11 @@ from ..outputs import check_output, replacing
 from .guards import Guard, Progress, Status, run_stage
 from .methods import check_options, make_optimizer
 from .methods import method as method_entry
+from .options import Log, Prelude, Recording
 
 
 class ConvergenceWarning(UserWarning):
     """A relaxation stopped before its convergence criteria held."""
-
-
-@dataclass(frozen=True)
-class Prelude:
-    """A cheap first stage before Newton, to ``fmax`` (k a)."""
-
-    method: str = "lbfgs"
-    fmax: float = 1e-3
-
-
-@dataclass(frozen=True)
-class Recording:
-    """A ``.traj`` of the run: frames every ``interval`` steps (default: the method's,
-    :class:`~.methods.Method`), the start and the final state with per-node energies;
-    written to a temporary file and renamed when the run ends; an existing file is
-    replaced only with ``overwrite``."""
-
-    path: str
-    interval: int | None = None
-    overwrite: bool = False
-
-
-@dataclass(frozen=True)
-class Log:
-    """Progress lines to ``stream`` at most every ``every`` seconds."""
-
-    stream: IO = sys.stdout
-    every: float = 5.0
 
 
 #: Saddles a relaxation steps off before it reports the one it stands on.
@@ -94,6 +66,9 @@ class RelaxResult:
     verdict: dict | None = None
     #: how often Newton stepped off a saddle along its lowest mode and went on
     saddle_escapes: int = 0
+    #: where the trajectory went (beside the path asked for if another writer took
+    #: that meanwhile: :class:`~ase_sheet.outputs.OutputMoved`), None if not recorded
+    trajectory: str | None = None
 
     def todict(self) -> dict:
         d = asdict(self)
@@ -141,7 +116,7 @@ def relax(
     _positive_int("blas_threads", blas_threads)
     run = _Run(atoms, method, fmax, net_tol, steps, prelude, trajectory, log, certify,
                options)
-    if trajectory is not None:
+    if trajectory is not None and not run.recording.checked:
         check_output(run.recording.path, run.recording.overwrite)
     try:
         atoms.get_potential_energy()
@@ -149,12 +124,14 @@ def relax(
         raise ValueError(f"the start state is degenerate: {exc}") from None
     atoms.info.pop("relaxation", None)  # a stale record must not ride on new frames
     # an exception reaches the trajectory's rename, which then keeps the earlier file
+    tmp = None
     with ExitStack() as limits:
         if run.recording is not None:
             from ase.io.trajectory import Trajectory
 
             # closed before the rename (ExitStack: last in, first out)
-            tmp = limits.enter_context(replacing(run.recording.path))
+            tmp = limits.enter_context(replacing(run.recording.path,
+                                                 run.recording.overwrite))
             run.traj = limits.enter_context(Trajectory(str(tmp), "w"))
             run.write_frame()
         if blas_threads is not None:
@@ -164,7 +141,10 @@ def relax(
             limits.enter_context(threadpool_limits(limits=blas_threads, user_api="blas"))
         run.execute()
         run.record()
-    return run.result()
+    result = run.result()
+    if tmp is not None:
+        result.trajectory = str(tmp.written)
+    return result
 
 
 def _positive_int(name: str, value, none_ok: bool = True) -> None:

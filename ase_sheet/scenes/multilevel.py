@@ -20,6 +20,7 @@ from dataclasses import replace
 
 from ase import Atoms
 
+from ..outputs import check_output
 from ..relaxation import Prelude, Recording, RelaxResult, relax
 from .base import Scene, SceneCheck, scene_of
 
@@ -115,6 +116,12 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
     """
     if levels is None:
         levels = len(levels_of(scene, scene.coarse_levels, at_most=True)) - 1
+    rec = relax_options.get("trajectory")
+    if rec is not None:  # checked before the first level, not after it
+        rec = Recording(rec) if isinstance(rec, str) else rec
+        if not rec.checked:
+            check_output(rec.path, rec.overwrite)
+        relax_options["trajectory"] = replace(rec, checked=True)
     atoms, coarse = multilevel_start(scene, levels, start, log=log)
     from_coarse = bool(coarse) and not coarse[-1].get("dropped")
 
@@ -130,9 +137,9 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
             log.write(f"the state relaxed from the coarser level fails the check "
                       f"({check.message}): again from the start state\n")
         atoms = scene.build(start)
-        # the first try's trajectory is this call's own: the retry replaces it
-        rec = relax_options.get("trajectory")
+        # the first try's trajectory is this call's own (wherever it went): the retry
+        # replaces it
         again = {} if rec is None else {"trajectory": replace(
-            Recording(rec) if isinstance(rec, str) else rec, overwrite=True)}
+            relax_options["trajectory"], path=result.trajectory, overwrite=True)}
         result, check, prepared = once(atoms, Prelude(), **again)
     return atoms, result, check, coarse, prepared

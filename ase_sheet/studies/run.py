@@ -17,6 +17,7 @@ from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 
+from ..outputs import quiet
 from .chain import run_series
 from .series import Series
 from .store import StoreError, StudyStore
@@ -33,7 +34,7 @@ def _run_one(series: Series, url: str, verbose: bool) -> list[int]:
     # A worker's own lines (the point it is on, each point done) go to its stdout:
     # the console for local processes, the worker log on a Dask cluster.
     with threadpool_limits(limits=1):
-        return run_series(series, StudyStore(url), log=sys.stdout if verbose else None)
+        return run_series(series, StudyStore(url), log=quiet(sys.stdout) if verbose else None)
 
 
 def _exit_with_parent(poll: float = 0.5) -> None:
