@@ -482,3 +482,49 @@ def test_compare_reads_any_scenes_parameters():
     assert _scene_change(dcone, {**dcone, "support": 12.0}) == pytest.approx(0.25)
     assert _scene_change(dcone, {"side": 60, "thickness": 0.102}) == float("inf")
     assert _scene_change({"start": "cone"}, {"start": "dents"}) == float("inf")
+
+
+@pytest.mark.parametrize("damage", ["positions", "energy"])
+def test_a_non_finite_row_is_a_difference_and_never_a_finished_point(
+        tmp_path, small_relaxed, capsys, damage):
+    """A row with NaN positions or a NaN energy used to compare "identical states (bit
+    for bit)" under any tolerance (non-finite differences were dropped), and a study
+    resumed over it reported it converged."""
+    from ase_sheet.cli import main
+    from ase_sheet.scenes.crescent import analyze
+    from ase_sheet.studies.compare import compare_stores
+    from ase_sheet.studies.store import StoreError
+
+    atoms, record = small_relaxed
+    m = analyze(atoms)
+
+    def store(path, bad):
+        s = StudyStore(path)
+        for i in (0, 1):
+            state = atoms.copy()
+            state.calc = atoms.calc
+            e = state.get_potential_energy()
+            if bad and i == 1:
+                if damage == "positions":
+                    state.positions[3, 0] = np.nan
+                else:
+                    e = float("nan")
+            s.save(state, "x", i, m, {**record, "energy": e})
+        return str(path)
+
+    good, bad = store(tmp_path / "good.db", False), store(tmp_path / "bad.db", True)
+    assert compare_stores(good, store(tmp_path / "good2.db", False)).identical()  # control
+    for a, b in ((bad, bad), (good, bad), (bad, good)):
+        c = compare_stores(a, b)
+        assert not c.identical() and not c.within(1e300, 1e300)
+        field = "position" if damage == "positions" else "energy"
+        assert c.worst[field] == "x#1" and c.rows[1][field] == float("inf")
+    assert main(["compare", bad, bad, "--energy-tol", "1", "--position-tol", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "identical states" not in out and "within energy 1 and position 1 a: False" in out
+    store_ = StudyStore(bad)
+    assert store_.find("x", 0) is not None  # the control: a sound row reads
+    with pytest.raises(StoreError, match=r"row \d+ \(point x#1\) holds .*delete it"):
+        store_.find("x", 1)
+    with pytest.raises(StoreError, match="point x#1"):
+        store_.rows()

@@ -12,6 +12,7 @@ This is the evidence behind a claim such as "identical states" (docs/results/pap
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,31 +63,41 @@ def _scene_change(pa: dict, pb: dict) -> float:
             if va != vb:
                 return float("inf")
             continue
-        change = max(change, abs(vb / va - 1) if va else abs(vb))
+        change = max(change, _difference(abs(vb / va - 1) if va else abs(vb)))
     return change
+
+
+def _difference(value) -> float:
+    """A difference as a float; a non-finite one (a NaN position or energy in either
+    row) is infinitely large, never dropped."""
+    value = float(value)
+    return value if math.isfinite(value) else float("inf")
 
 
 def compare_stores(url_a: str, url_b: str) -> Comparison:
     """State-by-state comparison of two study stores (any ase.db URLs)."""
     a, b = StudyStore(url_a, create=False), StudyStore(url_b, create=False)
-    rows_a = {(r.series, r.index): r for r in a.rows()}
-    rows_b = {(r.series, r.index): r for r in b.rows()}
+    rows_a = {(r.series, r.index): r for r in a.rows(checked=False)}
+    rows_b = {(r.series, r.index): r for r in b.rows(checked=False)}
     common = sorted(set(rows_a) & set(rows_b))
     out = []
     for key in common:
         ra, rb = rows_a[key], rows_b[key]
         pa, pb = ra.positions, rb.positions
-        dx = float(np.abs(pa - pb).max()) if pa.shape == pb.shape else float("inf")
-        de = abs(rb.energy_total - ra.energy_total) / abs(ra.energy_total)
-        beta = (abs(rb.beta - ra.beta) if "beta" in ra and "beta" in rb else float("nan"))
-        width = (abs(rb.width / ra.width - 1) if "width" in ra and "width" in rb
-                 else float("nan"))
+        dx = _difference(np.abs(pa - pb).max()) if pa.shape == pb.shape else float("inf")
+        ea, eb = ra.get("energy_total"), rb.get("energy_total")
+        de = float("inf") if ea is None or eb is None else _difference(
+            abs(eb - ea) / abs(ea) if ea else abs(eb))
+        beta = (_difference(abs(rb.beta - ra.beta)) if "beta" in ra and "beta" in rb
+                else float("nan"))
+        width = (_difference(abs(rb.width / ra.width - 1))
+                 if "width" in ra and "width" in rb else float("nan"))
         scene = _scene_change(StudyStore.parameters(ra), StudyStore.parameters(rb))
         out.append({"point": f"{key[0]}#{key[1]}", "scene": scene, "energy": de,
                     "position": dx, "beta": beta, "width": width})
 
     def worst(field: str, rows: list) -> tuple[float, str]:
-        vals = [(r[field], r["point"]) for r in rows if np.isfinite(r[field])]
+        vals = [(r[field], r["point"]) for r in rows if not math.isnan(r[field])]
         top = max(vals) if vals else (0.0, "")
         return top if top[0] > 0 else (0.0, "all equal")
 

@@ -10,10 +10,12 @@ ASE supports works (a SQLite path by default, or a server URL).
 
 from __future__ import annotations
 
+import math
 import sqlite3
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from ase import Atoms
 
 from .. import __version__
@@ -80,6 +82,24 @@ def check_store(url: str, create: bool = True, folder=None) -> None:
             raise StoreError(f"{url} is not a usable SQLite database ({exc})") from None
 
 
+def check_row(row, url: str = "the store"):
+    """``row`` if it is a usable stored state: finite positions and stored energy;
+    else :class:`StoreError` naming it and how to have it recomputed.  A damaged row is
+    never read as a finished (or converged) point."""
+    point = f"{row.get('series', '?')}#{row.get('index', '?')}"
+    energy = row.get("energy_total")
+    bad = []
+    if not (isinstance(energy, (int, float)) and math.isfinite(energy)):
+        bad.append(f"energy_total {energy!r}")
+    if not np.all(np.isfinite(row.positions)):
+        bad.append("non-finite positions")
+    if bad:
+        raise StoreError(f"{url}: row {row.id} (point {point}) holds {' and '.join(bad)}: "
+                         f"the row is damaged; delete it (ase db {url} id={row.id} "
+                         "--delete) and the study recomputes it")
+    return row
+
+
 class StudyStore:
     """An ase.db connection keyed by (series, index).  ``create``: a local store that
     does not exist yet is made (else :class:`StoreError`)."""
@@ -112,15 +132,20 @@ class StudyStore:
                              "use a new store (--db or --out) for this one")
 
     def find(self, series: str, index: int):
-        """The stored row of a point, or None."""
+        """The stored row of a point, or None (:func:`check_row`: a damaged row is
+        refused)."""
         rows = list(self.db.select(series=series, index=int(index)))
         if len(rows) > 1:
             raise RuntimeError(f"{self.url}: point {series}#{index} is stored {len(rows)} times")
-        return rows[0] if rows else None
+        return check_row(rows[0], self.url) if rows else None
 
-    def rows(self, series: str | None = None) -> list:
+    def rows(self, series: str | None = None, checked: bool = True) -> list:
+        """The stored rows (of one series), sorted by (series, index); each one passes
+        :func:`check_row` unless ``checked`` is False (a comparison reads them as
+        they are)."""
         sel = {} if series is None else {"series": series}
-        return sorted(self.db.select(**sel), key=lambda r: (r.series, r.index))
+        rows = sorted(self.db.select(**sel), key=lambda r: (r.series, r.index))
+        return [check_row(r, self.url) for r in rows] if checked else rows
 
     def save(
         self,
@@ -197,7 +222,7 @@ class StoreSnapshot:
     def __init__(self, store: StudyStore):
         self.url = store.url
         self._store = store
-        self._rows = sorted(store.db.select(), key=lambda r: (r.series, r.index))
+        self._rows = store.rows()
         self._by_key = {(r.series, r.index): r for r in self._rows}
 
     def rows(self, series: str | None = None) -> list:
