@@ -106,6 +106,17 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
     return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, int(count.sum())))
 
 
+def constrained_part(atoms: Atoms, dx: np.ndarray) -> np.ndarray:
+    """The part of displacements ``dx`` (N, 3) that ``atoms``' constraints forbid
+    (what is left after projecting onto the columns of :func:`reduction_matrix`,
+    which are orthogonal): zero for a move the constraints allow."""
+    P = reduction_matrix(atoms)
+    norms = np.asarray(P.multiply(P).sum(axis=0)).ravel()
+    flat = np.asarray(dx, dtype=float).reshape(-1)
+    free = P @ ((P.T @ flat) / np.where(norms > 0, norms, 1.0))
+    return (flat - free).reshape(-1, 3)
+
+
 class ReducedHessian:
     """``P^T H P`` (n, n) for a fixed reduction P (3N, n), by one sparse product with
     H's values: which entries of H add (with which signs) into which entry of the

@@ -184,6 +184,12 @@ class Scene(ABC):
     starts: ClassVar[tuple] = ("flat",)
     #: quantities a series may hold (name -> Target)
     targets: ClassVar[dict] = {}
+    #: parameters :meth:`apply` moves a state to in place (the calculator's and the
+    #: terms': a load, a thickness, a potential's position).  A study continuing along
+    #: any other parameter builds the sheet anew and carries the free coordinates over
+    #: (:func:`~.continuation.continued`): what :meth:`build` alone sets (a boundary
+    #: displacement, a twist) is never silently kept from the last point.
+    in_place: ClassVar[frozenset] = frozenset()
     #: coarser levels a cold start relaxes first by default (:mod:`.multilevel`;
     #: needs :meth:`coarser` and :meth:`prolong`)
     coarse_levels: ClassVar[int] = 0

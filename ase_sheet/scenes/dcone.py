@@ -58,6 +58,8 @@ class DConeScene(Scene):
     summary = "a d-cone: a disc pushed at its centre into a circular ring"
     log_parameters = frozenset({"thickness", "depth"})
     starts = ("cone",)
+    # apply() moves the held centre to a new depth; the ring and the constants
+    in_place = frozenset({"depth", "support", "thickness", "tube", "stiffness", "k"})
 
     radius: float = parameter(24.0, "disc radius R_p (a)", minimum=2.0)
     support: float = parameter(16.0, "ring radius R (a), below the disc's", minimum=1.0)

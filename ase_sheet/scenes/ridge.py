@@ -67,6 +67,8 @@ class RidgeScene(Scene):
     summary = "a stretching ridge: a sheet held in a frame folded through an angle"
     log_parameters = frozenset({"thickness", "angle"})
     starts = ("fold",)
+    # apply() turns the frame to a new angle
+    in_place = frozenset({"angle", "thickness", "k"})
 
     length: float = parameter(48.0, "ridge length X between the vertices (a)", minimum=4.0)
     width: float = parameter(48.0, "sheet width across the ridge (a)", minimum=4.0)

@@ -45,6 +45,10 @@ def hold(
         raise ValueError(f"{scene.name}: cannot hold {quantity!r} (targets: "
                          f"{', '.join(scene.targets) or 'none'})")
     name = spec.parameter
+    if name not in type(scene).in_place:  # a trial moves the state by apply() alone
+        raise ValueError(f"{scene.name}: holding {quantity} adjusts {name}, which is not "
+                         f"in {type(scene).__name__}.in_place: declare it there if apply() "
+                         "moves a state to a new value")
     opts = dict(options or {})
     history: list[dict] = []
     x = float(getattr(scene, name))

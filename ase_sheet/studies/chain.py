@@ -29,6 +29,7 @@ from ase import Atoms
 from ..compat import row_scene
 from ..relaxation import ConvergenceWarning, relax
 from ..scenes import scene_class, scene_of
+from ..scenes.continuation import continued
 from ..scenes.multilevel import cold_relax
 from ..scenes.target import hold, secant_slope
 from .series import Series, coordinates, run_order
@@ -66,11 +67,9 @@ def advance(
     options = dict(options or {})
     subs = 0
     scene0 = scene_of(previous)
+    scene1 = scene0.replace(**{k: float(v) for k, v in target.items()})
     for pos in ([start] if start is not None else []) + [previous.positions]:
-        atoms = previous.copy()
-        atoms.info = {k: v for k, v in previous.info.items() if k != "relaxation"}
-        atoms.positions = pos
-        scene0.replace(**{k: float(v) for k, v in target.items()}).apply(atoms)
+        atoms = continued(scene1, previous, pos)
         result, check = _relax(atoms, fmax, options, certify)
         subs += 1
         if result.converged and check.ok:

@@ -83,14 +83,15 @@ def check_store(url: str, create: bool = True, folder=None) -> None:
 
 
 def check_row(row, url: str = "the store"):
-    """``row`` if it is a usable stored state: finite positions and stored energy;
+    """``row`` if it is a usable stored state: finite positions and stored energies;
     else :class:`StoreError` naming it and how to have it recomputed.  A damaged row is
     never read as a finished (or converged) point."""
     point = f"{row.get('series', '?')}#{row.get('index', '?')}"
-    energy = row.get("energy_total")
     bad = []
-    if not (isinstance(energy, (int, float)) and math.isfinite(energy)):
-        bad.append(f"energy_total {energy!r}")
+    for key in ("energy_total", "energy"):  # the study's and the calculator's, if stored
+        value = row.get(key)
+        if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value)):
+            bad.append(f"{key} {value!r}")
     if not np.all(np.isfinite(row.positions)):
         bad.append("non-finite positions")
     if bad:

@@ -75,6 +75,8 @@ class CrescentScene(Scene):
     summary = "the isolated crescent (paper Sec. III): a hexagon held by six potentials"
     log_parameters = frozenset({"thickness", "amplitude"})
     starts = ("cone", "dents")
+    # the potentials and the sheet's constants; the mesh parameters need a new sheet
+    in_place = frozenset({"thickness", "separation", "amplitude", "xi", "k"})
     targets = {"beta": Target("amplitude", slope=0.075, tol=0.005, transform=pi_minus,
                               help="the deformation angle (rad)", bounds=(0.0, math.pi),
                               difference=pi_minus_ratio)}
