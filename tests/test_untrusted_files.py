@@ -175,3 +175,30 @@ def test_a_file_naming_the_command_line_module_runs_nothing(tmp_path, monkeypatc
     importlib.import_module("ase_sheet.cli.__main__")
     assert not (tmp_path / "ran.traj").exists()
     sys.modules.pop("ase_sheet.cli.__main__", None)
+
+
+def test_a_packed_array_is_never_inflated_beyond_its_claim(tmp_path):
+    """A 4 MiB .traj whose packed weights inflated to 3 GiB took analyze to 3.15 GiB
+    resident.  The claim is checked against the sheet before anything is inflated, and
+    the inflation stops at the claim."""
+    import base64
+    import zlib
+
+    from ase_sheet.analysis.state import StateError, load_state
+    from ase_sheet.terms import PACKED, unpack_array
+
+    bomb = base64.b64encode(zlib.compress(bytes(2**28), 9)).decode()  # 256 MiB of zeros
+    with pytest.raises(ValueError, match="holds more"):  # claims 10 numbers
+        unpack_array({PACKED: bomb, "size": 10})
+    honest = {PACKED: base64.b64encode(zlib.compress(bytes(80))).decode(), "size": 10}
+    assert unpack_array(honest).shape == (10,)  # the control
+    params = dict(SheetCalculator(thickness=0.1).todict())
+    params["potentials"] = [{"name": "RepulsivePotential", "module": "ase_sheet.terms",
+                             "kwargs": {"center": [0, 0, 2], "amplitude": 1e-3,
+                                        "weights": {PACKED: bomb, "size": 2**25}}}]
+    atoms = hexagonal_sheet(3)
+    atoms.calc = _Crafted(atoms, params)
+    with Trajectory(str(tmp_path / "bomb.traj"), "w") as traj:
+        traj.write(atoms)
+    with pytest.raises(StateError, match="claims 33554432 numbers; this sheet stores at most"):
+        load_state(tmp_path / "bomb.traj")

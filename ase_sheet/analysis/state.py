@@ -18,6 +18,7 @@ from ..convergence import convergence_of
 from ..io import read_row
 from ..mesh.lattice import INFO_KEY, Topology
 from ..mesh.refinement import triangle_sides
+from ..terms import PACKED_PER_NODE, check_packed
 from .curvature import triangle_curvatures
 
 
@@ -83,6 +84,7 @@ def load_state(source, frame: int = -1) -> Atoms:
         raise StateError(f"{where}: a bond is {worst:.3g} times its rest length: the frame "
                          "is corrupted (or the state exploded)")
     try:
+        check_packed(params, PACKED_PER_NODE * len(atoms), where)
         atoms.calc = SheetCalculator.from_parameters(params)
     except (TypeError, ValueError) as exc:
         raise StateError(f"{where}: its calculator parameters are not usable: {exc}") from exc

@@ -23,6 +23,7 @@ from ..calculator import SheetCalculator
 from ..compat import row_scene, row_search
 from ..io import read_row, write_row
 from ..scenes import scene_class, scene_of
+from ..terms import PACKED_PER_NODE, check_packed
 
 #: The metadata key of the study a store belongs to (:meth:`StudyStore.claim`).
 LABEL = "ase_sheet_study"
@@ -207,6 +208,8 @@ class StudyStore:
         """The stored state with its calculator and scene record rebuilt (ready to
         continue from)."""
         atoms = read_row(row)
+        check_packed(row.calculator_parameters, PACKED_PER_NODE * len(atoms),
+                     f"{self.url}: row {row.id}")
         atoms.calc = SheetCalculator.from_parameters(row.calculator_parameters)
         rec = row_scene(row)
         cls = scene_class(rec["name"], rec["module"])

@@ -15,7 +15,9 @@ from __future__ import annotations
 from ..faults import TermError
 from .base import (
     PACKED,
+    PACKED_PER_NODE,
     ExternalTerm,
+    check_packed,
     check_terms,
     coupling_matrix,
     external_energy_forces,
@@ -39,10 +41,11 @@ for _cls in (RepulsivePotential, PlaneWall, SphereIndenter, RingSupport, BodyFor
     register_term(_cls)
 
 __all__ = [
-    "PACKED", "BodyForce", "DeadPressure", "ExternalTerm", "LineSupport", "PairSpring",
+    "PACKED", "PACKED_PER_NODE", "BodyForce", "DeadPressure", "ExternalTerm", "LineSupport",
+    "PairSpring",
     "PlaneWall", "PointForce",
     "RepulsivePotential",
-    "RingSupport", "SphereIndenter", "TermError", "check_terms", "coupling_matrix",
+    "RingSupport", "SphereIndenter", "TermError", "check_packed", "check_terms", "coupling_matrix",
     "external_energy_forces", "node_block_triplets", "pack_array", "register_term",
     "stored_form", "term_from_dict", "unpack_array",
 ]

@@ -118,13 +118,46 @@ def pack_array(values: np.ndarray) -> dict[str, Any]:
 
 def unpack_array(stored) -> np.ndarray:
     """The array :func:`pack_array` stored, or ``stored`` itself as floats (a list: the
-    form written before packing existed)."""
+    form written before packing existed).  The packed bytes are inflated only up to the
+    size the record claims: a crafted record cannot make a small file a huge array."""
     if isinstance(stored, dict) and PACKED in stored:
-        out = np.frombuffer(zlib.decompress(base64.b64decode(stored[PACKED])), dtype="<f8")
-        if out.size != stored.get("size", out.size):
-            raise ValueError(f"a packed array of {stored['size']} numbers holds {out.size}")
-        return out.astype(float)
+        size = stored.get("size")
+        if isinstance(size, bool) or not isinstance(size, int) or size < 0:
+            raise ValueError(f"a packed array needs its size (a count >= 0), got {size!r}")
+        try:
+            inflate = zlib.decompressobj()
+            raw = inflate.decompress(base64.b64decode(stored[PACKED]), 8 * size + 1)
+        except (zlib.error, ValueError, TypeError) as exc:
+            raise ValueError(f"a packed array that does not decode: {exc}") from None
+        if len(raw) != 8 * size or inflate.unconsumed_tail or not inflate.eof:
+            held = "more" if len(raw) > 8 * size else f"{len(raw) / 8:g}"
+            raise ValueError(f"a packed array of {size} numbers holds {held}")
+        return np.frombuffer(raw, dtype="<f8").astype(float)
     return np.array(stored, dtype=float)
+
+
+#: Numbers a sheet of N nodes may store in one array: per node, per coordinate, per bond
+#: or hinge (about 3N each), with room to spare.
+PACKED_PER_NODE = 10
+
+
+def check_packed(record, limit: int, where: str = "the record") -> None:
+    """Refuse (ValueError) any packed array in ``record`` (nested dicts and lists, e.g.
+    a calculator's parameters) that claims more than ``limit`` numbers: checked before
+    anything is inflated (a sheet of N nodes stores per-node or per-bond values)."""
+    stack = [record]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, dict):
+            if PACKED in item:
+                size = item.get("size")
+                if not isinstance(size, int) or isinstance(size, bool) or not 0 <= size <= limit:
+                    raise ValueError(f"{where}: a packed array claims {size!r} numbers; "
+                                     f"this sheet stores at most {limit}")
+                continue
+            stack.extend(item.values())
+        elif isinstance(item, (list, tuple)):
+            stack.extend(item)
 
 
 def _checked_vector(name: str, value, unit: bool = False) -> np.ndarray:
