@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 import os
 
+from .faults import SettingError
+
 #: Peak bytes per node of building a hexagonal lattice sheet (nodes, triangles, bonds,
 #: hinges and the Atoms), with a margin over the measured 1.3 kB.
 BUILD_BYTES_PER_NODE = 2000
@@ -58,7 +60,8 @@ def available_bytes() -> int:
         except ValueError:
             value = math.nan
         if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"ASE_SHEET_MEMORY_GIB must be a positive number, got {given!r}")
+            raise SettingError(f"ASE_SHEET_MEMORY_GIB must be a positive number of GiB, "
+                               f"got {given!r}")
         return int(value * 2**30)
     try:
         with open("/proc/meminfo") as fd:

@@ -33,6 +33,18 @@ CORE_PARAMETERS: dict[str, Any] = {
 }
 
 
+def sheet_calculator(atoms: Atoms, what: str) -> SheetCalculator:
+    """``atoms.calc`` if it is a :class:`SheetCalculator`, else ValueError saying that
+    ``what`` (e.g. "lowest_modes") needs one and how to get it."""
+    calc = atoms.calc
+    if not isinstance(calc, SheetCalculator):
+        got = "no calculator" if calc is None else f"a {type(calc).__name__}"
+        raise ValueError(f"{what} needs atoms with a SheetCalculator, these have {got} "
+                         "(ase_sheet.analysis.state.load_state(path) rebuilds it from a "
+                         "stored state)")
+    return calc
+
+
 class SheetCalculator(Calculator):
     r"""Springs, dihedral bending and external terms on a triangulated sheet.
 

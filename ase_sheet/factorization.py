@@ -21,6 +21,7 @@ import zlib
 import numpy as np
 import scipy.sparse as sp
 
+from .faults import SettingError
 from .pardiso import NotPositiveDefinite, Pardiso, mkl, mkl_threads
 
 __all__ = ["BACKEND_VARIABLE", "BACKENDS", "Factor", "Factorizer", "PatternError",
@@ -30,6 +31,10 @@ __all__ = ["BACKEND_VARIABLE", "BACKENDS", "Factor", "Factorizer", "PatternError
 #: fastest available (PARDISO where MKL loads, else SuperLU).
 BACKEND_VARIABLE = "ASE_SHEET_FACTORIZATION"
 BACKENDS = ("pardiso", "superlu")
+
+
+class BackendMissing(SettingError, RuntimeError):
+    """The backend asked for does not load here."""
 
 
 class PatternError(ValueError):
@@ -97,10 +102,10 @@ def default_backend() -> str:
     asked = os.environ.get(BACKEND_VARIABLE, "").strip().lower()
     if asked:
         if asked not in BACKENDS:
-            raise ValueError(f"{BACKEND_VARIABLE}={asked!r}: choose one of {BACKENDS}")
+            raise SettingError(f"{BACKEND_VARIABLE}={asked!r}: choose one of {BACKENDS}")
         if asked not in available_backends():
-            raise RuntimeError(f"{BACKEND_VARIABLE}={asked!r}, but MKL's libmkl_rt does not "
-                               "load here: pip install mkl, or unset the variable")
+            raise BackendMissing(f"{BACKEND_VARIABLE}={asked!r}, but MKL's libmkl_rt does "
+                                 "not load here: pip install mkl, or unset the variable")
         return asked
     return available_backends()[0]
 

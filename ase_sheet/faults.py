@@ -1,10 +1,15 @@
-"""What can go wrong in an evaluation, and how it is named: non-finite positions, a
+"""What can go wrong, and how it is named: an unusable setting, non-finite positions, a
 term that returns non-finite forces, a degenerate state (lattice units)."""
 
 from __future__ import annotations
 
 import numpy as np
 from ase import Atoms
+
+
+class SettingError(ValueError):
+    """An environment variable of ase_sheet's whose value cannot be used (the message
+    names the variable and what it takes); the command line says it in one line."""
 
 
 class TermError(ValueError):

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 from ase import Atoms
 
+from .calculator import sheet_calculator
 from .factorization import Factorizer, factorizer_for
 from .linalg import PIVOT_FLOOR, ReducedHessian, order_for, reduction_matrix, shifted
 
@@ -33,6 +34,23 @@ from .linalg import PIVOT_FLOOR, ReducedHessian, order_for, reduction_matrix, sh
 #: rigid motions come out at ~1e-16 of it; the standard crescent's softest mode is
 #: 7e-9 of it (docs/guide/modes.md), real and resolved.
 RELATIVE_TOL = 1e-12
+
+#: ARPACK's restarts at most (each up to 2k + 8 solves; relax()'s verdict on the standard
+#: state takes 13 solves in all): a deep saddle of a flat annulus whose shift lay far
+#: below its lowest eigenvalue once iterated for over 400 s.
+ARPACK_MAXITER = 300
+
+#: Seconds the Lanczos run of one verdict may take (:func:`lowest_modes`).
+MODES_TIME_LIMIT = 120.0
+
+
+class _Unresolved(RuntimeError):
+    """Lanczos stopped at its bound; ``index``: the inertia's count, known already."""
+
+    def __init__(self, message: str, index: int | None):
+        super().__init__(message)
+        self.index = index
+
 
 RIGID_MOTIONS = ("translation x", "translation y", "translation z",
                  "rotation about x", "rotation about y", "rotation about z")
@@ -111,18 +129,26 @@ def _factor(factorizer: Factorizer, A: sp.csr_matrix):
 
 
 def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
-                 order: np.ndarray | None = None) -> Verdict:
+                 order: np.ndarray | None = None,
+                 time_limit: float = MODES_TIME_LIMIT) -> Verdict:
     """The verdict on ``atoms`` (its SheetCalculator's exact Hessian) from its ``k``
     lowest eigenpairs in the constraints' reduced coordinates; ``tol`` (k): curvatures
     within it of zero (default :data:`RELATIVE_TOL` times the largest diagonal entry).
     Costs one factorisation of the reduced Hessian and a shift-invert Lanczos run (more
     factorisations at a saddle, to get below its lowest eigenvalue).  ``order``: a
-    fill-reducing order of the reduced coordinates to reuse (SheetNewton's ``order``)."""
+    fill-reducing order of the reduced coordinates to reuse (SheetNewton's ``order``).
+    Lanczos is bounded (:data:`ARPACK_MAXITER` restarts, ``time_limit`` seconds): past
+    either the verdict is a saddle where the inertia shows one, else undetermined, and
+    its note says why."""
     t0 = time.perf_counter()
+    sheet_calculator(atoms, "lowest_modes")
     try:
         Hr, P = reduced_hessian(atoms)
     except NotImplementedError as exc:
         return Verdict("undetermined", 0, [], [], 0.0, str(exc), time.perf_counter() - t0)
+    if Hr.shape[0] == 0:  # every coordinate fixed: nothing can move, nothing lowers E
+        return Verdict("minimum", 0, [], [], 0.0, "no free coordinates",
+                       time.perf_counter() - t0)
     M = (P.T @ P).tocsr()  # the metric of the reduced coordinates: |dx|^2 = dq^T M dq
     m = M.diagonal()
     if abs(M - sp.diags(m)).max() > 0 or not np.all(m > 0):
@@ -131,9 +157,6 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
     d = 1.0 / np.sqrt(m)
     A = (sp.diags(d) @ Hr @ sp.diags(d)).tocsr()  # eigenvalues: d^2E / |dx|^2
     n = A.shape[0]
-    if n == 0:
-        return Verdict("minimum", 0, [], [], 0.0, "no free coordinates",
-                       time.perf_counter() - t0)
     scale = float(np.abs(A.diagonal()).max()) or 1.0
     tol = RELATIVE_TOL * scale if tol is None else float(tol)
     free = _zero_modes(atoms, P, Hr, m, tol)
@@ -152,7 +175,13 @@ def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
             Z = np.linalg.qr(W, mode="complete")[0][:, W.shape[1]:]
             index = int(np.count_nonzero(np.linalg.eigvalsh(Z.T @ A.toarray() @ Z) < -tol))
     else:
-        index, vals, vecs = _lowest_sparse(atoms, P, A, tol, min(want, n - 1), order, W)
+        try:
+            index, vals, vecs = _lowest_sparse(atoms, P, A, tol, min(want, n - 1), order,
+                                               W, time_limit)
+        except _Unresolved as exc:  # the index is known; the eigenvalues are not
+            kind = "saddle" if exc.index else "undetermined"
+            return Verdict(kind, int(exc.index or 0), [], [], tol, str(exc),
+                           time.perf_counter() - t0)
         if index is None:
             return Verdict("undetermined", 0, [], [], tol, "the factorisation pivoted off "
                            "the diagonal: no inertia", time.perf_counter() - t0)
@@ -188,12 +217,12 @@ ARPACK_TOL = 1e-12
 
 
 def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order,
-                   W: np.ndarray | None = None):
+                   W: np.ndarray | None = None, time_limit: float = MODES_TIME_LIMIT):
     """(index, the ``want`` lowest eigenvalues, their vectors) of ``A``: the index from
     the inertia of A + tol I (on the complement of W's free rigid motions,
     :func:`_index_beside`), then shifts down to below the lowest eigenvalue and
     shift-invert Lanczos there; index None when the factor cannot tell."""
-    from scipy.sparse.linalg import LinearOperator, eigsh
+    from scipy.sparse.linalg import ArpackNoConvergence, LinearOperator, eigsh
 
     n = A.shape[0]
     Pc = P.tocsc()
@@ -212,11 +241,23 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
             if negatives == 0:
                 break
             sigma *= 10.0
-        op = LinearOperator((n, n), dtype=float,
-                            matvec=lambda v: lu.solve(np.asarray(v, float).ravel()))
+        deadline = time.perf_counter() + time_limit
+
+        def solve(v):
+            if time.perf_counter() > deadline:
+                raise _Unresolved(f"Lanczos stopped after {time_limit:g} s (the time "
+                                  "limit): no eigenvalues", index)
+            return lu.solve(np.asarray(v, float).ravel())
+
+        op = LinearOperator((n, n), dtype=float, matvec=solve)
         v0 = np.random.default_rng(0).standard_normal(n)  # ARPACK's own start is random
-        vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0,
-                           ncv=min(n, max(2 * want + 8, 12)), tol=ARPACK_TOL)
+        try:
+            vals, vecs = eigsh(A, k=want, sigma=sigma, which="LM", OPinv=op, v0=v0,
+                               ncv=min(n, max(2 * want + 8, 12)), tol=ARPACK_TOL,
+                               maxiter=ARPACK_MAXITER)
+        except ArpackNoConvergence:
+            raise _Unresolved(f"Lanczos did not converge in {ARPACK_MAXITER} restarts "
+                              f"(shift {sigma:.2g} k): no eigenvalues", index) from None
     finally:
         factorizer.recycle()
     order = np.argsort(vals)

@@ -6,6 +6,9 @@ theory and says where it acts."""
 
 from __future__ import annotations
 
+import math
+import numbers
+
 import numpy as np
 from ase import Atoms
 from ase.constraints import FixAtoms
@@ -23,7 +26,8 @@ def edge_rows(atoms: Atoms, rows: int = 2, where=None) -> np.ndarray:
     band has a smooth inner edge.  ``where``: None for the whole boundary, or a function
     of the positions (N, 3) -> (N,) bool picking the boundary nodes to hold from
     (``lambda p: p[:, 0] > 9``: one straight edge of a rectangle)."""
-    if int(rows) != rows or rows < 1:
+    if isinstance(rows, bool) or not isinstance(rows, numbers.Real) \
+            or not math.isfinite(rows) or int(rows) != rows or rows < 1:
         raise ValueError(f"rows must be a whole number >= 1, got {rows!r}")
     p = atoms.get_positions()[:, :2]
     edges = boundary_edges(atoms)

@@ -231,3 +231,40 @@ def test_the_dense_and_the_sparse_paths_agree(monkeypatch):
     assert dense.index == sparse.index and dense.zero_modes == sparse.zero_modes
     np.testing.assert_allclose(dense.lowest, sparse.lowest, atol=1e-10)
     assert dense.index > 0 and len(dense.lowest) == 8  # negatives found by both paths
+
+
+def _clamped_disc():
+    from ase_sheet import SheetCalculator, clamped_edge, meshes
+
+    sheet = meshes.disc(6.0)
+    sheet.set_constraint(clamped_edge(sheet))
+    sheet.calc = SheetCalculator(k=1.0, J=1.0)
+    return sheet
+
+
+def test_lanczos_is_bounded_in_time_and_restarts(monkeypatch):
+    """A verdict whose Lanczos run did not end (400 s on a deep saddle) now stops at its
+    bound and says undetermined, and why; the control: unbounded, a minimum."""
+    import scipy.sparse.linalg as spla
+
+    sheet = _clamped_disc()
+    assert lowest_modes(sheet).kind == "minimum"  # the control
+    late = lowest_modes(sheet, time_limit=0.0)
+    assert late.kind == "undetermined" and "time limit" in late.note and late.lowest == []
+
+    def never(*args, **kwargs):
+        raise spla.ArpackNoConvergence("no convergence", np.zeros(0), np.zeros((0, 0)))
+
+    monkeypatch.setattr(spla, "eigsh", never)
+    stuck = lowest_modes(sheet)
+    assert stuck.kind == "undetermined" and "did not converge in 300 restarts" in stuck.note
+
+
+def test_a_state_with_no_free_coordinates_is_a_minimum():
+    """It crashed with "zero-size array to reduction operation"."""
+    from ase.constraints import FixAtoms
+
+    sheet = _clamped_disc()
+    sheet.set_constraint(FixAtoms(indices=range(len(sheet))))
+    v = lowest_modes(sheet)
+    assert v.kind == "minimum" and v.note == "no free coordinates"

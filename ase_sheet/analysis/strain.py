@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from ase import Atoms
 
+from ..calculator import sheet_calculator
 from ..material import (
     BENDING_POISSON_RATIO,
     POISSON_RATIO,
@@ -121,7 +122,7 @@ def plane_stress(E: np.ndarray, young_2d: float, nu: float) -> np.ndarray:
 
 def _lattice_constants(atoms: Atoms) -> tuple[float, float]:
     """(k, J) of the sheet's calculator, one number each."""
-    calc = atoms.calc
+    calc = sheet_calculator(atoms, "the strain, stress and moment fields")
     k = np.atleast_1d(np.asarray(calc.parameters["k"], dtype=float))
     J = np.atleast_1d(calc.J)
     if k.size != 1 or J.size != 1:

@@ -25,13 +25,21 @@ import errno
 import sys
 import warnings
 
+from ..faults import SettingError
 from ..outputs import OutputMoved, quiet
 from ..scenes import load_plugins, registered_scenes
 from ..studies.registry import registered_studies, study_factory
-from .common import count, margin, nonnegative, positive
+from .common import checked, count, margin, positive
 from .file_commands import analyze, compare, export
 from .scene_command import add_scene_parser, relax_scene_command, scene_from_args
 from .study_command import study
+
+#: The commands that are not scenes (a scene may not take their names).
+COMMANDS = ("analyze", "study", "export", "compare")
+
+#: ``analyze --modes`` at most: the lowest modes say what a state is; past a hundred the
+#: Lanczos basis (2K + 8 vectors of the sheet) and the frames grow without telling more.
+MAX_MODES = 100
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -46,6 +54,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     sub = ap.add_subparsers(dest="command", required=True)
     scene_parsers = {}
     for name, cls in sorted(registered_scenes().items()):
+        if name in COMMANDS:
+            ap.error(f"scene {name!r} ({cls.__module__}) is named like the command "
+                     f"'ase-sheet {name}': rename the scene")
         try:
             scene_parsers[name] = add_scene_parser(sub, cls)
         except argparse.ArgumentError as exc:  # a parameter named like a command option
@@ -56,9 +67,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     z.add_argument("--no-figures", action="store_true")
     z.add_argument("--overwrite", action="store_true",
                    help="replace an earlier analysis of this file (its JSON and figures)")
-    z.add_argument("--modes", type=nonnegative, default=0, metavar="K",
+    z.add_argument("--modes", type=checked(int, lambda v: 0 <= v <= MAX_MODES,
+                                           f"an integer from 0 to {MAX_MODES}"),
+                   default=0, metavar="K",
                    help="also write the K lowest mode shapes as NAME_modes.traj (frame 0 "
-                   "the state, then the state moved along each mode)")
+                   "the state, then the state moved along each mode; at most "
+                   f"{MAX_MODES}: each costs a Lanczos vector and a frame of the sheet)")
     z.add_argument("--tip-margin", type=margin, default=4.0, help="a, left out of the beta fits")
     z.add_argument("--dent-margin", type=margin, default=4.0, help="a, around the potentials")
     st = sub.add_parser("study", help="run a stored, resumable study and write its report")
@@ -109,6 +123,9 @@ def main(argv=None) -> int:
             args = parse_args(argv)
             command = f"ase-sheet {args.command}"
             return _dispatch(args)
+    except SettingError as exc:  # an environment variable, met wherever it is read
+        print(f"{command}: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"\n{command}: interrupted (finished files are kept; a study resumes "
               "from its store)", file=sys.stderr)

@@ -32,8 +32,28 @@ def study(args) -> int:
             _check_study_memory(plan, args.workers)
     except (OutputError, StoreError, SheetTooLarge) as exc:
         return refused("study", exc)
+    args.workers = _capped_workers(args.workers, len(plan.all_series()))
     out.mkdir(exist_ok=True)
     return _run_study(args, plan, out, db)
+
+
+#: Workers per core beyond which more only contend (each relaxes a sheet and holds its
+#: factor; BLAS is held to one thread per worker).
+WORKERS_PER_CORE = 4
+
+
+def _capped_workers(workers: int | None, series: int) -> int | None:
+    """``--workers`` at most the study's series (a worker runs one series at a time) and
+    :data:`WORKERS_PER_CORE` per core, with a note when capped."""
+    if workers is None:
+        return None
+    cap = min(series, WORKERS_PER_CORE * (os.cpu_count() or 1))
+    if workers > cap:
+        why = (f"the study has {series} series, one per worker at a time" if cap == series
+               else f"{WORKERS_PER_CORE} per core on {os.cpu_count()} cores")
+        print(f"note: --workers {workers} capped at {cap} ({why})", file=sys.stderr)
+        return cap
+    return workers
 
 
 def _check_study_memory(study, workers: int | None) -> None:

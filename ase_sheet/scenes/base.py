@@ -36,6 +36,7 @@ from ase import Atoms
 
 from ..analysis.state import state_summary
 from ..calculator import SheetCalculator
+from ..faults import SettingError
 from ..trust import env_modules, named_module
 
 _SCENES: dict[str, type] = {}
@@ -70,11 +71,14 @@ def load_plugins() -> None:
     for ep in entry_points(group=ENTRY_POINTS):
         ep.load()
     for mod in env_modules():
+        if not all(part.isidentifier() for part in mod.split(".")):
+            raise SettingError(f"ASE_SHEET_MODULES / ASE_SHEET_SCENES name {mod!r}, which "
+                               "is not an absolute module name (such as mypkg.scenes)")
         try:
             importlib.import_module(mod)
-        except ImportError as exc:
-            raise ValueError(f"ASE_SHEET_MODULES / ASE_SHEET_SCENES name {mod!r}, which "
-                             f"cannot be imported ({exc})") from exc
+        except Exception as exc:  # its own error, a syntax error, a missing module
+            raise SettingError(f"ASE_SHEET_MODULES / ASE_SHEET_SCENES name {mod!r}, which "
+                               f"cannot be imported ({type(exc).__name__}: {exc})") from exc
 
 
 def registered_scenes() -> dict[str, type]:

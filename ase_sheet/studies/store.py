@@ -40,14 +40,19 @@ class StoreError(ValueError):
 def check_store(url: str, create: bool = True, folder=None) -> None:
     """Refuse a store before ASE touches it (:class:`StoreError`): a local path in a
     missing folder (``folder``: one that will be made first, accepted), a directory,
-    a suffix ASE cannot open, a file that is not SQLite or not an ase.db store, a lock
-    held elsewhere; a missing store unless ``create``.  Server URLs pass."""
+    a suffix other than .db (ASE's JSON database has no locking), a file that is not
+    SQLite or not an ase.db store, a lock held elsewhere; a missing store unless
+    ``create``.  Server URLs pass."""
     if "://" in url:
         return
     path = Path(url)
-    if path.suffix not in (".db", ".json"):
-        raise StoreError(f"{url}: a store is an ase.db file ending in .db (SQLite) or "
-                         ".json, or a server URL")
+    if path.suffix == ".json":  # ASE's JSON database: rewritten whole by every writer
+        raise StoreError(f"{url}: a study store is an SQLite file (.db) or a server URL; "
+                         "ASE's JSON database has no locking for a study's workers, "
+                         "which write at once")
+    if path.suffix != ".db":
+        raise StoreError(f"{url}: a store is an ase.db file ending in .db (SQLite), or a "
+                         "server URL")
     if path.is_dir():
         raise StoreError(f"{url} is a directory, not a store")
     if not path.exists():
@@ -111,12 +116,10 @@ class StudyStore:
 
         self.url = str(url)
         check_store(self.url, create)
-        # No ASE lock file for SQLite, which locks the database itself (ASE waits up to
-        # 20 s for it): ASE's lock file outlives a writer that is killed (SIGKILL of a
-        # study mid-write) and then blocks every later run forever.  A JSON store has
-        # no locking of its own and keeps ASE's.
-        sqlite = self.url.endswith(".db") and "://" not in self.url
-        self.db = connect(self.url, use_lock_file=not sqlite)
+        # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s for
+        # it), and ASE's lock file outlives a writer that is killed (SIGKILL of a study
+        # mid-write) and then blocks every later run forever.
+        self.db = connect(self.url, use_lock_file=False)
 
     def label(self) -> dict | None:
         """The study this store belongs to (:meth:`claim`), or None if unmarked."""

@@ -160,6 +160,16 @@ def check_packed(record, limit: int, where: str = "the record") -> None:
             stack.extend(item)
 
 
+def node_indices(nodes) -> np.ndarray:
+    """``nodes`` (an index or a list of them) as an int64 array, or ValueError naming
+    what is not a node index (a float, a bool, a number past int64)."""
+    flat = np.atleast_1d(np.asarray(nodes, dtype=object)).ravel()
+    if any(isinstance(i, bool) or not isinstance(i, numbers.Integral) for i in flat) \
+            or any(not -2**63 <= int(i) < 2**63 for i in flat):
+        raise ValueError(f"nodes must be an index or a list of indices, got {nodes!r}")
+    return np.atleast_1d(np.asarray(nodes, dtype=np.int64))
+
+
 def _checked_vector(name: str, value, unit: bool = False) -> np.ndarray:
     v = np.array(value, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):

@@ -11,6 +11,7 @@ from .base import (
     _checked_positive,
     _checked_vector,
     node_block_triplets,
+    node_indices,
     pack_array,
     unpack_array,
 )
@@ -21,7 +22,7 @@ class PointForce(ExternalTerm):
     sum_n r_n (a point load on a plate: one node; energy / length)."""
 
     def __init__(self, nodes, force):
-        self._n = np.atleast_1d(np.asarray(nodes, dtype=np.int64))
+        self._n = node_indices(nodes)
         if self._n.ndim != 1 or len(self._n) == 0:
             raise ValueError(f"nodes must be an index or a list of indices, got {nodes!r}")
         self._f = _checked_vector("force", force)
