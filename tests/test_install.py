@@ -61,3 +61,20 @@ def test_every_kernel_is_cached_outside_the_package():
         assert kernels, mod
         for k in kernels:
             assert not Path(k._cache._cache_path).is_relative_to(PACKAGE), k
+
+
+def test_a_cache_folder_that_cannot_be_made_means_no_cache_not_the_package(tmp_path):
+    """With the variable naming a plain file (or a path under one) numba fell back to
+    writing into the package's own kernels/__pycache__."""
+    plain = tmp_path / "plain"
+    plain.write_text("not a folder")
+    for var in ("ASE_SHEET_CACHE", "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"):
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("NUMBA_CACHE_DIR", "ASE_SHEET_CACHE", "XDG_CACHE_HOME")}
+        out = subprocess.run([sys.executable, "-c", COMPILE.replace(
+            "print(add_rows._cache._cache_path)", "print(forces.sum())")],
+            capture_output=True, text=True, env={**env, var: str(plain / "sub")})
+        assert out.returncode == 0 and out.stdout.strip() == "12.0", out.stderr
+        said = out.stderr.strip().splitlines()
+        assert len(said) == 1 and "compile without a cache" in said[0] and var in said[0]
+        assert _index_files(PACKAGE) == [] and not list(PACKAGE.rglob("*.nbc"))

@@ -8,7 +8,9 @@ imports as an empty namespace package.  This locator puts the cache of the kerne
 this folder under ``$ASE_SHEET_CACHE``, else ``$XDG_CACHE_HOME/ase_sheet``, else
 ``~/.cache/ase_sheet`` (one subfolder per source folder, so checkouts never share one);
 a ``NUMBA_CACHE_DIR`` the user set still wins, and other packages' functions are left
-to numba's own locators.
+to numba's own locators.  Where the folder cannot be made or written (a variable
+naming a plain file, a read-only disk), numba would fall back to ``__pycache__`` in the
+package: the kernels then compile without a cache instead (:func:`cache_problem`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,22 @@ def cache_root() -> str:
             os.path.expanduser("~"), ".cache")
         root = os.path.join(base, "ase_sheet")
     return os.path.join(root, "numba")
+
+
+def cache_problem() -> str | None:
+    """Why the kernels cannot be cached where the user said (None: they can): the
+    folder (``NUMBA_CACHE_DIR``'s, else :func:`cache_root`) cannot be made or written."""
+    root = config.CACHE_DIR or cache_root()
+    named = ("NUMBA_CACHE_DIR" if config.CACHE_DIR else
+             "ASE_SHEET_CACHE" if os.environ.get("ASE_SHEET_CACHE") else
+             "XDG_CACHE_HOME" if os.environ.get("XDG_CACHE_HOME") else "the home folder")
+    try:
+        os.makedirs(root, exist_ok=True)
+    except OSError as exc:
+        return f"{root} (from {named}) cannot be made: {exc.strerror}"
+    if not os.access(root, os.W_OK | os.X_OK):
+        return f"{root} (from {named}) is not writable"
+    return None
 
 
 class PackageCacheLocator(_Base):
