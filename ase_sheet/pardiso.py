@@ -27,8 +27,49 @@ def _mkl_library():
         except OSError:
             continue
         if hasattr(lib, "pardiso"):
-            return lib
+            return lib if _lp64(lib) and _threading(lib) else None
     return None
+
+
+#: MKL's threading layers (``MKL_Set_Threading_Layer``): Intel OpenMP, which relax()'s
+#: thread limits and ``KMP_BLOCKTIME`` are written for, or none at all.
+_INTEL, _SEQUENTIAL = 0, 1
+
+
+def _threading(lib) -> bool:
+    """Intel OpenMP as MKL's threading layer (sequential if the environment asks for
+    it): ``MKL_THREADING_LAYER=TBB`` without libtbb ended the process (oneMKL FATAL
+    ERROR).  An other layer asked for is said in one line and not used."""
+    asked = os.environ.get("MKL_THREADING_LAYER", "").strip().upper()
+    layer = _SEQUENTIAL if asked == "SEQUENTIAL" else _INTEL
+    setter = getattr(lib, "MKL_Set_Threading_Layer", None)
+    if setter is None or setter(layer) != layer:
+        sys.stderr.write("ase_sheet: MKL's threading layer cannot be set: factorising with "
+                         "SuperLU instead of PARDISO\n")
+        return False
+    if asked not in ("", "INTEL", "SEQUENTIAL"):
+        sys.stderr.write(f"ase_sheet: MKL_THREADING_LAYER={asked} not used: PARDISO runs on "
+                         "Intel OpenMP (or SEQUENTIAL)\n")
+    return True
+
+
+#: MKL's 32-bit-integer interface (``MKL_INTERFACE_LP64``), the one the binding's
+#: int32 arrays are written for.
+_LP64 = 0
+
+
+def _lp64(lib) -> bool:
+    """Set MKL's interface layer to LP64 before any other MKL call: the environment's
+    ``MKL_INTERFACE_LAYER=ILP64`` made every PARDISO call fail (error -2, its int32
+    arrays read as int64).  False, with one line saying so, where MKL refuses (another
+    layer fixed already): the caller falls back to SuperLU."""
+    setter = getattr(lib, "MKL_Set_Interface_Layer", None)
+    if setter is not None and setter(_LP64) == _LP64:
+        return True
+    layer = os.environ.get("MKL_INTERFACE_LAYER", "?")
+    sys.stderr.write(f"ase_sheet: MKL keeps its interface layer {layer}, not LP64: "
+                     "factorising with SuperLU instead of PARDISO\n")
+    return False
 
 
 _MKL: list = []  # [library or None], looked up once

@@ -231,3 +231,29 @@ def test_newton_analyses_a_new_pattern_when_a_term_adds_couplings(monkeypatch):
     b = np.ones(n)
     M = opt._M
     assert np.linalg.norm(M @ opt._lu.solve(b) - b) <= 1e-9 * np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("setting", ["MKL_INTERFACE_LAYER=ILP64", "MKL_THREADING_LAYER=TBB"])
+def test_mkl_settings_of_the_environment_cannot_break_newton(setting):
+    """``MKL_INTERFACE_LAYER=ILP64`` failed every Newton step (PARDISO error -2); a
+    threading layer whose library is missing ended the process.  The binding sets the
+    layers it needs."""
+    import os
+    import subprocess
+    import sys
+
+    from ase_sheet.factorization import available_backends
+
+    if "pardiso" not in available_backends():
+        pytest.skip("MKL does not load here")
+    code = ("from ase_sheet import meshes, SheetCalculator, clamped_edge, relax\n"
+            "from ase_sheet.factorization import default_backend\n"
+            "s = meshes.disc(8.0); s.set_constraint(clamped_edge(s))\n"
+            "s.calc = SheetCalculator(k=1, J=1, pressure=1e-4)\n"
+            "print(relax(s, log=None).status, default_backend())\n")
+    var, value = setting.split("=")
+    env = {k: v for k, v in os.environ.items() if k != "ASE_SHEET_FACTORIZATION"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, var: value}, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["converged", "pardiso"], out.stdout + out.stderr

@@ -1,9 +1,9 @@
 """Numba kernels: plain arrays in, plain arrays out, no ASE.
 
-Every kernel is compiled with ``cache=True`` (where a cache folder can be written) and allocates only scratch space outside
-its loop.  Force kernels *add* into a caller-owned ``forces`` (N, 3) array; Hessian
-kernels *add* 3x3 blocks into a CSR ``data`` array through a precomputed ``slots``
-map (see :mod:`ase_sheet.bonded.pattern`).
+Every kernel is compiled with ``cache=True`` (where a cache folder can be written) and
+allocates only scratch space outside its loop.  Force kernels *add* into a caller-owned
+``forces`` (N, 3) array; Hessian kernels *add* 3x3 blocks into a CSR ``data`` array
+through a precomputed ``slots`` map (see :mod:`ase_sheet.bonded.pattern`).
 
 Their compiled code is cached outside the package (:mod:`.cache`): a cache inside an
 installed package's folder outlives ``pip uninstall`` and turns the folder into an
