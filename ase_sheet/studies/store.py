@@ -4,8 +4,8 @@ Rows carry the atoms (with their constraints and, in ``data``, the sheet topolog
 the scene record), key-value pairs for ``ase db study.db`` listings (series, index,
 scene, its numeric parameters, what the scene's ``record`` adds (the crescent: beta,
 width, Rc1..3), energies, converged, method, wall time, code version) and the full
-measurement dict in ``data``.  Any database
-ASE supports works (a SQLite path by default, or a server URL).
+measurement dict in ``data``.  A store is an SQLite file (the default) or a PostgreSQL
+server (:mod:`.server`: safe for a study's concurrent writers).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from ..compat import row_scene, row_search
 from ..io import read_row, write_row
 from ..scenes import scene_class, scene_of
 from ..terms import PACKED_PER_NODE, check_packed
+from .server import ServerStoreError, connect_server
 
 #: The metadata key of the study a store belongs to (:meth:`StudyStore.claim`).
 LABEL = "ase_sheet_study"
@@ -119,7 +120,13 @@ class StudyStore:
         # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s for
         # it), and ASE's lock file outlives a writer that is killed (SIGKILL of a study
         # mid-write) and then blocks every later run forever.
-        self.db = connect(self.url, use_lock_file=False)
+        if "://" in self.url:
+            try:
+                self.db = connect_server(self.url)
+            except ServerStoreError as exc:
+                raise StoreError(str(exc)) from None
+        else:
+            self.db = connect(self.url, use_lock_file=False)
 
     def label(self) -> dict | None:
         """The study this store belongs to (:meth:`claim`), or None if unmarked."""
