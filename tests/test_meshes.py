@@ -244,3 +244,31 @@ def test_peak_position_on_any_spacing():
     x = np.array([-0.5, 0.1, 1.3])
     assert peak_position(x, -(x - 0.3) ** 2) == pytest.approx(0.3, abs=1e-12)
     assert peak_position(x, (x - 0.3) ** 2) == 0.1
+
+
+@pytest.mark.parametrize("half", [(30, 5), (5, 30), (3.65, 1.55), (1, 1)])
+def test_a_box_is_the_same_sheet_as_the_box_cut_from_a_hexagon(half):
+    """lattice_box builds at the box's own size what cutting it from a hexagon as wide
+    as its diagonal gave: the same nodes, order and triangles."""
+    from ase_sheet.mesh.lattice import lattice_box
+    from ase_sheet.mesh.shapes import cut
+
+    pos, tri = lattice_box(*half)
+    hexa = hexagonal_sheet(int(np.ceil(np.hypot(*half) / (np.sqrt(3) / 2))) + 2)
+    p = hexa.positions
+    inside = (np.abs(p[:, 0]) <= half[0] + 1e-9) & (np.abs(p[:, 1]) <= half[1] + 1e-9)
+    ref = cut(hexa, inside)
+    used = np.unique(tri)
+    new = -np.ones(len(pos), dtype=np.int64)
+    new[used] = np.arange(len(used))
+    assert np.array_equal(pos[used], ref.positions)
+    assert np.array_equal(new[tri], Topology.from_atoms(ref).triangles)
+
+
+def test_a_long_strip_is_built_at_its_own_size():
+    """rectangle(2000, 10) was refused as needing 29.9 GiB (cut from a hexagon of side
+    2300); rectangle(400, 10) took 14.5 s and 0.85 GiB."""
+    strip = rectangle(2000, 10)
+    assert len(strip) == 22005
+    x, y = strip.positions[:, 0], strip.positions[:, 1]
+    assert x.min() == -1000 and x.max() == 1000 and np.abs(y).max() <= 5

@@ -18,6 +18,7 @@ Nothing here goes into ``calc.todict()``: ASE writes that into every frame and d
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -199,6 +200,53 @@ def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]
         if u is not None and ul is not None:
             tris.append((n, u, ul))  # "down" triangle with its lower vertex at n
     return pos, np.array(tris, dtype=np.int64)
+
+
+def lattice_box(half_x: float, half_y: float, spacing: float = 1.0
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (N, 3) and triangles (T, 3) of the lattice nodes with |x| <= half_x and
+    |y| <= half_y (a, to 1e-9 spacings) and the triangles among them, built at the box's
+    own size: the nodes, their order and the triangles are those of the same box cut
+    from a :func:`hexagonal_sheet` (row by row, j then i), without the hexagon, whose
+    side is the box's diagonal (a strip 400 a long took 14.5 s and 0.85 GiB so)."""
+    tol = 1e-9 * spacing
+    rise = 0.5 * _SQRT3
+    top = int(math.floor((half_y + tol) / (spacing * rise))) + 1
+    j = np.arange(-top, top + 1)
+    j = j[np.abs(spacing * rise * j) <= half_y + tol]
+    lo = np.ceil(-half_x / spacing - 0.5 * j).astype(np.int64) - 1  # a node either side
+    hi = np.floor(half_x / spacing - 0.5 * j).astype(np.int64) + 1
+    count = hi - lo + 1
+    require_build(float(count.sum()), f"a lattice box of {2 * half_x:g} x {2 * half_y:g}")
+    jj = np.repeat(j, count)
+    ii = np.repeat(lo, count) + (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count,
+                                                                    count))
+    pos = np.zeros((len(ii), 3))
+    pos[:, 0] = spacing * (ii + 0.5 * jj)
+    pos[:, 1] = spacing * rise * jj
+    pos[np.abs(pos) < 1e-12 * spacing] = 0.0
+    keep = (np.abs(pos[:, 0]) <= half_x + tol) & (np.abs(pos[:, 1]) <= half_y + tol)
+    ii, jj, pos = ii[keep], jj[keep], pos[keep]
+    # each row's nodes are one run of i: node (i, j) is first[j] + i - imin[j]
+    rows, first, per_row = np.unique(jj, return_index=True, return_counts=True)
+    imin = ii[first]
+
+    def index(i, jr):
+        r = np.searchsorted(rows, jr)
+        ok = (r < len(rows))
+        r = np.minimum(r, len(rows) - 1)
+        ok &= rows[r] == jr
+        k = i - imin[r]
+        ok &= (k >= 0) & (k < per_row[r])
+        return np.where(ok, first[r] + k, -1)
+
+    n = np.arange(len(ii))
+    r, u, ul = index(ii + 1, jj), index(ii, jj + 1), index(ii - 1, jj + 1)
+    up = np.stack([n, r, u], axis=1)  # "up" triangle, counter-clockwise from +z
+    down = np.stack([n, u, ul], axis=1)  # "down" triangle with its lower vertex at n
+    both = np.stack([up, down], axis=1).reshape(-1, 3)  # per node: up, then down
+    tri = both[(both >= 0).all(axis=1)]
+    return pos, tri
 
 
 def hexagonal_sheet(side: int, spacing: float = 1.0) -> Atoms:

@@ -17,7 +17,7 @@ import numpy as np
 from ase import Atoms
 
 from ..budget import hexagon_nodes, require_build
-from .lattice import Topology, hexagonal_sheet, sheet_from_triangles
+from .lattice import Topology, hexagonal_sheet, lattice_box, sheet_from_triangles
 
 _INRADIUS = math.sqrt(3.0) / 2.0  # a hexagon's inradius per unit side
 
@@ -81,11 +81,19 @@ def rectangle(width: float, height: float, spacing: float = 1.0) -> Atoms:
     much longer) and the triangles among them; bonds along x."""
     spacing = _positive("spacing", spacing)
     width, height = _positive("width", width), _positive("height", height)
-    hexa = _lattice(math.hypot(width, height), spacing,
-                    f"rectangle({width:g}, {height:g}, spacing={spacing:g})")
-    p = hexa.positions
-    tol = 1e-9 * spacing
-    return cut(hexa, (np.abs(p[:, 0]) <= width / 2 + tol) & (np.abs(p[:, 1]) <= height / 2 + tol))
+    return _box(width / 2, height / 2, spacing)
+
+
+def _box(half_x: float, half_y: float, spacing: float) -> Atoms:
+    """The sheet of :func:`~.lattice.lattice_box`: its triangles, and the nodes they use."""
+    pos, tri = lattice_box(half_x, half_y, spacing)
+    if len(tri) == 0:
+        raise ValueError(f"a box of {2 * half_x:g} x {2 * half_y:g} a holds no triangle "
+                         f"at spacing {spacing:g}")
+    used = np.unique(tri)
+    new = -np.ones(len(pos), dtype=np.int64)
+    new[used] = np.arange(len(used))
+    return sheet_from_triangles(pos[used], new[tri])
 
 
 def boundary_edges(atoms: Atoms) -> np.ndarray:
@@ -119,14 +127,10 @@ def boat(length: float, width: float, apex_distance: float, spacing: float = 1.0
     half = k * math.sqrt(3) * spacing  # apex x on the lattice
     if not half + 2 * spacing < length / 2:
         raise ValueError("the apexes must lie inside the sheet (apex_distance < length)")
-    hexa = _lattice(math.hypot(length, width), spacing,
-                    f"boat({length:g}, {width:g}, spacing={spacing:g})")
-    p = hexa.positions
-    p[:, :2] = np.stack([-p[:, 1], p[:, 0]], axis=1)  # rotate: bonds along y
-    tol = 1e-9 * spacing
-    inside = (np.abs(p[:, 0]) <= length / 2 + tol) & (np.abs(p[:, 1]) <= width / 2 + tol)
-    sheet = cut(hexa, inside)
+    sheet = _box(width / 2, length / 2, spacing)  # turned below: bonds along y
     pos = sheet.positions.copy()
+    pos[:, :2] = np.stack([-pos[:, 1], pos[:, 0]], axis=1)
+    tol = 1e-9 * spacing
     topo = Topology.from_atoms(sheet)
     tri = topo.triangles
     cen = pos[tri].mean(axis=1)
