@@ -313,3 +313,18 @@ def test_span_keeps_the_outer_centres_where_they_are_on_a_larger_sheet():
     assert similar_scene(big, 2).info["crescent"]["span"] == 2 * y20
     with pytest.raises(ValueError, match="span"):
         crescent(side=20, separation=10.0, amplitude=0.1, span=20.0)
+
+
+@pytest.mark.parametrize("converged", [True, False])
+def test_the_tipless_warning_says_converged_only_when_it_is(converged):
+    """It called every state "this converged state", even under a NOT converged status."""
+    from ase_sheet.scenes.crescent import CrescentScene
+
+    m = {"flags": {"crescent_found": True, "sharp_tip": False, "converged": converged},
+         "beta": {"beta": 2.7, "tip_x": 20.0},
+         "width": {"tip_curvature": -0.1, "tip_x": 20.0, "width": 6.0,
+                   "fit_quality_max_b2_b3": 0.01, "tip_prominence": 1.2},
+         "crescent_radius": {"rows 1-3": 5.0}, "stretching": {"top3_share": 0.6}}
+    line = next(ln for ln in CrescentScene().describe(m) if "no sharp tip" in ln)
+    assert ("this converged state is not a crescent" in line) is converged
+    assert ("this state (not converged) is not a crescent" in line) is not converged

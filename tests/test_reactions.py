@@ -41,3 +41,20 @@ def test_the_mirror_pin_reaction_is_the_constraints_own(small_relaxed):
     assert name == "MirrorSymmetry"
     assert total[0] == pytest.approx(atoms.constraints[0].pin_reaction, rel=1e-12)
     assert np.abs(r["balance"]).max() < 1e-9
+
+
+def test_a_state_read_by_plain_ase_is_refused_not_balanced_against_nothing(tmp_path):
+    """Read by plain ASE the terms are unknown: the balance came out equal to the load,
+    as if the state were far from equilibrium, without a word."""
+    from ase.io import read, write
+
+    a = _pushed_disc()
+    relax(a, log=None, fmax=1e-10)
+    write(tmp_path / "d.traj", a)
+    plain = read(tmp_path / "d.traj")
+    with pytest.raises(ValueError, match="reactions need the external terms' forces, and "
+                                         "these atoms have a SinglePointCalculator"):
+        reactions(plain)
+    from ase_sheet.analysis.state import load_state
+
+    assert np.abs(reactions(load_state(tmp_path / "d.traj"))["balance"]).max() < 1e-9

@@ -23,6 +23,12 @@ def reactions(atoms: Atoms) -> dict:
     (``calc.get_term_forces``); ``balance`` (3,): held_total plus the terms' forces,
     ~0 at equilibrium (as large as the force residual otherwise).
     """
+    calc = atoms.calc
+    if not hasattr(calc, "get_term_forces"):  # the loads would be missing from the balance
+        got = "no calculator" if calc is None else f"a {type(calc).__name__}"
+        raise ValueError(f"reactions need the external terms' forces, and these atoms have "
+                         f"{got} (a state read by plain ASE keeps only its total forces): "
+                         "ase_sheet.analysis.state.load_state(path) rebuilds the terms")
     raw = atoms.get_forces(apply_constraint=False)
     held = atoms.get_forces() - raw
     out = []
@@ -30,11 +36,8 @@ def reactions(atoms: Atoms) -> dict:
         f = raw.copy()
         c.adjust_forces(atoms, f)
         out.append((type(c).__name__, (f - raw).sum(axis=0), f - raw))
-    calc = atoms.calc
-    terms = []
-    if hasattr(calc, "get_term_forces"):
-        terms = [(type(t).__name__, f) for t, f in zip(calc.terms, calc.get_term_forces(atoms),
-                                                      strict=True)]
+    terms = [(type(t).__name__, f) for t, f in zip(calc.terms, calc.get_term_forces(atoms),
+                                                  strict=True)]
     term_total = np.sum([f for _, f in terms], axis=0) if terms else np.zeros(3)
     return {"constraints": out, "held": held, "held_total": held.sum(axis=0), "terms": terms,
             "balance": held.sum(axis=0) + term_total}

@@ -324,9 +324,11 @@ class CrescentScene(Scene):
                      f"width {w['width']:.3f} a; max |b2|,|b3| = "
                      f"{w['fit_quality_max_b2_b3']:.1e}")
         if not flags.get("sharp_tip", True):
+            state = ("this converged state" if flags.get("converged")
+                     else "this state (not converged)")
             lines.append(
                 f"warning: no sharp tip (|C_tip| is {w['tip_prominence']:.1f}x the median "
-                "|C_par| along the line): this converged state is not a crescent, and its "
+                f"|C_par| along the line): {state} is not a crescent, and its "
                 "'width' and R_c measure nothing")
         if not flags.get("lattice_resolved", True):
             lines.append(
