@@ -299,3 +299,25 @@ def test_a_coarse_state_with_its_tip_disc_carries_the_disc_onto_the_fine_lattice
     made = np.setdiff1d(np.flatnonzero(kink), fi)
     assert len(made) > 0
     assert np.abs(out.positions[made, 2] + 2 * np.abs(flat_f[made, 0] / 2 - 11.0)).max() > 1e-3
+
+
+def test_a_command_stops_where_the_coarse_level_escaped(monkeypatch, tmp_path, capsys):
+    """``crescent --side 120`` alone ran 8 min after its coarse level had escaped in
+    9.6 s, and escaped the same way.  The command now stops at the coarse level with
+    the reason and the scaled scene to try; the library's cold start (the control,
+    above) still falls back to the fine scene's own start."""
+    from ase_sheet.cli import main
+    from ase_sheet.scenes.multilevel import ColdStartStopped
+
+    monkeypatch.setattr(crescent_levels, "MIN_COARSE_SIDE", 10)
+    scene = CrescentScene.create(side=20, separation=10.0, amplitude=0.003)
+    with pytest.raises(ColdStartStopped, match="escaped") as stopped:
+        multilevel_start(scene, 2, stop_on_escape=True)
+    assert stopped.value.report[0]["nodes"] == 331 and not stopped.value.check.branch
+    out = tmp_path / "c.traj"
+    code = main(["crescent", "--side", "20", "--separation", "10", "--amplitude", "0.003",
+                 "--coarse-levels", "1", "-o", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "the cold start stopped at level 1 (" in err
+    assert "nothing written" in err and "Traceback" not in err and not out.exists()
+    assert "the standard scene scaled to side 20 (lengths x 0.3333" in err

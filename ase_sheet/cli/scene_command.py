@@ -19,7 +19,7 @@ from ..modes import verdict_line
 from ..outputs import OutputError, check_output, check_outputs, write_text
 from ..relaxation import METHODS, ConvergenceWarning, Recording
 from ..scenes import ParameterError, hold, scene_of
-from ..scenes.multilevel import cold_relax, levels_of
+from ..scenes.multilevel import ColdStartStopped, cold_relax, levels_of
 from .common import checked, finite, nonnegative, positive, refused
 
 
@@ -77,10 +77,16 @@ def _relax_scene(args, scene, out: Path, json_path: Path) -> int:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)  # reported below instead
-        atoms, result, check, coarse, (history, search_error) = cold_relax(
-            scene, levels, args.start, prepare=prepare, log=log, method=args.method,
-            fmax=args.fmax,
-            trajectory=Recording(str(out), overwrite=args.overwrite, checked=True))
+        try:
+            atoms, result, check, coarse, (history, search_error) = cold_relax(
+                scene, levels, args.start, prepare=prepare, log=log, method=args.method,
+                fmax=args.fmax, stop_on_escape=True,
+                trajectory=Recording(str(out), overwrite=args.overwrite, checked=True))
+        except ColdStartStopped as exc:  # the fine sheet would end the same way
+            advice = scene.advice()
+            print(f"ase-sheet {scene.name}: {exc}; nothing written"
+                  + (f"\n{advice}" if advice else ""), file=sys.stderr)
+            return 1
     scene = scene_of(atoms)  # a held quantity moved a parameter
     measurements, error = None, None
     if check.ok or check.branch:
@@ -144,6 +150,8 @@ def _print_outcome(scene, result, check, coarse, measurements, error, held, sear
     if search_error:
         print(f"holding {', '.join(held)} failed: {search_error}")
     print(f"{scene.name}: {check.message}")
+    if not (check.ok or check.branch) and scene.advice():
+        print(f"note: {scene.advice()}")
     if coarse and "fine_check" in coarse[-1]:
         print(f"(relaxed from the start state: from the coarser level the state failed the "
               f"check: {coarse[-1]['fine_check']})")

@@ -299,6 +299,11 @@ class Scene(ABC):
         (default: none beyond the energies)."""
         return []
 
+    def advice(self) -> str:
+        """What to set where this scene's defaults may not make a working scene (the CLI
+        says it when a state escapes the scene); default: nothing."""
+        return ""
+
     def headline(self, measurements: dict) -> str:
         """The measurement a progress line shows (default: none)."""
         return ""

@@ -36,6 +36,16 @@ COARSE_FMAX = 1e-6
 COARSE_OPTIONS = {"shift_bound": True}
 
 
+class ColdStartStopped(RuntimeError):
+    """A coarse level's state escaped its scene (neither the scene's state nor another
+    branch of it): the finer sheet, the same physical scene from the same start, would
+    end the same way (``report``: :func:`multilevel_start`'s, ``check``: the level's)."""
+
+    def __init__(self, message: str, report: list, check: SceneCheck):
+        super().__init__(message)
+        self.report, self.check = report, check
+
+
 def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
     """``[scene, scene.coarser(), ...]`` with ``levels`` coarser scenes; when the scene
     offers fewer, ValueError naming how many (``at_most``: the ones it offers)."""
@@ -54,7 +64,8 @@ def levels_of(scene: Scene, levels: int, at_most: bool = False) -> list[Scene]:
 
 
 def multilevel_start(scene: Scene, levels: int, start: str | None = None,
-                     fmax: float = COARSE_FMAX, log=None) -> tuple[Atoms, list[dict]]:
+                     fmax: float = COARSE_FMAX, log=None, stop_on_escape: bool = False
+                     ) -> tuple[Atoms, list[dict]]:
     """A start for ``scene``: its ``levels`` coarser scenes relaxed in turn from the
     coarsest one's ``start`` (Newton with relax()'s L-BFGS prelude on the coarsest,
     plain Newton after each prolongation, each with the level's ``coarse_options``) to
@@ -65,6 +76,10 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
     coarse level (nodes, status, energy, steps, wall time, the check's verdict).  When
     a level's state fails its scene's check, the report says so and ``atoms`` is
     ``scene.build(start)`` instead: a coarse branch must not choose the fine one.
+    With ``stop_on_escape``, a coarsest level that escaped (its check neither ok nor a
+    branch) raises :class:`ColdStartStopped` instead: it is the similar scene from the
+    same start, within the range its :meth:`~.base.Scene.coarser` keeps faithful, so
+    the finer sheet would escape too (``ase-sheet crescent --side 120`` ran 8 min so).
     """
     chain = levels_of(scene, levels)
     if levels == 0:
@@ -89,6 +104,11 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
             log.write(f"level {levels - depth} ({len(atoms)} nodes): {result.status}, "
                       f"E {result.energy:.10e}, {check.message}, "
                       f"{report[-1]['wall_time']:.1f} s\n")
+        if not check.ok and not check.branch and stop_on_escape and depth == 0:
+            raise ColdStartStopped(
+                f"the cold start stopped at level {levels - depth} ({len(atoms)} nodes, "
+                f"{report[-1]['wall_time']:.1f} s): {check.message}; the finer sheet is the "
+                "same scene from the same start and would end so too", report, check)
         if not check.ok:
             report[-1]["dropped"] = True
             if log is not None:
@@ -99,7 +119,8 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
 
 def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None, *,
                prepare=None, check_options: dict | None = None, log=None,
-               **relax_options) -> tuple[Atoms, RelaxResult, SceneCheck, list[dict], object]:
+               stop_on_escape: bool = False, **relax_options
+               ) -> tuple[Atoms, RelaxResult, SceneCheck, list[dict], object]:
     """Relax ``scene`` from scratch: from ``levels`` coarser levels (None: the scene's
     default :attr:`~.base.Scene.coarse_levels`, at most what it offers; 0: from
     ``start``), without the L-BFGS prelude after a prolongation (measured on the
@@ -107,7 +128,7 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
     ``prepare(atoms)``, if given, runs before the relaxation (e.g. holding a quantity)
     and its return value is passed back; ``relax_options`` go to :func:`relax`,
     ``check_options`` to the scene's check, ``log`` (a stream, None: quiet) gets every
-    level's progress.
+    level's progress; ``stop_on_escape``: :func:`multilevel_start`'s.
 
     Returns ``(atoms, result, check, coarse, prepared)``; ``coarse`` is
     :func:`multilevel_start`'s report, its last entry with ``"fine_check"`` when the
@@ -122,7 +143,8 @@ def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None
         if not rec.checked:
             check_output(rec.path, rec.overwrite)
         relax_options["trajectory"] = replace(rec, checked=True)
-    atoms, coarse = multilevel_start(scene, levels, start, log=log)
+    atoms, coarse = multilevel_start(scene, levels, start, log=log,
+                                     stop_on_escape=stop_on_escape)
     from_coarse = bool(coarse) and not coarse[-1].get("dropped")
 
     def once(atoms, prelude, **again):

@@ -346,6 +346,16 @@ class CrescentScene(Scene):
                      f"{100 * m['stretching']['top3_share']:.1f} % of the stretching energy")
         return lines
 
+    def advice(self) -> str:
+        """The standard scene (side 60) scaled to this side, as its coarser levels are
+        (every length times f = side / 60, A times f^8: :mod:`.levels`)."""
+        if self.side == 60:
+            return ""
+        f = self.side / 60
+        return (f"the standard scene scaled to side {self.side} (lengths x {f:.4g}, A x "
+                f"{f:.4g}^8): --thickness {0.102 * f:.4g} --separation {30 * f:.4g} "
+                f"--amplitude {f**8:.4g} --xi {f:.4g}")
+
     def headline(self, m: dict) -> str:
         b = m.get("beta", {}).get("beta", float("nan"))
         w = m.get("width", {}).get("width", float("nan"))
