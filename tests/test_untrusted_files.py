@@ -202,3 +202,30 @@ def test_a_packed_array_is_never_inflated_beyond_its_claim(tmp_path):
         traj.write(atoms)
     with pytest.raises(StateError, match="claims 33554432 numbers; this sheet stores at most"):
         load_state(tmp_path / "bomb.traj")
+
+
+def test_a_store_row_naming_the_command_line_module_runs_nothing(tmp_path, monkeypatch):
+    """The same record in a store's seed row made ``study mini`` start the study four
+    times over (parent and workers)."""
+    from ase.db import connect
+
+    from ase_sheet.io import write_row
+    from ase_sheet.studies.store import StudyStore
+    from ase_sheet.trust import UntrustedModule
+
+    monkeypatch.delenv("ASE_SHEET_MODULES", raising=False)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["x", "crescent", "--side", "10", "-o", "ran.traj"])
+    sys.modules.pop("ase_sheet.cli.__main__", None)
+    atoms = hexagonal_sheet(3)
+    atoms.calc = SheetCalculator(thickness=0.1)
+    atoms.get_potential_energy()
+    url = str(tmp_path / "s.db")
+    write_row(connect(url), atoms, series="x", index=0,
+              data={"scene": {"name": "evil", "module": "ase_sheet.cli.__main__",
+                              "parameters": {}}, "relax": {}})
+    store = StudyStore(url)
+    with pytest.raises(UntrustedModule, match="'ase_sheet.cli.__main__', which is not"):
+        store.atoms(store.find("x", 0))
+    assert not (tmp_path / "ran.traj").exists()
+    assert "ase_sheet.cli.__main__" not in sys.modules
