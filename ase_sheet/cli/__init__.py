@@ -133,8 +133,9 @@ def main(argv=None) -> int:
     except OSError as exc:
         if exc.errno not in _WRITE_ERRORS:
             raise
-        print(f"{command}: error: cannot write {exc.filename or ''}: {exc.strerror} "
-              "(files written before are kept)", file=sys.stderr)
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"{command}: error: cannot write{where}: {exc.strerror} (files written "
+              "before are kept; a study resumes from its store)", file=sys.stderr)
         return 2
     finally:
         sys.stdout.flush()
