@@ -102,3 +102,28 @@ def test_point_force_nodes_must_be_indices(nodes):
     with pytest.raises(ValueError, match="nodes must be an index or a list of indices"):
         PointForce(nodes, (0, 0, 1))
     assert PointForce([1, 2], (0, 0, 1)).nodes.tolist() == [1, 2]  # the control
+
+
+def test_a_missing_frame_is_named_with_the_frames_there(small_crescent_run, capsys):
+    path, _, _ = small_crescent_run
+    assert main(["analyze", str(path), "--frame", "99", "--no-figures"]) == 2
+    err = capsys.readouterr().err
+    assert "has no frame 99: it holds" in err and "StopIteration" not in err
+
+
+@pytest.mark.parametrize("url, said", [
+    ("mysql://someone@127.0.0.1/x", "mysql:// is not supported"),
+    ("postgresql://nobody@127.0.0.1:1/x", None)])
+def test_a_server_store_is_checked_before_any_work(url, said, tmp_path, capsys):
+    """It was refused only once the study had started (and in several lines)."""
+    if said is None:
+        try:
+            import ase_db_backends.postgresql  # noqa: F401
+            import psycopg2  # noqa: F401
+            said = "the server does not answer"
+        except ImportError:
+            said = "pip install 'ase_sheet[server]'"
+    assert main(["study", "mini", "--db", url, "--out", str(tmp_path / "o")]) == 2
+    cap = capsys.readouterr()
+    assert said in cap.err and len(cap.err.strip().splitlines()) == 1, cap.err
+    assert "series" not in cap.out  # nothing started

@@ -52,6 +52,10 @@ def load_state(source, frame: int = -1) -> Atoms:
         try:
             atoms = ase.io.read(str(source), index=frame)
         except Exception as exc:  # ASE raises many types for a damaged file
+            frames = _frames(source)
+            if frames is not None and not -frames <= frame < frames:
+                raise StateError(f"{source} has no frame {frame}: it holds {frames} "
+                                 f"(0 to {frames - 1}, or -1 for the last)") from None
             raise StateError(
                 f"cannot read {where}: {type(exc).__name__}: {exc} "
                 "(truncated, corrupted or not a trajectory)"
@@ -89,6 +93,17 @@ def load_state(source, frame: int = -1) -> Atoms:
     except (TypeError, ValueError) as exc:
         raise StateError(f"{where}: its calculator parameters are not usable: {exc}") from exc
     return atoms
+
+
+def _frames(path) -> int | None:
+    """How many frames the .traj at ``path`` holds (None where that cannot be told)."""
+    from ase.io.trajectory import Trajectory
+
+    try:
+        with Trajectory(str(path)) as traj:
+            return len(traj)
+    except Exception:  # not a readable .traj: the caller says so
+        return None
 
 
 def to_json(result: dict) -> str:

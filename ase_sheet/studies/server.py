@@ -25,33 +25,44 @@ class ServerStoreError(ValueError):
     """A server URL this package cannot use as a study store (the message says why)."""
 
 
-def connect_server(url: str, **options):
-    """An ase.db connection to the PostgreSQL database at ``url`` whose writes are safe
-    from several processes at once; :class:`ServerStoreError` for another server or a
-    missing backend."""
+#: Seconds a server has to answer before the store is refused.
+CONNECT_TIMEOUT = 10
+
+
+def check_server(url: str):
+    """Refuse (:class:`ServerStoreError`, one line) a server store that cannot be used:
+    not PostgreSQL, its backend not installed, the server not answering.  Returns an
+    open connection (psycopg2) to the database; the caller closes it."""
     if not url.startswith(SCHEMES):
         scheme = url.split("://", 1)[0]
         raise ServerStoreError(f"{url}: a study store on a server is PostgreSQL "
                                f"(postgresql://...); {scheme}:// is not supported")
     try:
-        from ase_db_backends.postgresql import PostgreSQLDatabase
+        import ase_db_backends.postgresql  # noqa: F401
+        import psycopg2
     except ImportError as exc:
         raise ServerStoreError(f"{url}: a PostgreSQL store needs ASE's server backends "
                                f"({exc.name} is missing): pip install 'ase_sheet[server]'"
                                ) from None
+    try:
+        return psycopg2.connect(url, connect_timeout=CONNECT_TIMEOUT)
+    except psycopg2.Error as exc:
+        said = " ".join(str(exc).split())  # libpq's message spans lines
+        raise ServerStoreError(f"{url}: the server does not answer ({said})") from None
+
+
+def connect_server(url: str, **options):
+    """An ase.db connection to the PostgreSQL database at ``url`` whose writes are safe
+    from several processes at once; :class:`ServerStoreError` as :func:`check_server`."""
+    lock = check_server(url)
+    from ase_db_backends.postgresql import PostgreSQLDatabase
 
     class StudyPostgreSQL(PostgreSQLDatabase):
         def get_last_id(self, cur):
             cur.execute("SELECT currval('systems_id_seq')")  # this session's insert
             return int(cur.fetchone()[0])
 
-    import psycopg2
-
     db = StudyPostgreSQL(url, **options)
-    try:
-        lock = psycopg2.connect(url)
-    except psycopg2.Error as exc:
-        raise ServerStoreError(f"{url}: the server does not answer ({exc})".strip()) from None
     try:
         cur = lock.cursor()
         cur.execute("SELECT pg_advisory_lock(%s)", (TABLES_LOCK,))

@@ -24,7 +24,7 @@ from ..compat import row_scene, row_search
 from ..io import read_row, write_row
 from ..scenes import scene_class, scene_of
 from ..terms import PACKED_PER_NODE, check_packed
-from .server import ServerStoreError, connect_server
+from .server import ServerStoreError, check_server, connect_server
 
 #: The metadata key of the study a store belongs to (:meth:`StudyStore.claim`).
 LABEL = "ase_sheet_study"
@@ -43,8 +43,12 @@ def check_store(url: str, create: bool = True, folder=None) -> None:
     missing folder (``folder``: one that will be made first, accepted), a directory,
     a suffix other than .db (ASE's JSON database has no locking), a file that is not
     SQLite or not an ase.db store, a lock held elsewhere; a missing store unless
-    ``create``.  Server URLs pass."""
+    ``create``; a server that is not PostgreSQL or does not answer."""
     if "://" in url:
+        try:
+            check_server(url).close()
+        except ServerStoreError as exc:
+            raise StoreError(str(exc)) from None
         return
     path = Path(url)
     if path.suffix == ".json":  # ASE's JSON database: rewritten whole by every writer
