@@ -2,11 +2,11 @@
 
 A mesh builder or a command knows its node count from its parameters in microseconds;
 building or relaxing a sheet too large for the machine would instead grow until the
-kernel kills it (``meshes.disc(1e5)``: 23 GB).  The estimates below are peaks measured
-on this package's own runs (``docs/guide/memory.md``), taken low where sheets differ, so
-that only a sheet that cannot fit is refused; the limit is the memory the kernel says
-is available now (``MemAvailable``), or ``ASE_SHEET_MEMORY_GIB`` where set (a share of
-a shared machine, or a test).
+kernel kills it (``meshes.disc(1e5)``: 23 GB).  The estimates below bound the peaks
+measured on this package's own runs from above (the process included; the scene
+commands and the paper study within 1.5 times their peaks: ``docs/guide/memory.md``);
+the limit is the memory the kernel says is available now (``MemAvailable``), or
+``ASE_SHEET_MEMORY_GIB`` where set (a share of a shared machine, or a test).
 """
 
 from __future__ import annotations
@@ -20,29 +20,38 @@ from .faults import SettingError
 #: hinges and the Atoms), with a margin over the measured 1.3 kB.
 BUILD_BYTES_PER_NODE = 2000
 
-#: A Newton relaxation's peak (bytes) at :data:`NEWTON_NODES` nodes, the whole process
-#: (the mirror-symmetric crescent at side 120, half of its nodes' coordinates
-#: eliminated; a sheet without symmetry needs up to twice as much), and the exponent of
+#: The process itself (bytes): Python, NumPy, SciPy, ASE, numba compiling or loading the
+#: kernels, MKL; every estimate below adds to it.  A scene command on a small sheet peaks
+#: at 0.25 GiB with the kernels cached and 0.29 GiB compiling them
+#: (docs/guide/memory.md, ``benchmarks/memory_peaks.py``).
+PROCESS_BYTES = 0.31 * 2**30
+
+#: What a Newton relaxation with SuperLU adds to the process at :data:`NEWTON_NODES`
+#: nodes: the mirror-symmetric crescent at side 120 peaked at 1.52 GiB in all (a sheet
+#: without symmetry needs up to twice as much); taken 10 % above that, since the paper
+#: study's workers (its largest sheets have more nodes than its reference scene) peaked
+#: above the estimate from it (1.46 GiB against 1.43, compiling); and the exponent of
 #: its growth with the node count (the factorisation's fill).
-NEWTON_PEAK = 1.52 * 2**30
+NEWTON_PEAK = 1.1 * (1.52 * 2**30 - PROCESS_BYTES)
 NEWTON_NODES = 43_561
 NEWTON_EXPONENT = 1.15
 
-#: The same with MKL PARDISO's factorisation: the million-node crescent (side 592, its
-#: level 0), growing as N^1 (its uniform levels at 263,737 and 1,053,169 nodes: N^0.97).
-PARDISO_PEAK = 18.61 * 2**30
+#: What a Newton relaxation with MKL PARDISO adds per node (bytes): linear, as the
+#: million-node crescent's uniform levels grew (N^0.97 between 263,737 and 1,053,169
+#: nodes, 18.61 GiB at the last), taken from the default crescent's peak so that the
+#: three scenes' peaks are bounded from above (docs/guide/memory.md).
+PARDISO_BYTES_PER_NODE = 21_000
 PARDISO_NODES = 1_053_169
-PARDISO_EXPONENT = 1.0
 
-#: The same for each factorisation backend (``ase_sheet.factorization``): SuperLU's
-#: above; MKL PARDISO's from the million-node run's levels (docs/guide/memory.md).
+#: The same for each factorisation backend (``ase_sheet.factorization``): (bytes at n0,
+#: n0, exponent) above the process.
 NEWTON_PEAKS = {
     "superlu": (NEWTON_PEAK, NEWTON_NODES, NEWTON_EXPONENT),
-    "pardiso": (PARDISO_PEAK, PARDISO_NODES, PARDISO_EXPONENT),
+    "pardiso": (PARDISO_BYTES_PER_NODE * PARDISO_NODES, PARDISO_NODES, 1.0),
 }
 
-#: Peak bytes per node of a first-order relaxation (L-BFGS, FIRE, CG: O(N) vectors,
-#: no Hessian), the whole process at side 120 (about 6 kB), taken low.
+#: Bytes per node a first-order relaxation adds (L-BFGS, FIRE, CG: O(N) vectors, no
+#: Hessian): 2.6 kB measured above the imports at side 120, with a margin.
 FIRST_ORDER_BYTES_PER_NODE = 3000
 
 
@@ -77,12 +86,23 @@ def available_bytes() -> int:
 
 
 def relaxation_bytes(nodes: float, method: str = "newton", backend: str = "superlu") -> float:
-    """Estimated peak bytes of relaxing a sheet of ``nodes`` nodes with ``method``
-    (Newton's factorisation by ``backend``: "superlu" or "pardiso")."""
+    """Estimated peak bytes of a process relaxing a sheet of ``nodes`` nodes with
+    ``method`` (Newton's factorisation by ``backend``: "superlu" or "pardiso"), the
+    process itself (:data:`PROCESS_BYTES`) included."""
     if method == "newton":
         peak, n0, p = NEWTON_PEAKS[backend]
-        return peak * (nodes / n0) ** p
-    return FIRST_ORDER_BYTES_PER_NODE * nodes
+        return PROCESS_BYTES + peak * (nodes / n0) ** p
+    return PROCESS_BYTES + FIRST_ORDER_BYTES_PER_NODE * nodes
+
+
+def command_bytes(nodes: float, method: str = "newton", backend: str = "superlu",
+                  workers: int = 0) -> float:
+    """Estimated peak bytes of a command relaxing a sheet of ``nodes`` nodes, or, with
+    ``workers``, of a study whose workers (processes of their own) relax one each at
+    once while the command's process waits (its own base)."""
+    if workers:
+        return PROCESS_BYTES + workers * relaxation_bytes(nodes, method, backend)
+    return relaxation_bytes(nodes, method, backend)
 
 
 def _gib(b: float) -> str:
@@ -115,12 +135,15 @@ def require_build(nodes: float, what: str) -> None:
     require(BUILD_BYTES_PER_NODE * nodes, f"{what}: a sheet of {nodes:.3g} nodes")
 
 
-def require_relaxation(nodes: float, method: str, what: str, backend: str = "superlu") -> None:
+def require_relaxation(nodes: float, method: str, what: str, backend: str = "superlu",
+                       workers: int = 0) -> None:
     """Refuse to relax ``what`` (e.g. "the crescent's sheet"), a sheet of ``nodes``
-    nodes, with ``method`` (Newton's factorisation by ``backend``) when it cannot fit."""
+    nodes, with ``method`` (Newton's factorisation by ``backend``; ``workers`` study
+    workers, one sheet each) when it cannot fit."""
     hint = ""
     if method == "newton":
         hint = (f"a first-order method (cg, lbfgs, fire) needs about "
-                f"{_gib(relaxation_bytes(nodes, 'cg'))}")
-    require(relaxation_bytes(nodes, method, backend),
-            f"relaxing {what} ({nodes:.3g} nodes) with {method}", hint)
+                f"{_gib(command_bytes(nodes, 'cg', workers=workers))}")
+    require(command_bytes(nodes, method, backend, workers),
+            f"relaxing {what} ({nodes:.3g} nodes{' each' if workers else ''}) with {method}",
+            hint)

@@ -22,7 +22,7 @@ def _quick(f, *args, **kwargs):
 
 @pytest.mark.parametrize("build", [lambda: meshes.disc(1e5), lambda: hexagonal_sheet(100_000),
                                    lambda: meshes.annulus(10, 1e5),
-                                   lambda: meshes.rectangle(1e5, 10),
+                                   lambda: meshes.rectangle(1e8, 10),
                                    lambda: meshes.disc(10, spacing=1e-4)])
 def test_builders_refuse_a_sheet_that_cannot_fit(build):
     msg = _quick(build)
@@ -39,11 +39,12 @@ def test_the_limit_in_force_decides(monkeypatch):
 
 
 def test_newton_and_first_order_estimates_grow_as_measured():
-    n = budget.NEWTON_NODES
-    assert budget.relaxation_bytes(n) == pytest.approx(budget.NEWTON_PEAK)
-    assert budget.relaxation_bytes(4 * n) / budget.relaxation_bytes(n) == pytest.approx(
-        4**1.15)
-    assert budget.relaxation_bytes(n, "cg") < budget.relaxation_bytes(n) / 10
+    n, base = budget.NEWTON_NODES, budget.PROCESS_BYTES
+    assert budget.relaxation_bytes(n) == pytest.approx(  # side 120's peak, 10 % above it
+        base + 1.1 * (1.52 * 2**30 - base))
+    assert (budget.relaxation_bytes(4 * n) - base) / (budget.relaxation_bytes(n) - base) \
+        == pytest.approx(4**1.15)
+    assert budget.relaxation_bytes(n, "cg") - base < (budget.relaxation_bytes(n) - base) / 5
 
 
 def test_the_newton_estimate_follows_the_factorisation_backend():

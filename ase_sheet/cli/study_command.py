@@ -60,8 +60,9 @@ def _check_study_memory(study, workers: int | None) -> None:
     """Every worker relaxes a sheet of the study's size at once."""
     scene = study.scene()
     n = min(workers or os.cpu_count() or 1, len(study.all_series()))
-    require_relaxation(n * scene.estimated_nodes(), "newton",
-                       f"{n} study workers' sheets (side {study.side})", default_backend())
+    require_relaxation(scene.estimated_nodes(), "newton",
+                       f"{n} study workers' sheets (side {study.side})", default_backend(),
+                       workers=n)
 
 
 def _run_study(args, study, out: Path, db: str) -> int:
