@@ -15,7 +15,8 @@ from ._register import install as _install
 
 _install()
 
-__version__ = "0.1.0"
+#: The release (CHANGELOG.md); stored rows carry it as ``code_version``.
+__version__ = "0.2.0"
 
 _LAZY = {
     "MirrorSymmetry": ".constraints",

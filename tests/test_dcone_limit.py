@@ -52,7 +52,7 @@ def test_a_direct_minimisation_finds_the_same_cone():
     r = minimize(energy, np.maximum(0.0, 3 * np.cos(t)), jac=d_energy, method="SLSQP",
                  constraints=[{"type": "eq", "fun": length, "jac": d_length},
                               {"type": "ineq", "fun": lambda g: g, "jac": lambda g: eye}],
-                 options={"maxiter": 1000, "ftol": 1e-14})
+                 options={"maxiter": 5000, "ftol": 1e-14})  # SciPy 1.17's SLSQP: 2743
     g = r.x
     assert abs(length(g)) < 1e-8 and g.min() > -1e-8
     lifted = g > 1e-6 * g.max()

@@ -423,6 +423,9 @@ def test_compare_stores_finds_the_one_state_that_moved(tmp_path, small_relaxed, 
     assert main(["compare", a, b, "--position-tol", "1e-6", "--energy-tol", "1e-9"]) == 0
     out = capsys.readouterr().out
     assert "largest node displacement:          1.000e-07 a (x#1)" in out
+    from ase_sheet import __version__
+
+    assert f"a: {a} (written by ase_sheet {__version__})" in out  # both stores' versions
     assert main(["compare", a, str(tmp_path / "missing.db")]) == 2
     # a point whose scene moved (A solved to another value) is compared apart
     d = compare_stores(a, store(tmp_path / "d.db", 1e-7, scale=1 + 1e-6))

@@ -25,6 +25,7 @@ import errno
 import sys
 import warnings
 
+from .. import __version__
 from ..faults import SettingError
 from ..outputs import OutputMoved, quiet
 from ..scenes import load_plugins, registered_scenes
@@ -47,6 +48,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     scene command's namespace holds the built scene (``scene_obj``) and its resolved
     parameters (e.g. the crescent's S = side / 2)."""
     ap = argparse.ArgumentParser(prog="ase-sheet", description="ase_sheet command line")
+    ap.add_argument("--version", action="version", version=f"ase-sheet {__version__}")
     try:
         load_plugins()
     except ValueError as exc:

@@ -35,6 +35,7 @@ class Comparison:
     rows: list  # one dict per common point
     max_scene: float = 0.0  # largest relative change of a scene parameter
     moved: dict | None = None  # the same maxima over the points whose scene moved
+    versions: tuple = ((), ())  # the code versions (code_version) that wrote a and b
 
     def identical(self) -> bool:
         """Bit for bit: the same points, scenes, energies and positions."""
@@ -106,7 +107,11 @@ def compare_stores(url_a: str, url_b: str) -> Comparison:
     moved = [r for r in out if r["scene"] != 0.0]
     maxima = {f: worst(f, same) for f in fields}
     moved_max = {f: worst(f, moved) for f in (*fields, "scene")}
+    def versions(rows) -> tuple:
+        return tuple(sorted({str(r.get("code_version", "?")) for r in rows.values()}))
+
     return Comparison(
+        versions=(versions(rows_a), versions(rows_b)),
         n_common=len(common),
         only_a=[f"{s}#{i}" for s, i in sorted(set(rows_a) - set(rows_b))],
         only_b=[f"{s}#{i}" for s, i in sorted(set(rows_b) - set(rows_a))],
@@ -125,9 +130,12 @@ def compare_stores(url_a: str, url_b: str) -> Comparison:
 def format_comparison(c: Comparison, url_a: str, url_b: str) -> str:
     """The comparison as the text the CLI prints."""
     m = c.moved or {"n": 0}
+    def written(v: tuple) -> str:
+        return f" (written by ase_sheet {', '.join(v)})" if v else ""
+
     lines = [
-        f"a: {url_a}",
-        f"b: {url_b}",
+        f"a: {url_a}{written(c.versions[0])}",
+        f"b: {url_b}{written(c.versions[1])}",
         f"{c.n_common} points in both; only in a: {len(c.only_a)}, only in b: {len(c.only_b)}",
         f"{c.n_common - m['n']} points with the same scene (every parameter equal):",
         f"  largest relative energy difference: {c.max_energy:.3e} ({c.worst['energy']})",
