@@ -145,7 +145,9 @@ class _PardisoFactor(Factor):
         if self._h.data is not self._data:
             raise RuntimeError("this factor was replaced by a later factorisation of its "
                                "Factorizer, or the Factorizer was recycled")
-        return self._h._run(33, self._data, np.ascontiguousarray(b, dtype=float))
+        x = self._h._run(33, self._data, np.ascontiguousarray(b, dtype=float))
+        assert x is not None  # a solve returns its solution
+        return x
 
 
 class Factorizer:
@@ -285,9 +287,9 @@ def factorizer_for(pattern: sp.spmatrix, perm: np.ndarray, backend: str | None =
     pattern = _sorted_csr(pattern)
     order = np.ascontiguousarray(perm, dtype=np.int64)
     key = (backend, mkl_threads(), float(floor), bool(definite), pattern.shape, pattern.nnz,
-           zlib.crc32(np.ascontiguousarray(pattern.indptr, dtype=np.int64)),
-           zlib.crc32(np.ascontiguousarray(pattern.indices, dtype=np.int32)),
-           zlib.crc32(order))
+           zlib.crc32(np.ascontiguousarray(pattern.indptr, dtype=np.int64).data),
+           zlib.crc32(np.ascontiguousarray(pattern.indices, dtype=np.int32).data),
+           zlib.crc32(order.data))
     found = _idle().pop(key, None)
     if found is not None and not found._same(pattern, order):  # a checksum collision
         found.release()

@@ -95,15 +95,15 @@ def reduction_matrix(atoms: Atoms) -> sp.csr_matrix:
         rows.append(3 * i + r)
         cols.append(start[i] + j)
         vals.append(B[r, j])
-    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     # an image repeats its master's columns, mirrored
-    image = image_of[rows // 3]
+    image = image_of[r // 3]
     m = image >= 0
-    axis_m = rows[m] % 3
-    rows = np.concatenate([rows, 3 * image[m] + axis_m])
-    cols = np.concatenate([cols, cols[m]])
-    vals = np.concatenate([vals, np.diagonal(_MIRROR)[axis_m] * vals[m]])
-    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * n, int(count.sum())))
+    axis_m = r[m] % 3
+    r = np.concatenate([r, 3 * image[m] + axis_m])
+    c = np.concatenate([c, c[m]])
+    v = np.concatenate([v, np.diagonal(_MIRROR)[axis_m] * v[m]])
+    return sp.csr_matrix((v, (r, c)), shape=(3 * n, int(count.sum())))
 
 
 def constrained_part(atoms: Atoms, dx: np.ndarray) -> np.ndarray:
@@ -140,6 +140,7 @@ class ReducedHessian:
             self._pattern = hit["arrays"][3:]
             return
         self._map(H)
+        assert self._pattern is not None  # _map sets it
         _REDUCTIONS[key] = {"G": self._G, "indptr": self._indptr, "indices": self._indices,
                             "arrays": (self.P.indptr.copy(), self.P.indices.copy(),
                                        self.P.data.copy(), *self._pattern)}
@@ -235,7 +236,7 @@ REDUCTION_MAP_MAX = 60_000_000
 
 def _fingerprint(A: sp.csr_matrix, with_data: bool = False) -> tuple:
     arrays = (A.indptr, A.indices, A.data) if with_data else (A.indptr, A.indices)
-    return (A.shape, A.nnz) + tuple(zlib.crc32(np.ascontiguousarray(x)) for x in arrays)
+    return (A.shape, A.nnz) + tuple(zlib.crc32(np.ascontiguousarray(x).data) for x in arrays)
 
 
 def dissection_order(xy: np.ndarray, graph: sp.csr_matrix, leaf: int = 25) -> np.ndarray:
@@ -281,8 +282,8 @@ _ORDERS: dict = {}
 def order_for(xy: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
     """:func:`dissection_order` of ``graph``'s unknowns at ``xy`` (n, 2), or the one
     already worked out for a matrix of the same pattern (the last two kept)."""
-    key = (graph.shape, graph.nnz, zlib.crc32(np.ascontiguousarray(graph.indptr)),
-           zlib.crc32(np.ascontiguousarray(graph.indices)))
+    key = (graph.shape, graph.nnz, zlib.crc32(np.ascontiguousarray(graph.indptr).data),
+           zlib.crc32(np.ascontiguousarray(graph.indices).data))
     perm = _ORDERS.get(key)
     if perm is None:
         perm = _ORDERS[key] = dissection_order(xy, graph)

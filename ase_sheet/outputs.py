@@ -81,11 +81,14 @@ def check_outputs(paths: Iterable, overwrite: bool = False) -> list[Path]:
     return out
 
 
-class Pending(type(Path())):
-    """The temporary file :func:`replacing` yields; ``written`` is where it went once
-    the block ended (``None`` before)."""
+_PathType: type[Path] = type(Path())  # PosixPath or WindowsPath: Path itself is abstract
 
-    written: Path | None = None
+
+class Pending(_PathType):  # type: ignore[valid-type,misc]  # a concrete Path, chosen at import
+    """The temporary file :func:`replacing` yields; ``written`` is where it went once
+    the block ended."""
+
+    written: Path
 
 
 @contextmanager

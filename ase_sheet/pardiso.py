@@ -143,7 +143,7 @@ class Pardiso:
         # PARDISO's perm[k] is the k-th unknown in its order (zero-based, as the indices)
         self.perm = np.ascontiguousarray(np.arange(self.n) if perm is None else perm,
                                          dtype=np.int32)
-        self.data = np.ascontiguousarray(upper.data, dtype=float)
+        self.data: np.ndarray | None = np.ascontiguousarray(upper.data, dtype=float)
         self._run(11, self.data)
         self.threads = mkl_threads()
 

@@ -185,8 +185,8 @@ def _hexagonal_nodes(side: int, spacing: float) -> tuple[np.ndarray, np.ndarray]
     """
     require_build(hexagon_nodes(side), f"a hexagonal sheet of side {side}")
     s = side
-    ij = [(i, j) for j in range(-s, s + 1) for i in range(-s, s + 1) if abs(i + j) <= s]
-    ij = np.array(ij, dtype=np.int64)
+    ij = np.array([(i, j) for j in range(-s, s + 1) for i in range(-s, s + 1)
+                   if abs(i + j) <= s], dtype=np.int64)
     index = {(int(i), int(j)): n for n, (i, j) in enumerate(ij)}
     pos = np.zeros((len(ij), 3))
     pos[:, 0] = spacing * (ij[:, 0] + 0.5 * ij[:, 1])
@@ -314,7 +314,12 @@ def build_topology(
     Either ``positions`` (rest state; gives N and the rest lengths) or both ``n_nodes``
     and ``rest_lengths`` (one number for all bonds, or one per bond) must be given.
     """
-    n = len(positions) if positions is not None else int(n_nodes)
+    if positions is not None:
+        n = len(positions)
+    elif n_nodes is not None:
+        n = int(n_nodes)
+    else:
+        raise ValueError("give positions, or n_nodes and rest_lengths")
     tri = orient(checked_triangles(triangles, n, positions), n)
     bonds, hinges, hinge_tris, tri_bonds = connectivity(tri, n)
     if rest_lengths is None:

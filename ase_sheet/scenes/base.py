@@ -30,7 +30,7 @@ import typing
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, fields, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 from ase import Atoms
 
@@ -39,14 +39,15 @@ from ..calculator import SheetCalculator
 from ..faults import SettingError
 from ..trust import env_modules, named_module
 
-_SCENES: dict[str, type] = {}
+_SCENES: dict[str, type[Scene]] = {}
+S = TypeVar("S", bound="Scene")
 
 #: Entry-point group (and the environment variable ASE_SHEET_SCENES, a comma-separated
 #: list of modules) through which packages outside ase_sheet offer scenes to the CLI.
 ENTRY_POINTS = "ase_sheet.scenes"
 
 
-def register_scene(cls: type) -> type:
+def register_scene(cls: type[S]) -> type[S]:
     """Class decorator: offer a :class:`Scene` subclass under ``cls.name`` (the CLI
     subcommand and the ``atoms.info`` key)."""
     if not (isinstance(cls, type) and issubclass(cls, Scene)):
@@ -81,12 +82,12 @@ def load_plugins() -> None:
                                f"cannot be imported ({type(exc).__name__}: {exc})") from exc
 
 
-def registered_scenes() -> dict[str, type]:
+def registered_scenes() -> dict[str, type[Scene]]:
     """Name -> Scene class for every scene imported so far."""
     return dict(_SCENES)
 
 
-def scene_class(name: str, module: str | None = None) -> type:
+def scene_class(name: str, module: str | None = None) -> type[Scene]:
     """The registered scene called ``name``; if it is not registered yet, its
     ``module`` is imported where :mod:`ase_sheet.trust` allows (a file never chooses
     what code runs)."""
