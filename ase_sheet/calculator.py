@@ -214,7 +214,7 @@ class SheetCalculator(Calculator):
     # positions and a template of the rest, and builds ``calc.atoms`` only on demand.
     @property
     def atoms(self) -> Atoms | None:
-        if self._positions is None:
+        if self._positions is None or self._template is None:
             return None
         atoms = self._template.copy()
         atoms.positions = self._positions
@@ -300,11 +300,12 @@ class SheetCalculator(Calculator):
         split = dict.fromkeys(self._names, 0.0)
         for term in self._bonded:
             got = term.energy_forces(pos, forces, tuple(parts[n] for n in term.energies)
-                                     if want else (EMPTY,) * len(term.energies), want)
+                                     if parts is not None else (EMPTY,) * len(term.energies),
+                                     want)
             for name, e in zip(term.energies, got, strict=True):
                 split[name] += e
-        split["potential"], net = self._external(pos, forces,
-                                                 parts["potential"] if want else None)
+        split["potential"], net = self._external(
+            pos, forces, parts["potential"] if parts is not None else None)
         return split, net
 
     def _external(self, pos, forces, node_energies):
@@ -352,6 +353,7 @@ class SheetCalculator(Calculator):
             self.calculate(atoms, ["forces"])
         topo = self._bind(atoms)
         pos = self._positions
+        assert pos is not None  # calculate() kept them
         pat = pattern_of(topo)
         data = np.zeros(pat.nnz)
         for term in self._bonded:

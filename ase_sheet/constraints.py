@@ -277,7 +277,7 @@ def register() -> None:
     """
     if "MirrorSymmetry" not in _ase_constraints.__all__:
         _ase_constraints.__all__.append("MirrorSymmetry")
-    _ase_constraints.MirrorSymmetry = MirrorSymmetry
+    setattr(_ase_constraints, "MirrorSymmetry", MirrorSymmetry)  # noqa: B010  (ASE's namespace)
 
 
 register()

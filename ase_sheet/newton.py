@@ -15,7 +15,7 @@ from ase import Atoms
 from ase.optimize.optimize import Optimizer
 
 from .convergence import net_external_force
-from .factorization import PatternError, factorizer_for
+from .factorization import Factor, Factorizer, PatternError, factorizer_for
 from .linalg import (
     PIVOT_FLOOR,
     ReducedHessian,
@@ -100,11 +100,13 @@ class SheetNewton(Optimizer):
         self.P = reduction_matrix(atoms)
         self.PT = self.P.T.tocsr()
         self._reduce = ReducedHessian(self.P)
-        self._perm = None  # fill-reducing order, from the first Hessian's pattern
-        self._factorizer = None  # its backend's analysis of that pattern, kept
+        # fill-reducing order, from the first Hessian's pattern
+        self._perm: np.ndarray | None = None
+        # its backend's analysis of that pattern, kept
+        self._factorizer: Factorizer | None = None
         self.radius = None
         self.sigma = 0.0
-        self._lu = None
+        self._lu: Factor | None = None
         self._M = None
         self.force_calls = 0
         self.factorizations = 0
@@ -161,21 +163,20 @@ class SheetNewton(Optimizer):
             P = self.P.tocsc()
             node = P.indices[P.indptr[:-1]] // 3
             self._perm = order_for(self.atoms.positions[node, :2], H)
+        perm = self._perm
         if self._factorizer is None:
-            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR,
-                                              definite=True)
+            self._factorizer = factorizer_for(H, perm, floor=PIVOT_FLOOR, definite=True)
         first = self.factorizations == 0
         self._lu = None  # a backend keeps one factor per analysis: the old one goes
         try:
             lu, M, sigma, tries, skipped = shifted_factor(
-                H, self.sigma, self._perm, bound=self.shift_bound and first,
+                H, self.sigma, perm, bound=self.shift_bound and first,
                 factorizer=self._factorizer)
         except PatternError:  # a term's couplings moved (contacts): analyse the new pattern
             self._factorizer.release()
-            self._factorizer = factorizer_for(H, self._perm, floor=PIVOT_FLOOR,
-                                              definite=True)
+            self._factorizer = factorizer_for(H, perm, floor=PIVOT_FLOOR, definite=True)
             lu, M, sigma, tries, skipped = shifted_factor(
-                H, self.sigma, self._perm, bound=self.shift_bound and first,
+                H, self.sigma, perm, bound=self.shift_bound and first,
                 factorizer=self._factorizer)
         self.factorizations += tries
         self.shifts_skipped += skipped
@@ -214,6 +215,7 @@ class SheetNewton(Optimizer):
                     return z_new.copy(), it, False
             return trace[-1][3].copy(), len(trace), False
         record = trace.append if trace is not None else (lambda item: None)
+        assert self._lu is not None  # factored before the step
         solve = self._lu.solve
 
         gnorm = float(np.linalg.norm(g))

@@ -137,5 +137,5 @@ def triangle_curvatures(atoms: Atoms, direction=(1.0, 0.0, 0.0)) -> Curvatures:
         u=u,
         v=v,
         normal=n,
-        valid=valid,
+        valid=np.asarray(valid),
     )

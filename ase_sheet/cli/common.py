@@ -7,7 +7,7 @@ import math
 import sys
 
 
-def refused(command: str, exc: Exception) -> int:
+def refused(command: str, exc: Exception | str) -> int:
     """Say why a command cannot run (no traceback) and return its exit status, 2."""
     print(f"ase-sheet {command}: error: {exc}", file=sys.stderr)
     return 2

@@ -162,12 +162,12 @@ def refine(sheet: Atoms, where: Callable | np.ndarray) -> Atoms:
     label[order] = np.arange(len(order))
     pos, new = pos[order], label[new]
     new = new[np.lexsort((new.max(axis=1), new.min(axis=1)))]
-    out = sheet_from_triangles(pos, new)
+    sheet = sheet_from_triangles(pos, new)
     # the calculator gives closure triangles the lattice's membrane (graded_moduli);
     # measurements find the flat lattice (rows, the line of symmetry) in "flat"
-    out.info[INFO_KEY][CLOSURE_KEY] = RED_GREEN
-    out.info[INFO_KEY]["flat"] = pos[:, :2].copy()
-    return out
+    sheet.info[INFO_KEY][CLOSURE_KEY] = RED_GREEN
+    sheet.info[INFO_KEY]["flat"] = pos[:, :2].copy()
+    return sheet
 
 
 def local_spacing(sheet: Atoms) -> np.ndarray:

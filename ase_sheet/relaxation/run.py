@@ -149,7 +149,7 @@ def relax(
 
 def _positive_int(name: str, value, none_ok: bool = True) -> None:
     if (value is None and none_ok) or (isinstance(value, numbers.Integral)
-                                       and not isinstance(value, bool) and value >= 1):
+                                       and not isinstance(value, bool) and int(value) >= 1):
         return
     raise ValueError(f"{name} must be a positive int or None, got {value!r}")
 
@@ -157,7 +157,7 @@ def _positive_int(name: str, value, none_ok: bool = True) -> None:
 def _tolerance(name: str, value, inf_ok: bool) -> None:
     # fmax = inf would call any state converged; net_tol = inf leaves the net force out
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
-            value > 0 and (math.isfinite(value) or inf_ok)):
+            float(value) > 0 and (math.isfinite(value) or inf_ok)):
         raise ValueError(f"{name} must be a finite number > 0 (k a), got {value!r}")
 
 

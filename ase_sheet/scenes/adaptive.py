@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 from ase import Atoms
 
@@ -61,7 +62,7 @@ def adapt(scene: Scene, atoms: Atoms | None = None, quantities=("energy",),
         if ok:
             record = scene.record(m)
             values.update({k: float(record[k]) for k in quantities if k != "energy"})
-        level = {"scene": scene.todict(), "nodes": len(atoms), "wall_time": wall,
+        level: dict[str, Any] = {"scene": scene.todict(), "nodes": len(atoms), "wall_time": wall,
                  "steps": result.steps, "fmax": result.fmax, "converged": result.converged,
                  "ok": ok, "values": values,
                  "measurements": {k: v for k, v in m.items() if not k.startswith("_")}}

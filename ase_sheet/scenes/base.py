@@ -346,7 +346,7 @@ class Scene(ABC):
         names = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in d.items() if k in names})
 
-    def replace(self, **changes) -> Scene:
+    def replace(self: S, **changes) -> S:
         return replace(self, **changes)
 
     @classmethod

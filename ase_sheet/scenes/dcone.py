@@ -241,7 +241,9 @@ class DConeScene(Scene):
         """This disc with ``coarse``'s shape (a state of :meth:`coarser`) interpolated
         linearly at its nodes (:func:`~ase_sheet.mesh.shapes.interpolate`), mirror-symmetric,
         the centre at -depth."""
-        flat = scene_of(coarse).mesh
+        src = scene_of(coarse)
+        assert isinstance(src, DConeScene), src
+        flat = src.mesh
         atoms = self.build()
         # through the constraints: an image node takes its master's mirror image (the
         # extrapolation beyond the coarse disc's edge need not be symmetric), the
@@ -318,7 +320,8 @@ class DConeScene(Scene):
                               & (flat[:, 0] < 0.5 * self.support))
         axis = axis[np.argsort(flat[axis, 0])]
         # per area on a graded sheet (a refined node holds less of it)
-        es = ne["stretching"][axis] / (self.node_weights[axis] if self.graded else 1.0)
+        weights = self.node_weights
+        es = ne["stretching"][axis] / (weights[axis] if weights is not None else 1.0)
         xs = flat[axis, 0]
         r_core = float("nan")
         for i in range(2, len(axis) - 1):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from typing import Any
 
 from ase import Atoms
 
@@ -85,10 +86,11 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
     if levels == 0:
         return scene.build(start), []
     report: list[dict] = []
-    atoms = None
+    atoms = chain[-1].build(start)
     for depth, level in enumerate(reversed(chain[1:])):
         t0 = time.perf_counter()
-        atoms = level.build(start) if depth == 0 else level.prolong(atoms)
+        if depth:
+            atoms = level.prolong(atoms)
         options = {**COARSE_OPTIONS, **level.coarse_options}
         # a coarse state is a start, not a result: no verdict
         result = relax(atoms, fmax=fmax, net_tol=fmax, log=log,
@@ -120,7 +122,7 @@ def multilevel_start(scene: Scene, levels: int, start: str | None = None,
 def cold_relax(scene: Scene, levels: int | None = None, start: str | None = None, *,
                prepare=None, check_options: dict | None = None, log=None,
                stop_on_escape: bool = False, **relax_options
-               ) -> tuple[Atoms, RelaxResult, SceneCheck, list[dict], object]:
+               ) -> tuple[Atoms, RelaxResult, SceneCheck, list[dict], Any]:
     """Relax ``scene`` from scratch: from ``levels`` coarser levels (None: the scene's
     default :attr:`~.base.Scene.coarse_levels`, at most what it offers; 0: from
     ``start``), without the L-BFGS prelude after a prolongation (measured on the

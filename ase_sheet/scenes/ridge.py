@@ -215,6 +215,7 @@ class RidgeScene(Scene):
         graded sheet, interpolated quadratically at its nodes
         (:func:`~ase_sheet.mesh.shapes.interpolate`); the frame exactly at the angle."""
         src = scene_of(coarse)
+        assert isinstance(src, RidgeScene), src
         for key in ("length", "width", "angle"):
             if getattr(src, key) != getattr(self, key):
                 raise ValueError(f"ridge: prolong needs the same {key} ({getattr(src, key)!r}"

@@ -32,7 +32,7 @@ from ..scenes import scene_class, scene_of
 from ..scenes.continuation import continued
 from ..scenes.multilevel import cold_relax
 from ..scenes.target import hold, secant_slope
-from .series import Series, coordinates, run_order
+from .series import Hold, Series, coordinates, run_order
 
 
 def _params(atoms: Atoms) -> dict:
@@ -118,10 +118,11 @@ def _cold(series: Series, target: dict) -> tuple[Atoms, dict]:
 def _solve(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, list[dict]]:
     """Hold the series' quantity in place, from a relaxed state of the same point."""
     t0 = time.perf_counter()
-    h = series.held
+    h = _held(series)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        _, history = hold(atoms, h.quantity, h.value, h.tol, fmax=series.fmax,
+        tol = h.tol if h.tol is not None else scene_class(series.scene).targets[h.quantity].tol
+        _, history = hold(atoms, h.quantity, h.value, tol, fmax=series.fmax,
                           slope=slope, options=series.analysis)
     result, check = _relax(atoms, series.fmax, series.analysis)  # already there
     rec = dict(result.todict(), wall_time=time.perf_counter() - t0, substeps=len(history))
@@ -131,8 +132,16 @@ def _solve(series: Series, atoms: Atoms, slope: float | None) -> tuple[dict, lis
 
 
 def _slope(series: Series, history: list[dict]) -> float | None:
-    spec = scene_class(series.scene).targets[series.held.quantity]
-    return secant_slope(history, series.held.quantity, spec)
+    quantity = _held(series).quantity
+    return secant_slope(history, quantity, scene_class(series.scene).targets[quantity])
+
+
+def _held(series: Series) -> Hold:
+    """The series' held quantity (ValueError for a series that holds none)."""
+    held = series.held
+    if held is None:
+        raise ValueError(f"series {series.name!r} holds no quantity")
+    return held
 
 
 def _extrapolate(series, i: int, j: int, k: int):
@@ -178,8 +187,13 @@ class _Chain:
         self.t0 = time.perf_counter()
         self.states: dict[int, Atoms] = {}
         d = series.derived
-        self.ref_value = (self.seed_point[d] if series.reference_value == "seed"
-                          else series.reference_value)
+        ref = series.reference_value
+        if ref == "seed":
+            if self.seed_point is None or d is None:
+                raise ValueError(f"series {series.name!r}: its rule starts from the seed's "
+                                 "value and it has no seed")
+            ref = self.seed_point[d]
+        self.ref_value: float | None = None if ref is None else float(ref)
         # the held quantity's d transform / d log(parameter): the seed's last search
         self.slope = _slope(series, seed_history) if series.held else None
 
@@ -219,9 +233,9 @@ class _Chain:
     def _predictor(self, i: int, parent: int | None):
         """(start positions or None, step ratio r or None, the point beyond the parent):
         the secant through the parent and the point beyond it, on the far side."""
-        grand = None if parent is None else 2 * parent - i
-        if grand is None or grand not in self.states:
+        if parent is None or 2 * parent - i not in self.states:
             return None, None, None
+        grand = 2 * parent - i
         r = _extrapolate(self.series, i, parent, grand)
         x1, x0 = self.states[parent].positions, self.states[grand].positions
         return x1 + r * (x1 - x0), r, grand
@@ -229,13 +243,13 @@ class _Chain:
     def _reach(self, i: int, parent: int | None, prev: Atoms | None):
         """The point's state, its record and the held quantity's trials: the derive
         mode's value of the derived parameter, then held if the mode holds."""
-        series, log = self.series, self.log
+        series, log, ref = self.series, self.log, self.ref_value
         d, point = series.derived, series.points[i]
         predicted, r, grand = self._predictor(i, parent)
         history: list[dict] = []
         if d is None:
             atoms, rec = _reach(series, prev, dict(point), predicted, log)
-        elif self.ref_value is None:  # the reference point: solve value_ref from the seed
+        elif ref is None:  # the reference point: solve value_ref from the seed
             guess = dict(point) if prev is None else dict(point, **{d: _params(prev)[d]})
             atoms, rec = _reach(series, prev, guess, predicted, log, certify=False)
             if "failure" not in rec:
@@ -243,11 +257,11 @@ class _Chain:
                 self.slope = _slope(series, history)
             self.ref_value = float(_params(atoms)[d])
         elif series.mode == "rule":
-            target = dict(point, **{d: series.rule_value(point, self.ref_value)})
+            target = dict(point, **{d: series.rule_value(point, ref)})
             atoms, rec = _reach(series, prev, target, predicted, log)
         else:
-            val = series.rule_value(point, self.ref_value)
-            if grand is not None:  # extrapolate log value along the chain as well
+            val = series.rule_value(point, ref)
+            if grand is not None and parent is not None:  # the log value along the chain
                 la1 = math.log(_params(self.states[parent])[d])
                 la0 = math.log(_params(self.states[grand])[d])
                 val = math.exp(la1 + r * (la1 - la0))
@@ -284,10 +298,9 @@ def _check_stored(series: Series, row, point: dict, ref_value: float | None) -> 
             params[d], series.rule_value(point, ref_value), rel_tol=1e-9):
         why = (f"its {d}={params[d]:.6g}, the rule gives "
                f"{series.rule_value(point, ref_value):.6g}")
-    elif series.mode == "hold" and not (abs(row.get(series.held.quantity, math.nan)
-                                  - series.held.value) <= series.held.tol):
-        q = series.held.quantity
-        why = f"its {q} {row.get(q)} is not within {series.held.tol} of {series.held.value}"
+    elif series.mode == "hold" and not (abs(row.get((h := _held(series)).quantity, math.nan)
+                                            - h.value) <= h.tol):
+        why = f"its {h.quantity} {row.get(h.quantity)} is not within {h.tol} of {h.value}"
     elif series.seed is None and any(params.get(k) != v for k, v in series.fixed.items()):
         why = "its fixed parameters are " + ", ".join(
             f"{k}={params.get(k)}" for k in series.fixed)

@@ -97,13 +97,15 @@ def claim_store(store: StudyStore, label: dict, series: list[Series]) -> None:
         by_name = {s.name: s for s in series}
         for row in store.rows():
             s = by_name.get(row.series)
+            why = ""
             if s is None:
                 why = f"its series {row.series!r} is not one of this study's"
             else:
                 params = store.parameters(row)
                 bad = {k: params.get(k) for k, v in s.fixed.items() if params.get(k) != v}
-                why = bad and (f"its point {row.series}#{row.index} has {bad}, this study "
-                               f"{ {k: s.fixed[k] for k in bad} }")
+                if bad:
+                    why = (f"its point {row.series}#{row.index} has {bad}, this study "
+                           f"{ {k: s.fixed[k] for k in bad} }")
             if why:
                 raise StoreError(f"{store.url} holds another study ({why}): use a new "
                                  "store (--db or --out) for this one")
@@ -140,8 +142,8 @@ def run_study(
         if s.seed is not None and s.seed[0] not in names and store.find(*s.seed) is None:
             raise ValueError(f"series {s.name!r}: seed {s.seed} is neither stored nor run here")
     own = executor is None
-    if own:
-        executor = process_pool(min(len(series), os.cpu_count() or 1))
+    pool: Executor = (process_pool(min(len(series), os.cpu_count() or 1)) if executor is None
+                      else executor)
     t0 = time.perf_counter()
     wanted = set(names)
     start = _stored(store, wanted)
@@ -157,11 +159,12 @@ def run_study(
         while True:
             collect()
             for s in [s for s in waiting if s.seed is None or store.find(*s.seed) is not None]:
-                futures[executor.submit(_run_one, s, url, log is not None)] = s.name
+                futures[pool.submit(_run_one, s, url, log is not None)] = s.name
                 waiting.remove(s)
             running = {f for f in futures if not f.done()}
             if not running:
-                if any(store.find(*s.seed) is not None for s in waiting):
+                if any(s.seed is not None and store.find(*s.seed) is not None
+                       for s in waiting):
                     continue  # a seed landed just now: submit its series
                 collect()
                 break  # all done; whatever still waits will never get its seed
@@ -172,7 +175,7 @@ def run_study(
         return {futures[f]: f.result() for f in futures}
     finally:
         if own:
-            executor.shutdown()
+            pool.shutdown()
 
 
 def _collect(futures: dict, seen: set, failed: dict, log) -> None:

@@ -231,15 +231,19 @@ def run_order(series: Series, seed_point: dict | None) -> list[tuple[int, int | 
     """(index, index it continues from) in run order: outward from the point nearest
     the seed (the reference point when value_ref is solved; point 0 from a cold start)."""
     n = len(series.points)
+    found = series.reference_index() if series.rule is not None else None
     if series.rule is not None and series.reference_value is None:  # solved there first
-        start = series.reference_index()
+        if found is None:
+            raise ValueError(f"series {series.name!r}: its rule's reference is none of its "
+                             "points")
+        start = found
     elif seed_point is None:
         start = 0
     else:
         c = coordinates(series, seed_point)
         start = min(range(n), key=lambda i: float(
             np.abs(coordinates(series, series.points[i]) - c).sum()))
-    order = [(start, None)]
+    order: list[tuple[int, int | None]] = [(start, None)]
     order += [(i, i - 1) for i in range(start + 1, n)]
     order += [(i, i + 1) for i in range(start - 1, -1, -1)]
     return order

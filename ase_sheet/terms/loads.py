@@ -57,7 +57,7 @@ class BodyForce(ExternalTerm):
         self._f = _checked_vector("force", force)
 
     force = property(lambda self: self._f, doc="(3,) force per node")
-    _weights = None  # (N,) per-node multiples of the force, or None: 1 on every node
+    _weights: np.ndarray | None = None  # (N,) per-node multiples of the force; None: 1
 
     def energy_forces(self, pos_t, forces_t, node_energies):
         w = self._weights
@@ -104,9 +104,10 @@ class DeadPressure(BodyForce):
                      doc="(N, 3) the force on each node")
 
     def check_nodes(self, n_nodes: int) -> None:
-        if len(self._weights) != n_nodes:
-            raise ValueError(f"DeadPressure has areas for {len(self._weights)} nodes, the "
-                             f"sheet has {n_nodes}")
+        held = 0 if self._weights is None else len(self._weights)
+        if held != n_nodes:
+            raise ValueError(f"DeadPressure has areas for {held} nodes, the sheet has "
+                             f"{n_nodes}")
 
     def todict(self):
         return self.term_dict(traction=self._f.tolist(), areas=pack_array(self._weights))

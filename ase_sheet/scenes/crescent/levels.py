@@ -5,7 +5,7 @@ units; each length of the coarser scene is half the finer one's)."""
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from ase import Atoms
@@ -86,7 +86,7 @@ def prolong_onto(scene: CrescentScene, coarse: Atoms) -> Atoms:
     resolves the crescent (width >= LATTICE_WIDTH spacings); from or onto a graded
     sheet (the same side, or half it), quadratically; the mirror pin as
     ``coarse``'s."""
-    source = scene_of(coarse)
+    source = cast("CrescentScene", scene_of(coarse))
     pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                  for c in coarse.constraints)
     atoms = scene.build(pin=pinned)

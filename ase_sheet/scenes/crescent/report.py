@@ -153,9 +153,8 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     p = atoms.positions
     e = np.maximum(result["_stretching"], 1e-300)
     fig, ax = plt.subplots(figsize=(6.4, 5.6))
-    tpc = ax.tripcolor(
-        p[:, 0], p[:, 1], topo.triangles, np.log10(e), shading="gouraud", cmap="gray"
-    )
+    tpc = ax.tripcolor(p[:, 0], p[:, 1], np.log10(e), triangles=topo.triangles,
+                       shading="gouraud", cmap="gray")
     per = "node (k a^2)" if atoms.info["ase_sheet"].get("lattice") == "hexagonal" else \
         "lattice node's area (sqrt3/2 a^2)"
     fig.colorbar(tpc, ax=ax, label=f"log10 stretching energy per {per}")

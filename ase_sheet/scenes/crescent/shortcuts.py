@@ -4,6 +4,7 @@ the amplitude of a deformation angle (lattice units)."""
 from __future__ import annotations
 
 import math
+from typing import cast
 
 from ase import Atoms
 
@@ -36,9 +37,10 @@ def crescent(
     if amplitude is None and isinstance(thickness, (int, float)) and isinstance(
             separation, (int, float)) and separation > 0:
         amplitude = scaled_amplitude(thickness, separation)
+    # amplitude None (a thickness or separation that is no number): validate() says which
     scene = CrescentScene(side, thickness, separation,
-                          amplitude if amplitude is None else float(amplitude), xi, k,
-                          None if span is None else float(span))
+                          cast(float, amplitude if amplitude is None else float(amplitude)),
+                          xi, k, None if span is None else float(span))
     return scene.build(start, pin=pin, cone=cone)
 
 

@@ -58,7 +58,9 @@ def crescent_series(
     fixed = {"side": side} if span is None else {"side": side, "span": span}
     fixed.update(sheet or {})
     ref = dict(reference or {"thickness": 0.102, "separation": 30.0})
+    derive: Hold | Rule
     if mode == "beta":  # A solved at every point, the rules its first guesses
+        assert beta is not None  # checked above
         derive = Hold("beta", beta, beta_tol, guide=Rule("amplitude", dict(RULE), ref, amplitude))
     elif amplitude is None:  # A_ref solved once at the reference, the rules elsewhere
         if beta is None:

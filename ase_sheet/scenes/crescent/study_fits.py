@@ -4,7 +4,7 @@ intervals, the sensitivity to beta, the path checks and how converged every stat
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,7 +22,7 @@ def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
     if not rows:
         return None
     m = [r.data["measurements"] for r in rows]
-    out = {
+    out: dict[str, Any] = {
         "index": np.array([r.index for r in rows]),
         "thickness": np.array([r.thickness for r in rows]),
         "separation": np.array([r.separation for r in rows]),
@@ -52,7 +52,7 @@ def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
     return out
 
 
-def tables(study: Study, store: StudyStore):
+def tables(study: Study, store: StudyStore | StoreSnapshot):
     """(sweep, mode, series name, table) for every stored series of the study."""
     for sw in study.sweeps:
         for mode in ("rule", "beta"):
@@ -68,7 +68,7 @@ def _fit(x, y) -> dict | None:
     return loglog_fit(x[ok], y[ok])
 
 
-def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
+def fits(study: Study, store: StudyStore | StoreSnapshot, checked: bool = False) -> dict:
     """{series name: {"width": fit, "Rc <choice>": fit, ...}} against the varied
     parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
     and choice (geometric mean, t interval).
@@ -116,7 +116,7 @@ def fits(study: Study, store: StudyStore, checked: bool = False) -> dict:
     return out
 
 
-def beta_sensitivity(study: Study, store: StudyStore) -> dict:
+def beta_sensitivity(study: Study, store: StudyStore | StoreSnapshot) -> dict:
     """d ln(width) / d ln(pi - beta) at fixed (h, S), from each point's rule and
     fixed-beta states (same point, different A): how much a beta drift moves the
     width.  Mean and standard deviation per sweep over points whose betas differ."""
@@ -139,7 +139,7 @@ def beta_sensitivity(study: Study, store: StudyStore) -> dict:
     return out
 
 
-def path_checks(study: Study, store: StudyStore) -> list[dict]:
+def path_checks(study: Study, store: StudyStore | StoreSnapshot) -> list[dict]:
     """Each cold-start check state against the same point reached by continuation."""
 
     def q(row):
@@ -171,7 +171,7 @@ def path_checks(study: Study, store: StudyStore) -> list[dict]:
     return out
 
 
-def convergence(study: Study, store: StudyStore) -> dict:
+def convergence(study: Study, store: StudyStore | StoreSnapshot) -> dict:
     rows = store.rows()
     if not rows:
         return {"n": 0, "max_fmax": float("nan"), "all_converged": False}

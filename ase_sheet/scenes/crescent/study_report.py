@@ -34,7 +34,7 @@ PANELS = [
 ]
 
 
-def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[str]:
+def figures(study: Study, store: StudyStore | StoreSnapshot, fitted: dict, out: Path) -> list[str]:
     """Figs. 7-11 (log-log with fits, points that fail their measurement check
     crossed) and beta along every series, as PNGs in ``out``."""
     import matplotlib
@@ -66,7 +66,7 @@ def figures(study: Study, store: StudyStore, fitted: dict, out: Path) -> list[st
     return files
 
 
-def _panel(ax, store: StudyStore, fitted: dict, sweeps: list, q: str, vary: str,
+def _panel(ax, store: StudyStore | StoreSnapshot, fitted: dict, sweeps: list, q: str, vary: str,
            choice: str | None) -> str | None:
     """One figure's series, fits and failed checks; returns the R_c point choice."""
     marked = False
@@ -103,7 +103,7 @@ def _panel(ax, store: StudyStore, fitted: dict, sweeps: list, q: str, vary: str,
     return choice
 
 
-def _beta_figure(plt, study: Study, store: StudyStore, tag: str, out: Path) -> str:
+def _beta_figure(plt, study: Study, store: StudyStore | StoreSnapshot, tag: str, out: Path) -> str:
     """beta along every series, thickness and separation sweeps side by side."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     for k, sw in enumerate(study.sweeps):
@@ -170,7 +170,7 @@ def _intro(study: Study, conv: dict, times: dict | None) -> list[str]:
     return L
 
 
-def _exponents(study: Study, store: StudyStore, fitted: dict) -> list[str]:
+def _exponents(study: Study, store: StudyStore | StoreSnapshot, fitted: dict) -> list[str]:
     """Our exponents beside the paper's, every series."""
     L = ["## Exponents, ours beside the paper's", "",
           "| sweep | mode | beta range | width slope [95 % CI] | paper | "
@@ -191,7 +191,7 @@ def _exponents(study: Study, store: StudyStore, fitted: dict) -> list[str]:
     return L
 
 
-def _checked_slopes(study: Study, store: StudyStore, chk: dict) -> list[str]:
+def _checked_slopes(study: Study, store: StudyStore | StoreSnapshot, chk: dict) -> list[str]:
     """The slopes on the points that pass every measurement check."""
     L: list[str] = []
     if chk.get("dropped"):
@@ -216,7 +216,7 @@ def _checked_slopes(study: Study, store: StudyStore, chk: dict) -> list[str]:
     return L
 
 
-def _sensitivity(study: Study, store: StudyStore) -> list[str]:
+def _sensitivity(study: Study, store: StudyStore | StoreSnapshot) -> list[str]:
     """How much a beta drift moves the width."""
     L: list[str] = []
     sens = beta_sensitivity(study, store)
@@ -267,7 +267,7 @@ def _path_checks(checks: list[dict]) -> list[str]:
     return L
 
 
-def _points(store: StudyStore) -> list[str]:
+def _points(store: StudyStore | StoreSnapshot) -> list[str]:
     """Every stored point, and what its marks mean."""
     L = ["## Points", "", "| series | h | S | A | beta | width | " +
           " | ".join(f"R_c {c}" for c in _choices(store)) + " | fmax | lowest eig. (k) | "
@@ -289,7 +289,8 @@ def _points(store: StudyStore) -> list[str]:
     return L
 
 
-def markdown(study: Study, store: StudyStore, fitted: dict, chk: dict, checks: list[dict],
+def markdown(study: Study, store: StudyStore | StoreSnapshot, fitted: dict, chk: dict,
+             checks: list[dict],
              times: dict | None, files: list[str], out: Path) -> str:
     """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
     L = _intro(study, convergence(study, store), times)
@@ -312,7 +313,7 @@ def _lowest(row) -> str:
     return text if kind == "minimum" else f"{text} ({kind.upper()})"
 
 
-def _choices(store: StudyStore) -> list[str]:
+def _choices(store: StudyStore | StoreSnapshot) -> list[str]:
     rows = store.rows()
     return list(rows[0].data["measurements"].get("crescent_radius", {})) if rows else []
 
