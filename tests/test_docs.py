@@ -25,7 +25,7 @@ def unlisted(modules: set[str], index: str) -> set[str]:
 
 
 def test_the_api_reference_lists_every_module():
-    index = (DOCS / "api" / "index.rst").read_text()
+    index = "\n".join(p.read_text() for p in sorted((DOCS / "api").glob("*.rst")))
     assert unlisted(_modules(), index) == set()
     # control: a module it does not list is found
     assert unlisted(_modules() | {"ase_sheet.scratch"}, index) == {"ase_sheet.scratch"}
@@ -53,7 +53,9 @@ def test_every_relative_link_in_the_docs_resolves():
 
 def test_the_index_names_every_page():
     index = (DOCS / "README.md").read_text()
-    pages = {str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md")} - {"README.md"}
+    # the site's landing pages (index.md and each section's) show the index themselves
+    pages = {str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md")
+             if p.name not in ("README.md", "index.md")}
     pages = {p for p in pages if "/" not in p or p.split("/")[0] in ("guide", "results",
                                                                     "benchmarks")}
     # pages inside a result's own folder (its report) are reached from that result

@@ -37,18 +37,26 @@ class Topology:
 
     Attributes
     ----------
-    n_nodes : number of lattice nodes N.
-    triangles : (T, 3) node indices, consistently oriented (counter-clockwise seen from
-        +z for a flat sheet built here).
-    bonds : (B, 2) unique edges, ``i < j``.
-    hinges : (H, 4) ``(i, j, k, l)``: shared edge ``(i, j)``, wing ``k`` of triangle
+    n_nodes
+        The number of lattice nodes N.
+    triangles
+        (T, 3) node indices, consistently oriented (counter-clockwise seen from +z for
+        a flat sheet built here).
+    bonds
+        (B, 2) unique edges, ``i < j``.
+    hinges
+        (H, 4) ``(i, j, k, l)``: shared edge ``(i, j)``, wing ``k`` of triangle
         ``(i, j, k)`` and wing ``l`` of triangle ``(j, i, l)``; both keep the mesh's
         orientation, so flat neighbours have parallel normals.
-    hinge_triangles : (H, 2) the two triangle indices of each hinge.
-    triangle_bonds : (T, 3) bond index of sides (ab, ac, bc) of triangle (a, b, c) if the
-        triangle owns that bond (each bond has exactly one owner), else -1.
-    rest_lengths : (B,) float, unstretched bond lengths (the flat lengths).
-    descriptor : what is stored in ``atoms.info`` to rebuild this topology.
+    hinge_triangles
+        (H, 2) the two triangle indices of each hinge.
+    triangle_bonds
+        (T, 3) bond index of sides (ab, ac, bc) of triangle (a, b, c) if the triangle
+        owns that bond (each bond has exactly one owner), else -1.
+    rest_lengths
+        (B,) float, unstretched bond lengths (the flat lengths).
+    descriptor
+        What is stored in ``atoms.info`` to rebuild this topology.
     """
 
     n_nodes: int

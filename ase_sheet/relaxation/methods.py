@@ -31,9 +31,10 @@ from ..recipes_cg import RecipesCG
 class Method:
     """One relaxation method: how to build its optimiser and what it accepts.
 
-    options : the keyword options it takes through relax() with their defaults.
-    steps : the default iteration cap.  stall_window : steps without energy or force
-    progress after which a stage stops.  traj_interval : default steps between frames.
+    ``options``: the keyword options it takes through relax(), with their defaults;
+    ``steps``: the default iteration cap; ``stall_window``: steps without energy or
+    force progress after which a stage stops; ``traj_interval``: the default steps
+    between frames.
     """
 
     name: str
