@@ -13,8 +13,8 @@ does not land on the axisymmetric or a two-fold state.
 Measurements: the pushing force; the lifted sector's angle (between the contact nodes
 nearest the +x axis on either side); the core radius R_c (the crescent's distance from
 the tip: the stretching maximum on the lifted axis) and the radius holding half the
-stretching energy inside R/2; the ring's normal force split into a
-uniform part and the excess at the take-off points; the curvature along the contact
+stretching energy inside R/2; the ring's normal force split into a uniform part and
+the excess at the take-off points; the curvature along the contact
 side's generator (theory: 1/r) and the ratio of principal curvatures at the rim.
 
 A graded sheet puts the resolution where the physics is: the annulus |r - R| <
@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 from functools import cached_property
+from typing import cast
 
 import numpy as np
 from ase import Atoms
@@ -58,7 +59,6 @@ class DConeScene(Scene):
     summary = "a d-cone: a disc pushed at its centre into a circular ring"
     log_parameters = frozenset({"thickness", "depth"})
     starts = ("cone",)
-    # apply() moves the held centre to a new depth; the ring and the constants
     in_place = frozenset({"depth", "support", "thickness", "tube", "stiffness", "k"})
 
     radius: float = parameter(24.0, "disc radius R_p (a)", minimum=2.0)
@@ -195,9 +195,8 @@ class DConeScene(Scene):
         R, d = self.support, self.depth
         p[:, 2] = -d * (1 - r / R) + self.lift * d * (r / R) ** 2 * np.cos(theta / 2) ** 8
         atoms.positions = p
-        c = self.centre()
         atoms.set_constraint([MirrorSymmetry.from_atoms(self.mesh, pin="center"),
-                              FixCartesian(c, mask=(False, False, True))])
+                              FixCartesian(self.centre(), mask=(False, False, True))])
         self.apply(atoms)
         return atoms
 
@@ -241,9 +240,7 @@ class DConeScene(Scene):
         """This disc with ``coarse``'s shape (a state of :meth:`coarser`) interpolated
         linearly at its nodes (:func:`~ase_sheet.mesh.shapes.interpolate`), mirror-symmetric,
         the centre at -depth."""
-        src = scene_of(coarse)
-        assert isinstance(src, DConeScene), src
-        flat = src.mesh
+        flat = cast(DConeScene, scene_of(coarse)).mesh
         atoms = self.build()
         # through the constraints: an image node takes its master's mirror image (the
         # extrapolation beyond the coarse disc's edge need not be symmetric), the
@@ -320,8 +317,7 @@ class DConeScene(Scene):
                               & (flat[:, 0] < 0.5 * self.support))
         axis = axis[np.argsort(flat[axis, 0])]
         # per area on a graded sheet (a refined node holds less of it)
-        weights = self.node_weights
-        es = ne["stretching"][axis] / (weights[axis] if weights is not None else 1.0)
+        es = ne["stretching"][axis] / (nw[axis] if (nw := self.node_weights) is not None else 1)
         xs = flat[axis, 0]
         r_core = float("nan")
         for i in range(2, len(axis) - 1):

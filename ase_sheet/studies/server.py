@@ -2,10 +2,10 @@
 concurrent writers.
 
 ASE's backend (``ase-db-backends``) reads a new row's id as the id sequence's
-``last_value``, which is the last id given to *any* session: with two workers writing
+``last_value``, the last id given to *any* connection: with two workers writing
 at once, one writes its species, keys and values under the other's row, and one run in
 four lost a series to ``ForeignKeyViolation`` (four processes saving 30 rows each lost
-19-29 of 120).  ``currval`` is the id this session's own insert drew (PostgreSQL
+19-29 of 120).  ``currval`` is the id this connection's own insert drew (PostgreSQL
 manual, "Sequence Manipulation Functions"), so every writer stores its own row, and
 each row is written in one transaction as before.  A new database's tables are made by
 the first connection, which several workers starting at once raced to do
@@ -59,7 +59,7 @@ def connect_server(url: str, **options):
 
     class StudyPostgreSQL(PostgreSQLDatabase):
         def get_last_id(self, cur):
-            cur.execute("SELECT currval('systems_id_seq')")  # this session's insert
+            cur.execute("SELECT currval('systems_id_seq')")  # this connection's insert
             return int(cur.fetchone()[0])
 
     db = StudyPostgreSQL(url, **options)

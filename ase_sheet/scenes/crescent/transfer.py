@@ -5,16 +5,13 @@ lattice check)."""
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, cast
+from typing import Any
 
 import numpy as np
 from ase import Atoms
 
 from ...mesh.lattice import rest_positions
 from ..base import scene_of
-
-if TYPE_CHECKING:  # a type only: the scene imports this module
-    from .scene import CrescentScene
 
 
 def prolong(coarse_positions: np.ndarray, coarse_side: int) -> np.ndarray:
@@ -90,7 +87,7 @@ def similar_scene(atoms: Atoms, factor: float, amplitude: float | None = None) -
     doubles (bending ~ h^2 over a lever arm ~ S).  A start, not an answer: match beta
     with :func:`find_amplitude` (measured: beta 2.712 against 2.742 at side 120).
     """
-    scene = cast("CrescentScene", scene_of(atoms))
+    scene: Any = scene_of(atoms)  # a crescent's (its parameters are read below)
     side = int(scene.side)
     if factor == 2:
         pos = prolong(atoms.positions, side)
