@@ -22,7 +22,7 @@ def test_the_scene_is_at_most_forty_lines_of_code_as_the_page_says():
     assert lang == "python" and code.startswith("# file: plate.py")
     lines = [ln for ln in code.splitlines()[1:] if ln.strip() and not ln.strip().startswith(
         ("#", '"""'))]  # code lines: no blanks, comments or docstring lines
-    term = next(k for k, ln in enumerate(lines) if ln.startswith("class PointForce"))
+    term = next(k for k, ln in enumerate(lines) if ln.startswith("class CentreForce"))
     scene = next(k for k, ln in enumerate(lines) if ln.startswith("@register_scene"))
     assert (len(lines) - scene, scene - term) == (34, 12)  # the heading's counts
     assert len(lines) - scene <= 40
@@ -48,6 +48,6 @@ def test_every_code_block_runs_in_a_fresh_folder(tmp_path):
         assert run.returncode == 0, f"{lang} block failed:\n{code}\n{run.stdout}\n{run.stderr}"
         said.append(run.stdout)
     out = "\n".join(said)
-    assert "converged True" in out and "terms: ['RingSupport', 'PointForce']" in out
+    assert "converged True" in out and "terms: ['RingSupport', 'CentreForce']" in out
     assert out.count("stored already") == 5  # the second run_series computed nothing
     assert "status: converged" in out  # the CLI's own subcommand for the user scene
