@@ -64,6 +64,6 @@ def _distance_to_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray,
 def clamped_edge(atoms: Atoms, rows: int = 2, where=None) -> FixAtoms:
     """A clamped edge: ``FixAtoms`` on the :func:`edge_rows` (two rows hold the slope:
     one row alone is a hinge that the lattice's zigzag makes nearly a clamp).  Where it
-    acts: docs/guide/boundary_conditions.md (on a disc, 0.1-0.4 a inside the rim's
-    smallest radius)."""
+    acts: docs/guide/boundary_conditions.md (on a disc, at the rim's smallest radius to
+    within 0.1 a, 0.06 a from R = 20 a on, under a point load and a pressure)."""
     return FixAtoms(indices=edge_rows(atoms, rows, where))

@@ -127,3 +127,20 @@ def test_a_server_store_is_checked_before_any_work(url, said, tmp_path, capsys):
     cap = capsys.readouterr()
     assert said in cap.err and len(cap.err.strip().splitlines()) == 1, cap.err
     assert "series" not in cap.out  # nothing started
+
+
+def test_an_unknown_scene_points_at_the_modules_setting(capsys):
+    """argparse's "invalid choice" said nothing of how a scene of one's own is offered."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["ribbon", "--twist", "0.3"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "'ribbon' is no command or scene" in err
+    assert "ASE_SHEET_MODULES" in err and "crescent" in err
+
+
+def test_the_default_check_does_not_repeat_the_scene_name():
+    """The CLI prints "<scene>: <message>"; the default message said "ribbon: ribbon: ..."."""
+    from test_continuation import Ribbon
+
+    message = Ribbon().check(Ribbon().build()).message
+    assert message == "no check defined (any state is accepted)"

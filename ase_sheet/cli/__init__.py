@@ -99,6 +99,13 @@ def parse_args(argv=None) -> argparse.Namespace:
                       help="relative energy difference allowed (default: none, bit for bit)")
     cmp_.add_argument("--position-tol", type=positive, default=None,
                       help="node displacement allowed, a (default: none, bit for bit)")
+    given = sys.argv[1:] if argv is None else list(argv)
+    first = next((a for a in given if not a.startswith("-")), None)
+    if first is not None and first not in sub.choices:  # before argparse's "invalid choice"
+        ap.error(f"{first!r} is no command or scene; the scenes here: "
+                 f"{', '.join(sorted(scene_parsers)) or 'none'}.  A scene of your own is "
+                 "offered once its module is imported: name it in ASE_SHEET_MODULES "
+                 "(comma-separated), or by an entry point of group ase_sheet.scenes")
     args = ap.parse_args(argv)
     if args.command in scene_parsers:
         scene_from_args(scene_parsers[args.command], args)

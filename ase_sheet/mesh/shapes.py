@@ -78,7 +78,9 @@ def annulus(inner: float, outer: float, spacing: float = 1.0) -> Atoms:
 
 def rectangle(width: float, height: float, spacing: float = 1.0) -> Atoms:
     """The lattice nodes with |x| <= width/2 and |y| <= height/2 (a strip when one is
-    much longer) and the triangles among them; bonds along x."""
+    much longer) and the triangles among them; bonds along x.  The rows lie sqrt3/2
+    spacings apart, so the sheet is as high as the most rows that fit (``rectangle(60,
+    10)`` is 8.66 a high: rows at y = 0, +-0.866, ..., +-4.33)."""
     spacing = _positive("spacing", spacing)
     width, height = _positive("width", width), _positive("height", height)
     return _box(width / 2, height / 2, spacing)

@@ -270,7 +270,8 @@ class Scene(ABC):
 
     def check(self, atoms: Atoms, **options) -> SceneCheck:
         """Whether ``atoms`` is this scene's intended state (default: any state is)."""
-        return SceneCheck(True, f"{self.name}: no check defined (any state is accepted)")
+        # the CLI prints "<scene>: <message>": the name is not repeated here
+        return SceneCheck(True, "no check defined (any state is accepted)")
 
     def measure(self, atoms: Atoms, **options) -> dict:
         """Measurements of a relaxed state (JSON-ready; keys starting with "_" hold
