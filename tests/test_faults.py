@@ -359,7 +359,8 @@ def test_a_prelude_that_goes_uphill_is_abandoned_for_newton_from_the_start():
 def test_progress_lines_count_the_steps_the_status_reports(small_relaxed):
     """The progress log numbers its lines by the optimiser's steps: the last line of
     each stage carries the stage's step count (it once ran two ahead: the observer's
-    call before the first step and the final forced line were counted too)."""
+    call before the first step and the final forced line were counted too), each step
+    once, and the verdict follows."""
     import io
     import re
 
@@ -372,5 +373,7 @@ def test_progress_lines_count_the_steps_the_status_reports(small_relaxed):
     for stage in result.stages:
         numbers = [int(m.group(1)) for line in lines
                    if (m := re.match(rf"\s*{stage['method']} step\s+(\d+)", line))]
-        assert numbers[0] == 0 and numbers[-1] == stage["steps"] > 1
-        assert numbers[1:-1] == list(range(1, stage["steps"] + 1))
+        # every step once: the last is not printed again by the closing line, nor a
+        # stage that ends at its first step twice (the log's first lines were doubled)
+        assert stage["steps"] > 1 and numbers == list(range(stage["steps"] + 1))
+    assert lines[-1].startswith("verdict: minimum")

@@ -53,12 +53,14 @@ class Uphill(Stop):
 
 class Progress:
     """Prints a line at most every ``every`` seconds (and at the end), numbered by the
-    optimiser's own step count (the one the status line reports)."""
+    optimiser's own step count (the one the status line reports); a step is printed
+    once (a stage that ends at its first step said it already)."""
 
     def __init__(self, atoms: Atoms, label: str, stream, every: float, t0: float, opt):
         self.atoms, self.label, self.stream, self.every = atoms, label, stream, every
         self.t0, self.opt = t0, opt
         self.last = -np.inf
+        self.printed: int | None = None
 
     @property
     def step(self) -> int:
@@ -66,9 +68,10 @@ class Progress:
 
     def __call__(self, force: bool = False) -> None:
         now = time.perf_counter()
-        if self.stream is None or (not force and now - self.last < self.every):
+        if self.stream is None or (not force and now - self.last < self.every) \
+                or self.step == self.printed:
             return
-        self.last = now
+        self.last, self.printed = now, self.step
         f = np.abs(self.atoms.get_forces()).max()
         e = self.atoms.get_potential_energy()
         self.stream.write(

@@ -282,6 +282,8 @@ class _Run:
         while (leave and verdict.kind == "saddle" and self.escapes < MAX_ESCAPES
                and _step_off(self.atoms, verdict)):
             self.escapes += 1
+            self._say(f"a saddle ({verdict.line()}): stepping off along its lowest mode "
+                      f"({self.escapes} of at most {MAX_ESCAPES})")
             self.stages[-1]["stopped"] = f"a saddle ({verdict.line()}): stepped off"
             status, why, opt = self.stage("newton", self.fmax, self.steps, False, self.options)
             self.criteria()
@@ -291,10 +293,16 @@ class _Run:
                 return
             verdict = _verdict(self.atoms, opt)
         self.verdict = verdict
+        self._say(f"verdict: {verdict.line()}")
         if verdict.kind == "saddle":
             self.status = Status.SADDLE
             self.message = f"a saddle: {verdict.line()}" + (
                 f" after {self.escapes} step(s) off saddles" if self.escapes else "")
+
+    def _say(self, line: str) -> None:
+        if self.log is not None and self.log.stream is not None:
+            self.log.stream.write(f"{line}\n")
+            self.log.stream.flush()
 
     # ------------------------------------------------------------------ results
     @property
