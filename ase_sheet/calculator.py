@@ -172,9 +172,17 @@ class SheetCalculator(Calculator):
     # ----------------------------------------------------------------- topology
     @property
     def topology(self) -> Topology:
+        """The sheet's topology, once the calculator has met the sheet (:meth:`bind`, or
+        any calculation)."""
         if self._topo is None:
-            raise ValueError("the calculator has not seen a sheet yet")
+            raise ValueError("the calculator has not seen a sheet yet: calc.bind(atoms) "
+                             "(or any calculation) reads it from the atoms")
         return self._topo
+
+    def bind(self, atoms: Atoms) -> Topology:
+        """Read the sheet's topology from ``atoms`` now (its terms checked against it)
+        rather than at the first calculation; returns it."""
+        return self._bind(atoms)
 
     def _bind(self, atoms: Atoms) -> Topology:
         topo = self._topo

@@ -144,3 +144,19 @@ def test_the_default_check_does_not_repeat_the_scene_name():
 
     message = Ribbon().check(Ribbon().build()).message
     assert message == "no check defined (any state is accepted)"
+
+
+def test_a_loaded_state_knows_its_topology_and_a_text_file_says_what_to_do(
+        small_crescent_run, tmp_path):
+    """``calc.topology`` of a freshly loaded state raised "has not seen a sheet yet";
+    an extxyz round trip said "cannot rebuild the energy" and no more."""
+    from ase.io import write
+
+    from ase_sheet.analysis.state import StateError, load_state
+
+    path, _, _ = small_crescent_run
+    atoms = load_state(path)
+    assert atoms.calc.topology.n_nodes == len(atoms)
+    write(tmp_path / "s.extxyz", atoms)
+    with pytest.raises(StateError, match="extxyz keeps positions only.*from the .traj"):
+        load_state(tmp_path / "s.extxyz")

@@ -72,7 +72,10 @@ def load_state(source, frame: int = -1) -> Atoms:
                          "in atoms.info)")
     if not params or not ({"J", "thickness"} & set(params)):
         raise StateError(f"{where}: no SheetCalculator parameters with this state: "
-                         "cannot rebuild the energy")
+                         "cannot rebuild the energy (a text format such as extxyz keeps "
+                         "positions only, and rounds them: read the state from the .traj or "
+                         "store it came from, or set atoms.calc = SheetCalculator(...) "
+                         "yourself)")
     pos = atoms.positions
     if not np.all(np.isfinite(pos)):
         bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
@@ -90,6 +93,7 @@ def load_state(source, frame: int = -1) -> Atoms:
     try:
         check_packed(params, PACKED_PER_NODE * len(atoms), where)
         atoms.calc = SheetCalculator.from_parameters(params)
+        atoms.calc.bind(atoms)  # calc.topology is there at once
     except (TypeError, ValueError) as exc:
         raise StateError(f"{where}: its calculator parameters are not usable: {exc}") from exc
     return atoms
