@@ -179,16 +179,27 @@ def write_figures(result: dict, stem: str | Path) -> list[str]:
     plt.close(fig)
     files.append(str(path))
 
-    fig = plt.figure(figsize=(6.4, 5.0))
+    # the surface coloured by the stretching energy, so that the crescent, where it
+    # concentrates, shows; the z axis is stretched by matplotlib's box
+    fig = plt.figure(figsize=(7.2, 5.4))
     ax = fig.add_subplot(projection="3d")
-    ax.plot_trisurf(p[:, 0], p[:, 1], p[:, 2], triangles=topo.triangles, cmap="viridis", lw=0)
+    surf = ax.plot_trisurf(p[:, 0], p[:, 1], p[:, 2], triangles=topo.triangles, lw=0,
+                           cmap="magma")
+    shade = np.log10(np.maximum(e, 1e-6 * e.max()))[topo.triangles].mean(axis=1)
+    surf.set_array(shade)  # six decades below the largest, as the map's gray scale
+    surf.set_clim(float(shade.min()), float(shade.max()))
+    fig.colorbar(surf, ax=ax, shrink=0.7, pad=0.1,
+                 label=f"log10 stretching energy per {per}")
     fz = atoms.calc.get_term_forces(atoms)
+    arrow = 0.15 * float(np.ptp(p[:, 0]))
     for term, f in zip(atoms.calc.terms, fz, strict=True):
         c = term.center
-        ax.quiver(c[0], c[1], c[2], 0, 0, 8 * np.sign(f[2]), color="r", lw=2)
-    ax.set_title(f"relaxed sheet and the six forces ({tag})", fontsize=9)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+        ax.quiver(c[0], c[1], c[2], 0, 0, arrow * np.sign(f[2]), color="tab:cyan", lw=2)
+    ax.set_title(f"relaxed sheet and the six forces (arrows: directions only; z not to "
+                 f"scale)\n({tag})", fontsize=9)
+    ax.set_xlabel("x / a")
+    ax.set_ylabel("y / a")
+    ax.set_zlabel("z / a")
     path = stem.with_name(stem.name + "_sheet.png")
     save_figure(fig, path, dpi=110)
     plt.close(fig)
