@@ -31,12 +31,13 @@ from .base import (
 from .contact import LineSupport, PlaneWall, RingSupport, SphereIndenter
 from .loads import BodyForce, DeadPressure, PairSpring, PointForce
 from .repulsive import RepulsivePotential
+from .traction import RimTraction
 
 # Stored forms name this package, not the file a class lives in: a record stays
 # readable however the package is laid out.  Registered: a description without
 # "module" (as written before it existed) is found by name.
 for _cls in (RepulsivePotential, PlaneWall, SphereIndenter, RingSupport, BodyForce, PairSpring,
-             PointForce, LineSupport, DeadPressure):
+             PointForce, LineSupport, DeadPressure, RimTraction):
     _cls.__module__ = __name__
     register_term(_cls)
 
@@ -44,7 +45,7 @@ __all__ = [
     "PACKED", "PACKED_PER_NODE", "BodyForce", "DeadPressure", "ExternalTerm", "LineSupport",
     "PairSpring",
     "PlaneWall", "PointForce",
-    "RepulsivePotential",
+    "RepulsivePotential", "RimTraction",
     "RingSupport", "SphereIndenter", "TermError", "check_packed", "check_terms", "coupling_matrix",
     "external_energy_forces", "node_block_triplets", "pack_array", "register_term",
     "stored_form", "term_from_dict", "unpack_array",
