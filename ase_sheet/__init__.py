@@ -37,6 +37,7 @@ _LAZY = {
     "BodyForce": ".terms",
     "PairSpring": ".terms",
     "PointForce": ".terms",
+    "ContactPenalty": ".terms",
     "RimTraction": ".terms",
     "LineSupport": ".terms",
     "DeadPressure": ".terms",
@@ -70,6 +71,7 @@ if TYPE_CHECKING:  # pragma: no cover  (static type checkers see the real names)
     from .supports import clamped_edge  # noqa: F401
     from .terms import (  # noqa: F401
         BodyForce,
+        ContactPenalty,
         DeadPressure,
         ExternalTerm,
         LineSupport,

@@ -358,3 +358,28 @@ def test_a_weighted_ring_acts_per_node_weight():
     assert out[1][0] == pytest.approx((w * out[0][2]).sum(), rel=1e-14)
     with pytest.raises(ValueError, match="3 weights; the sheet has 4"):
         weighted.check_nodes(4)
+
+
+def test_a_contact_of_ones_own_derives_from_the_public_base():
+    """A contact used to have to subclass the private _Penalty; a floor written on
+    ContactPenalty (the gap alone) is PlaneWall's energy, forces and Hessian."""
+    import numpy as np
+
+    from ase_sheet import ContactPenalty, PlaneWall, SheetCalculator, hexagonal_sheet
+
+    class Floor(ContactPenalty):
+        def gap(self, pos):
+            return -pos[:, 2], np.broadcast_to([0.0, 0.0, -1.0], pos.shape)
+
+        def todict(self):
+            return self.term_dict(stiffness=self.stiffness)
+
+    results = []
+    for term in (Floor(7.0), PlaneWall((0, 0, 0), (0, 0, 1), stiffness=7.0)):
+        atoms = hexagonal_sheet(4)
+        atoms.positions[:, 2] = 0.1 * np.sin(atoms.positions[:, 0])
+        atoms.calc = SheetCalculator(thickness=0.1, potentials=[term])
+        results.append((atoms.get_potential_energy(), atoms.get_forces(),
+                        atoms.calc.get_hessian(atoms).toarray()))
+    (e1, f1, h1), (e2, f2, h2) = results
+    assert e1 == e2 > 0 and np.array_equal(f1, f2) and np.array_equal(h1, h2)

@@ -28,7 +28,7 @@ from .base import (
     term_from_dict,
     unpack_array,
 )
-from .contact import LineSupport, PlaneWall, RingSupport, SphereIndenter
+from .contact import ContactPenalty, LineSupport, PlaneWall, RingSupport, SphereIndenter
 from .loads import BodyForce, DeadPressure, PairSpring, PointForce
 from .repulsive import RepulsivePotential
 from .traction import RimTraction
@@ -42,7 +42,8 @@ for _cls in (RepulsivePotential, PlaneWall, SphereIndenter, RingSupport, BodyFor
     register_term(_cls)
 
 __all__ = [
-    "PACKED", "PACKED_PER_NODE", "BodyForce", "DeadPressure", "ExternalTerm", "LineSupport",
+    "PACKED", "PACKED_PER_NODE", "BodyForce", "ContactPenalty", "DeadPressure",
+    "ExternalTerm", "LineSupport",
     "PairSpring",
     "PlaneWall", "PointForce",
     "RepulsivePotential", "RimTraction",

@@ -3,15 +3,20 @@
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import numpy as np
 
 from .base import ExternalTerm, _checked_positive, _checked_vector, _checked_weights, pack_array
 
 
-class _Penalty(ExternalTerm):
-    """One-sided harmonic contact: U = stiffness/2 * sum_i w_i max(0, g_i)^2 for a gap
-    function g (penetration depth, length units) of each node; subclasses give g, its
-    gradient and its Hessian per node.  ``weights`` (N,), optional: w_i, e.g.
+class ContactPenalty(ExternalTerm):
+    """One-sided harmonic contact, the public base of every contact: U = stiffness/2 *
+    sum_i w_i max(0, g_i)^2 for a gap function g (penetration depth, length units) of
+    each node.  A contact of one's own writes :meth:`gap` (g and its gradient), where the
+    gap is curved :meth:`gap_hessian`, and ``todict`` (:meth:`weighted_dict` keeps the
+    weights); the energy, forces and exact Hessian blocks follow.  ``weights`` (N,),
+    optional: w_i, e.g.
     :func:`~ase_sheet.mesh.refinement.area_weights` so that the contact acts per area
     on a graded sheet (None: 1 on every node, the uniform lattice's)."""
 
@@ -34,29 +39,30 @@ class _Penalty(ExternalTerm):
         self.check_nodes(n)
         return self._k * self._w
 
-    def _weighted(self, **fields) -> dict:
+    def weighted_dict(self, **fields) -> dict:
         """term_dict fields with the weights when there are any (stored states of the
         uniform lattice stay as they were)."""
         if self._w is not None:
             fields["weights"] = pack_array(self._w)
         return self.term_dict(**fields)
 
-    def _gap(self, pos: np.ndarray):
-        """(g (N,), dg/dr (N, 3)) for positions (N, 3)."""
-        raise NotImplementedError
+    @abstractmethod
+    def gap(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(g (N,), dg/dr (N, 3)) for positions (N, 3): each node's penetration (> 0 in
+        contact) and its gradient."""
 
-    def _gap_hessian(self, pos: np.ndarray, active: np.ndarray) -> np.ndarray:
+    def gap_hessian(self, pos: np.ndarray, active: np.ndarray) -> np.ndarray:
         """d2g/dr2 (M, 3, 3) at the active nodes (zero for flat gaps)."""
         return np.zeros((int(active.sum()), 3, 3))
 
     def contact_forces(self, positions: np.ndarray) -> np.ndarray:
         """(N,) the magnitude of the contact force on each node (stiffness times the
         penetration; 0 where a node does not touch), force units."""
-        g, _ = self._gap(np.asarray(positions, dtype=float))
+        g, _ = self.gap(np.asarray(positions, dtype=float))
         return self._stiffness(len(g)) * np.maximum(g, 0.0)
 
     def energy_forces(self, pos_t, forces_t, node_energies):
-        g, dg = self._gap(pos_t.T)
+        g, dg = self.gap(pos_t.T)
         on = g > 0
         gp = np.where(on, g, 0.0)
         k = self._stiffness(len(g))
@@ -67,7 +73,7 @@ class _Penalty(ExternalTerm):
         return float(e.sum())
 
     def hessian_blocks(self, positions, blocks):
-        g, dg = self._gap(positions)
+        g, dg = self.gap(positions)
         on = g > 0
         if not on.any():
             return
@@ -75,10 +81,10 @@ class _Penalty(ExternalTerm):
         k = self._stiffness(len(g))
         k = k if np.ndim(k) == 0 else k[on, None, None]
         blocks[on] += k * (d[:, :, None] * d[:, None, :]
-                           + g[on, None, None] * self._gap_hessian(positions, on))
+                           + g[on, None, None] * self.gap_hessian(positions, on))
 
 
-class PlaneWall(_Penalty):
+class PlaneWall(ContactPenalty):
     """A flat wall through ``point`` (3,) with unit ``normal`` (3,) pointing to the
     allowed side: nodes behind it are pushed out, U = stiffness/2 * sum max(0,
     -(r - point).n)^2 (stiffness in energy / length^2).  A floor or a clamping plane."""
@@ -91,7 +97,7 @@ class PlaneWall(_Penalty):
     point = property(lambda self: self._p, doc="(3,) a point of the wall")
     normal = property(lambda self: self._n, doc="(3,) unit normal, to the allowed side")
 
-    def _gap(self, pos):
+    def gap(self, pos):
         g = -(pos - self._p) @ self._n
         return g, np.broadcast_to(-self._n, pos.shape)
 
@@ -100,7 +106,7 @@ class PlaneWall(_Penalty):
                               stiffness=self._k)
 
 
-class SphereIndenter(_Penalty):
+class SphereIndenter(ContactPenalty):
     """A rigid sphere (``center`` (3,), ``radius``) that nodes cannot enter:
     U = stiffness/2 * sum max(0, radius - |r - center|)^2.  Displacement control: move
     ``center`` (``calc.set(potentials=...)``) and read the force it exerts on the
@@ -114,13 +120,13 @@ class SphereIndenter(_Penalty):
     center = property(lambda self: self._c, doc="(3,) sphere centre, length units")
     radius = property(lambda self: self._r, doc="sphere radius, length units")
 
-    def _gap(self, pos):
+    def gap(self, pos):
         q = pos - self._c
         dist = np.linalg.norm(q, axis=1)
         safe = np.maximum(dist, 1e-300)
         return self._r - dist, -q / safe[:, None]
 
-    def _gap_hessian(self, pos, active):
+    def gap_hessian(self, pos, active):
         q = pos[active] - self._c
         dist = np.linalg.norm(q, axis=1)
         u = q / dist[:, None]
@@ -131,11 +137,11 @@ class SphereIndenter(_Penalty):
         return self.term_dict(center=self._c.tolist(), radius=self._r, stiffness=self._k)
 
 
-class RingSupport(_Penalty):
+class RingSupport(ContactPenalty):
     """A circular rim (``center`` (3,), ``radius`` in the plane normal to z, the
     support's edge a tube of radius ``tube``) that nodes rest on:
     U = stiffness/2 * sum max(0, tube - rho_i)^2 with rho the distance of a node from
-    the circle (times node weights w_i, when given: :class:`_Penalty`).  The d-cone's
+    the circle (times node weights w_i, when given: :class:`ContactPenalty`).  The d-cone's
     support (a sheet pushed into a ring)."""
 
     def __init__(self, center, radius: float, tube: float = 0.5, stiffness: float = 10.0,
@@ -164,11 +170,11 @@ class RingSupport(_Penalty):
         rho = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
         return d, rho, shat, rs
 
-    def _gap(self, pos):
+    def gap(self, pos):
         d, rho, _, _ = self._geometry(pos)
         return self._a - rho, -d / rho[:, None]
 
-    def _gap_hessian(self, pos, active):
+    def gap_hessian(self, pos, active):
         d, rho, shat, rs = self._geometry(pos[active])
         dhat = d / rho[:, None]
         pxy = np.diag([1.0, 1.0, 0.0])
@@ -178,11 +184,11 @@ class RingSupport(_Penalty):
         return -(dd - dhat[:, :, None] * dhat[:, None, :]) / rho[:, None, None]
 
     def todict(self):
-        return self._weighted(center=self._c.tolist(), radius=self._R, tube=self._a,
+        return self.weighted_dict(center=self._c.tolist(), radius=self._R, tube=self._a,
                               stiffness=self._k)
 
 
-class LineSupport(_Penalty):
+class LineSupport(ContactPenalty):
     """A straight support edge (a knife edge, a roller) along unit ``direction`` (3,)
     through ``point`` (3,), its edge a cylinder of radius ``tube`` that nodes rest on:
     U = stiffness/2 * sum max(0, tube - rho_i)^2 with rho the distance of a node from
@@ -204,11 +210,11 @@ class LineSupport(_Penalty):
         rho = np.maximum(np.linalg.norm(d, axis=1), 1e-300)
         return d, rho
 
-    def _gap(self, pos):
+    def gap(self, pos):
         d, rho = self._geometry(pos)
         return self._a - rho, -d / rho[:, None]
 
-    def _gap_hessian(self, pos, active):
+    def gap_hessian(self, pos, active):
         d, rho = self._geometry(pos[active])
         n = d / rho[:, None]
         # d2rho/dr2 = (I - t t^T - n n^T) / rho, t the line's direction
