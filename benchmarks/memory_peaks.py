@@ -87,7 +87,7 @@ def main() -> None:
     from ase_sheet.budget import command_bytes
     from ase_sheet.factorization import BACKEND_VARIABLE, available_backends
     from ase_sheet.scenes import registered_scenes
-    from ase_sheet.scenes.crescent.study import paper_study
+    from ase_sheet.studies.paper.study import paper_study
 
     exe = [sys.executable, "-m", "ase_sheet.cli"]
     say = Lines()

@@ -2,8 +2,9 @@
 constraints/linalg -> calculator/convergence -> relaxation -> analysis -> scenes ->
 studies -> cli.  Every import of a package module, at the top of a file or inside a
 function, goes to the same layer or a lower one, and no two modules import each other
-(a function-local import that hides a cycle is a cycle; an import for type hints only,
-under ``if TYPE_CHECKING``, never runs and is not counted).  Only the package face
+(a function-local import that hides a cycle is a cycle, and so is an import for type
+hints only, under ``if TYPE_CHECKING``: it never runs, but the two modules know each
+other all the same).  Only the package face
 (``ase_sheet/__init__``, ASE's plugin hooks) may import anything, lazily; every other
 module must be placed in a layer, by its most specific dotted name."""
 
@@ -21,9 +22,8 @@ LAYERS = [
     # siblings: measuring a state never depends on the solver, nor solving on measuring
     ({"newton", "relaxation", "recipes_cg", "modes"}, {"analysis"}),
     {"scenes"},
-    # a scene's own studies sit beside the scene but in this layer: they use the series
-    {"studies", "scenes.crescent.study", "scenes.crescent.study_report",
-     "scenes.crescent.study_fits"},
+    # a scene's own studies (the crescent's paper study: studies/paper) are of this layer
+    {"studies"},
     {"cli"},
 ]
 FACE = {"ase_sheet.__init__", "ase_sheet._register", "ase_sheet.plugin"}
@@ -31,7 +31,7 @@ FACE = {"ase_sheet.__init__", "ase_sheet._register", "ase_sheet.plugin"}
 
 def place(module: str) -> tuple[int, int] | None:
     """(layer, sibling group) of ``module``: its most specific name in LAYERS
-    (``scenes.crescent.study`` before ``scenes``); a layer of one group is group 0."""
+    (``studies.paper`` before ``studies``); a layer of one group is group 0."""
     parts = module.split(".")[1:] or ["__init__"]
     for n in range(len(parts), 0, -1):
         name = ".".join(parts[:n])
@@ -54,11 +54,7 @@ def imports(module: str, source: str) -> list[tuple[str, int]]:
     package = package.removesuffix(".__init__")
     out = []
     tree = ast.parse(source)
-    typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
-                   and ast.unparse(block.test) == "TYPE_CHECKING" for n in ast.walk(block)}
     for node in ast.walk(tree):
-        if id(node) in typing_only:  # imports for type hints never run
-            continue
         if isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.split(".")
@@ -161,3 +157,15 @@ def test_the_check_sees_measuring_depend_on_the_solver():
     mods["ase_sheet.analysis.state"] += "\n\ndef g():\n    from ..relaxation import relax\n"
     assert any("analysis.state" in v and "sibling ase_sheet.relaxation" in v
                for v in violations(mods))
+
+
+def test_the_check_sees_a_cycle_of_type_hints():
+    """Control: an import under ``if TYPE_CHECKING`` back to a module that imports this
+    one (as the crescent's levels once did of its scene) is a cycle."""
+    mods = package_modules()
+    mods["ase_sheet.scenes.crescent.levels"] += (
+        "\n\nfrom typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+        "    from .scene import CrescentScene\n")
+    assert any(v.startswith("cycle:") and "crescent.levels" in v and "crescent.scene" in v
+               for v in violations(mods))
+

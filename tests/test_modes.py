@@ -196,8 +196,8 @@ def test_the_branch_search_lists_every_start_certified(tmp_path):
     """examples/branches.py on a two-point series of the small scene: the published
     state, both cold starts, the lowest mode both ways and continuation from the other
     point, each certified; the published state is one of the minima it lists."""
-    from ase_sheet.scenes.crescent.study import crescent_series
     from ase_sheet.studies.chain import run_series
+    from ase_sheet.studies.paper.study import crescent_series
     from ase_sheet.studies.store import StudyStore
     from examples.branches import table
 

@@ -240,8 +240,8 @@ def _mini_seed_store(url):
 
 
 def test_a_store_belongs_to_one_study(tmp_path, capsys, monkeypatch):
-    from ase_sheet.scenes.crescent.study import graded_large_study, mini_study
     from ase_sheet.studies import run as run_module
+    from ase_sheet.studies.paper.study import graded_large_study, mini_study
     from ase_sheet.studies.store import StoreError, StudyStore
 
     monkeypatch.setattr(run_module, "process_pool", lambda *a: pytest.fail("work started"))

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from ase_sheet.scenes.crescent.study import crescent_series
 from ase_sheet.studies.chain import run_series
 from ase_sheet.studies.fit import loglog_fit
+from ase_sheet.studies.paper.study import crescent_series
 from ase_sheet.studies.series import Series
 from ase_sheet.studies.store import StudyStore
 
@@ -162,8 +162,8 @@ def test_mini_paper_study_end_to_end_through_dask_then_resumes(tmp_path):
     Dask LocalCluster, its report, and a second run on local processes that finds
     everything stored."""
     pytest.importorskip("distributed")
-    from ase_sheet.scenes.crescent.study import mini_study, run
-    from ase_sheet.scenes.crescent.study_report import write_report
+    from ase_sheet.studies.paper.report import write_report
+    from ase_sheet.studies.paper.study import mini_study, run
     from examples.reproduce_paper import main
 
     study = mini_study()
@@ -304,7 +304,7 @@ def test_study_workers_hold_blas_to_one_thread(monkeypatch, tmp_path):
 def test_a_sweep_can_start_from_another_sweeps_point():
     """h_S35 / h_S40 start from the separation sweep's nearby point, mode for mode,
     instead of from the seed (the seed is S = 30: a long first step)."""
-    from ase_sheet.scenes.crescent.study import Study, Sweep, paper_study
+    from ase_sheet.studies.paper.study import Study, Sweep, paper_study
 
     study = paper_study()
     for mode in ("rule", "beta"):
@@ -454,8 +454,8 @@ def test_the_report_reads_the_store_in_one_query(tmp_path, seed_row, monkeypatch
     """write_report builds every table from one select (it made one per series, point
     and figure: 114 for the paper study).  Control: the same tables read from the
     store itself take one query each."""
-    from ase_sheet.scenes.crescent.study import mini_study
-    from ase_sheet.scenes.crescent.study_report import series_table, write_report
+    from ase_sheet.studies.paper.report import series_table, write_report
+    from ase_sheet.studies.paper.study import mini_study
 
     url = tmp_path / "m.db"
     for name in ("h_S10/rule", "h_S10/beta", "seed"):

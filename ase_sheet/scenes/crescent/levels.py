@@ -5,7 +5,7 @@ units; each length of the coarser scene is half the finer one's)."""
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, cast
+from typing import Any
 
 import numpy as np
 from ase import Atoms
@@ -18,8 +18,9 @@ from .measure import curvature_profile
 from .report import LATTICE_WIDTH
 from .transfer import prolong
 
-if TYPE_CHECKING:  # a type only: the scene imports this module
-    from .scene import CrescentScene
+#: A CrescentScene: the scene module imports this one, which names its class only in
+#: words (no import back, not even for type hints).
+CrescentScene = Any
 
 #: Smallest potential range (a) a coarser level may have: at xi = 0.25 a (side 15 below
 #: the standard scene) the sheet slipped past the centres between its nodes and the
@@ -86,7 +87,7 @@ def prolong_onto(scene: CrescentScene, coarse: Atoms) -> Atoms:
     resolves the crescent (width >= LATTICE_WIDTH spacings); from or onto a graded
     sheet (the same side, or half it), quadratically; the mirror pin as
     ``coarse``'s."""
-    source = cast("CrescentScene", scene_of(coarse))
+    source: CrescentScene = scene_of(coarse)
     pinned = any(isinstance(c, MirrorSymmetry) and c.pin is not None
                  for c in coarse.constraints)
     atoms = scene.build(pin=pinned)

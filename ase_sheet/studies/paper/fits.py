@@ -4,16 +4,14 @@ intervals, the sensitivity to beta, the path checks and how converged every stat
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from ...studies.fit import loglog_fit
-from ...studies.store import StoreSnapshot, StudyStore
-from .report import LATTICE_WIDTH
-
-if TYPE_CHECKING:  # a type only: the study imports the report, which imports this
-    from .study import Study
+from ...scenes.crescent.report import LATTICE_WIDTH
+from ..fit import loglog_fit
+from ..store import StoreSnapshot, StudyStore
+from .plan import StudyPlan
 
 
 def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
@@ -52,7 +50,7 @@ def series_table(store: StudyStore | StoreSnapshot, name: str) -> dict | None:
     return out
 
 
-def tables(study: Study, store: StudyStore | StoreSnapshot):
+def tables(study: StudyPlan, store: StudyStore | StoreSnapshot):
     """(sweep, mode, series name, table) for every stored series of the study."""
     for sw in study.sweeps:
         for mode in ("rule", "beta"):
@@ -68,7 +66,7 @@ def _fit(x, y) -> dict | None:
     return loglog_fit(x[ok], y[ok])
 
 
-def fits(study: Study, store: StudyStore | StoreSnapshot, checked: bool = False) -> dict:
+def fits(study: StudyPlan, store: StudyStore | StoreSnapshot, checked: bool = False) -> dict:
     """{series name: {"width": fit, "Rc <choice>": fit, ...}} against the varied
     parameter, plus "G": R_c = G (h S^2)^(1/3) over the beta ~ 2.74 sweeps, per mode
     and choice (geometric mean, t interval).
@@ -116,7 +114,7 @@ def fits(study: Study, store: StudyStore | StoreSnapshot, checked: bool = False)
     return out
 
 
-def beta_sensitivity(study: Study, store: StudyStore | StoreSnapshot) -> dict:
+def beta_sensitivity(study: StudyPlan, store: StudyStore | StoreSnapshot) -> dict:
     """d ln(width) / d ln(pi - beta) at fixed (h, S), from each point's rule and
     fixed-beta states (same point, different A): how much a beta drift moves the
     width.  Mean and standard deviation per sweep over points whose betas differ."""
@@ -139,7 +137,7 @@ def beta_sensitivity(study: Study, store: StudyStore | StoreSnapshot) -> dict:
     return out
 
 
-def path_checks(study: Study, store: StudyStore | StoreSnapshot) -> list[dict]:
+def path_checks(study: StudyPlan, store: StudyStore | StoreSnapshot) -> list[dict]:
     """Each cold-start check state against the same point reached by continuation."""
 
     def q(row):
@@ -171,7 +169,7 @@ def path_checks(study: Study, store: StudyStore | StoreSnapshot) -> list[dict]:
     return out
 
 
-def convergence(study: Study, store: StudyStore | StoreSnapshot) -> dict:
+def convergence(study: StudyPlan, store: StudyStore | StoreSnapshot) -> dict:
     rows = store.rows()
     if not rows:
         return {"n": 0, "max_fmax": float("nan"), "all_converged": False}

@@ -6,18 +6,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ...outputs import save_figure, write_text
-from ...studies.store import StoreSnapshot, StudyStore
-from .measure import TIP_PROMINENCE
-from .report import LATTICE_WIDTH
-from .study_fits import beta_sensitivity, convergence, fits, path_checks, series_table, tables
-
-if TYPE_CHECKING:  # a type only: the study imports this module
-    from .study import Study
+from ...scenes.crescent.measure import TIP_PROMINENCE
+from ...scenes.crescent.report import LATTICE_WIDTH
+from ..store import StoreSnapshot, StudyStore
+from .fits import beta_sensitivity, convergence, fits, path_checks, series_table, tables
+from .plan import StudyPlan
 
 
 def _style(mode):
@@ -34,7 +31,8 @@ PANELS = [
 ]
 
 
-def figures(study: Study, store: StudyStore | StoreSnapshot, fitted: dict, out: Path) -> list[str]:
+def figures(study: StudyPlan, store: StudyStore | StoreSnapshot, fitted: dict,
+            out: Path) -> list[str]:
     """Figs. 7-11 (log-log with fits, points that fail their measurement check
     crossed) and beta along every series, as PNGs in ``out``."""
     import matplotlib
@@ -103,7 +101,8 @@ def _panel(ax, store: StudyStore | StoreSnapshot, fitted: dict, sweeps: list, q:
     return choice
 
 
-def _beta_figure(plt, study: Study, store: StudyStore | StoreSnapshot, tag: str, out: Path) -> str:
+def _beta_figure(plt, study: StudyPlan, store: StudyStore | StoreSnapshot, tag: str,
+                 out: Path) -> str:
     """beta along every series, thickness and separation sweeps side by side."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
     for k, sw in enumerate(study.sweeps):
@@ -144,7 +143,7 @@ def _ci(f, paper=None) -> str:
     return s
 
 
-def _intro(study: Study, conv: dict, times: dict | None) -> list[str]:
+def _intro(study: StudyPlan, conv: dict, times: dict | None) -> list[str]:
     """The title, how converged the states are, how slopes are fitted, the wall time."""
     L = [f"# The {study.name} study: scaling of the crescent (paper Secs. IV.B-C)", ""]
     L += [
@@ -170,7 +169,7 @@ def _intro(study: Study, conv: dict, times: dict | None) -> list[str]:
     return L
 
 
-def _exponents(study: Study, store: StudyStore | StoreSnapshot, fitted: dict) -> list[str]:
+def _exponents(study: StudyPlan, store: StudyStore | StoreSnapshot, fitted: dict) -> list[str]:
     """Our exponents beside the paper's, every series."""
     L = ["## Exponents, ours beside the paper's", "",
           "| sweep | mode | beta range | width slope [95 % CI] | paper | "
@@ -191,7 +190,7 @@ def _exponents(study: Study, store: StudyStore | StoreSnapshot, fitted: dict) ->
     return L
 
 
-def _checked_slopes(study: Study, store: StudyStore | StoreSnapshot, chk: dict) -> list[str]:
+def _checked_slopes(study: StudyPlan, store: StudyStore | StoreSnapshot, chk: dict) -> list[str]:
     """The slopes on the points that pass every measurement check."""
     L: list[str] = []
     if chk.get("dropped"):
@@ -216,7 +215,7 @@ def _checked_slopes(study: Study, store: StudyStore | StoreSnapshot, chk: dict) 
     return L
 
 
-def _sensitivity(study: Study, store: StudyStore | StoreSnapshot) -> list[str]:
+def _sensitivity(study: StudyPlan, store: StudyStore | StoreSnapshot) -> list[str]:
     """How much a beta drift moves the width."""
     L: list[str] = []
     sens = beta_sensitivity(study, store)
@@ -289,7 +288,7 @@ def _points(store: StudyStore | StoreSnapshot) -> list[str]:
     return L
 
 
-def markdown(study: Study, store: StudyStore | StoreSnapshot, fitted: dict, chk: dict,
+def markdown(study: StudyPlan, store: StudyStore | StoreSnapshot, fitted: dict, chk: dict,
              checks: list[dict],
              times: dict | None, files: list[str], out: Path) -> str:
     """The report page (Markdown); ``chk``: ``fits(..., checked=True)``."""
@@ -318,7 +317,7 @@ def _choices(store: StudyStore | StoreSnapshot) -> list[str]:
     return list(rows[0].data["measurements"].get("crescent_radius", {})) if rows else []
 
 
-def write_report(study: Study, url: str, out: str | Path, times: dict | None = None) -> dict:
+def write_report(study: StudyPlan, url: str, out: str | Path, times: dict | None = None) -> dict:
     """Fits, figures, report.md and results.json in ``out``; returns the results."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
