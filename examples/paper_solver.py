@@ -43,8 +43,8 @@ from ase_sheet.scenes import CrescentScene, cold_relax, crescent, scene_of
 from ase_sheet.scenes.base import scene_class
 from ase_sheet.scenes.crescent import analyze, set_scene
 from ase_sheet.scenes.crescent.start import cone_guess
-from ase_sheet.studies.paper.study import SEPARATIONS, THICKNESSES
 from ase_sheet.studies.fit import loglog_fit
+from ase_sheet.studies.paper.study import SEPARATIONS, THICKNESSES
 
 FTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
 GTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)

@@ -33,9 +33,9 @@ import warnings
 
 import numpy as np
 
-from ase_sheet.studies.paper.study import crescent_series
 from ase_sheet.studies.chain import run_series
 from ase_sheet.studies.fit import loglog_fit
+from ase_sheet.studies.paper.study import crescent_series
 from ase_sheet.studies.store import StudyStore
 
 BETA = 2.743

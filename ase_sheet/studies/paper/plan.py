@@ -1,6 +1,7 @@
 """The paper's study as data: the amplitude rules, a crescent series, the sweeps and
-the plan of a whole study (which series, seeded from what).  :mod:`~ase_sheet.studies.paper.study` runs it,
-:mod:`~ase_sheet.studies.paper.fits` and :mod:`~ase_sheet.studies.paper.report` read it."""
+the plan of a whole study (which series, seeded from what).
+:mod:`~ase_sheet.studies.paper.study` runs it, :mod:`~ase_sheet.studies.paper.fits` and
+:mod:`~ase_sheet.studies.paper.report` read it."""
 
 from __future__ import annotations
 

@@ -6,8 +6,8 @@ continuation chains, relaxed from scratch).  Every sweep runs twice, ``rule``
 seeded from the seed; a sweep whose reference amplitude is not known (the small and
 large deformations) first solves it once at the reference point (series
 ``<sweep>/ref``) and both of its series start from that state.  ``run_study``
-submits each series as soon as its seed is stored.  The report (:mod:`~ase_sheet.studies.paper.report`)
-then fits, draws and compares.
+submits each series as soon as its seed is stored.  The report
+(:mod:`~ase_sheet.studies.paper.report`) then fits, draws and compares.
 """
 
 from __future__ import annotations
