@@ -17,6 +17,7 @@ from .mesh.lattice import Topology, same_sheet
 from .terms import (
     ExternalTerm,
     check_terms,
+    checked_couplings,
     coupling_matrix,
     external_energy_forces,
     stored_form,
@@ -110,6 +111,7 @@ class SheetCalculator(Calculator):
         self._rows = None
         self._extra: dict = {}  # energy split, node parts, term forces: not ASE properties
         self.terms: list[ExternalTerm] = []
+        self._patterns: dict = {}  # each coupling term's last pattern (checked_couplings)
         super().__init__(k=k, J=J, thickness=thickness, potentials=potentials,
                          rest_lengths=rest_lengths, **kwargs)
 
@@ -150,6 +152,7 @@ class SheetCalculator(Calculator):
             if self._topo is not None:
                 check_terms(terms, self._topo.n_nodes)
             self.terms = terms
+            self._patterns = {}
         p = self.parameters
         self._k = np.atleast_1d(np.asarray(p["k"], dtype=float))
         if p["J"] is None:
@@ -192,6 +195,7 @@ class SheetCalculator(Calculator):
             check_terms(self.terms, topo.n_nodes)
             self._bind_terms(topo)
             self._topo = topo
+            self._patterns = {}
             self._rows = None
         return topo
 
@@ -377,7 +381,7 @@ class SheetCalculator(Calculator):
                     raise TermError(f"term {t} ({type(term).__name__}) returned a "
                                     "non-finite Hessian")
                 if c is not None:
-                    couplings.append(c)
+                    couplings.append(checked_couplings(term, t, c, topo, self._patterns))
             data[pat.node_slots.ravel()] += blocks.ravel()
         hess = pat.matrix(data)
         if couplings:

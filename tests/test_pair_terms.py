@@ -18,7 +18,9 @@ from ase_sheet.terms import node_block_triplets
 
 class FacingContact(PairSpring):
     """A PairSpring that acts only in compression (closer than ``rest``): its Hessian
-    holds just the pairs in touch."""
+    holds just the pairs in touch, so it declares a changing pattern."""
+
+    changing_pattern = True
 
     def _stretch(self, pos):
         d, L, x = super()._stretch(pos)
@@ -114,3 +116,31 @@ def test_a_contact_whose_pattern_changes_is_analysed_again_only_then(monkeypatch
     assert refactor_at(sheet.positions.copy()) == 2  # pairs in touch: a new pattern
     assert refactor_at(sheet.positions.copy()) == 2  # the same pattern: recycled
     assert refactor_at(apart) == 2  # fewer entries: the analysis serves them
+
+
+def test_a_term_is_held_to_its_declarations():
+    """The controls: a contact whose pattern changes without saying so, and springs
+    between nodes that share no bond without saying so, are refused at the Hessian."""
+    from ase_sheet.terms import TermError
+
+    class Undeclared(FacingContact):
+        changing_pattern = False
+
+    class Near(PairSpring):
+        couples_distant = False
+
+    sheet, n, c = _stacked()
+    pairs = np.stack([np.arange(n), np.arange(n) + n], axis=1)
+    sheet.calc = SheetCalculator(k=1.0, J=1.0, potentials=[Undeclared(pairs, rest=0.8)])
+    sheet.calc.get_hessian(sheet)  # apart: no pair in touch, an empty pattern
+    sheet.positions[c + n, 2] = 0.5  # one pair in touch: a new pattern
+    with pytest.raises(TermError, match="declare changing_pattern = True"):
+        sheet.calc.get_hessian(sheet)
+    sheet, n, c = _stacked()
+    sheet.calc = SheetCalculator(k=1.0, J=1.0, potentials=[Near([[c, c + n]], rest=1.0)])
+    with pytest.raises(TermError, match="share no bond: declare couples_distant"):
+        sheet.calc.get_hessian(sheet)
+    bond = Topology.from_atoms(sheet).bonds[0]  # the control: a bond's two ends may be
+    sheet.calc = SheetCalculator(k=1.0, J=1.0, potentials=[Near([bond], rest=1.0)])
+    assert sheet.calc.get_hessian(sheet).shape == (6 * n, 6 * n)
+

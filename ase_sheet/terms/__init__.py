@@ -19,6 +19,7 @@ from .base import (
     ExternalTerm,
     check_packed,
     check_terms,
+    checked_couplings,
     coupling_matrix,
     external_energy_forces,
     node_block_triplets,
@@ -47,7 +48,8 @@ __all__ = [
     "PairSpring",
     "PlaneWall", "PointForce",
     "RepulsivePotential", "RimTraction",
-    "RingSupport", "SphereIndenter", "TermError", "check_packed", "check_terms", "coupling_matrix",
+    "RingSupport", "SphereIndenter", "TermError", "check_packed", "check_terms",
+    "checked_couplings", "coupling_matrix",
     "external_energy_forces", "node_block_triplets", "pack_array", "register_term",
     "stored_form", "term_from_dict", "unpack_array",
 ]

@@ -67,9 +67,17 @@ class ExternalTerm(ABC):
     calculator computes the term's net force on the sheet
     (``calc.get_term_forces()``); a term whose kernel already sums it may set
     ``provides_net_force = True`` and keep it in ``self.net_force`` (3,).
+
+    Two declarations say what its couplings may be (checked at every Hessian,
+    :func:`checked_couplings`): ``couples_distant`` for couplings between nodes that
+    share no bond (a tether between distant parts, a self-contact), ``changing_pattern``
+    for couplings that come and go with the state (a contact: Newton then analyses its
+    factorisation again when the pattern grows, and recycles it while it does not).
     """
 
     provides_net_force: bool = False
+    couples_distant: bool = False
+    changing_pattern: bool = False
 
     @abstractmethod
     def energy_forces(
@@ -218,6 +226,33 @@ def node_block_triplets(a: np.ndarray, b: np.ndarray, blocks: np.ndarray):
     rows = (3 * a[:, None, None] + c[None, :, None]) + 0 * c[None, None, :]
     cols = (3 * b[:, None, None] + c[None, None, :]) + 0 * c[None, :, None]
     return rows.ravel(), cols.ravel(), np.asarray(blocks, dtype=float).ravel()
+
+
+def checked_couplings(term: ExternalTerm, index: int, couplings, topology,
+                      seen: dict) -> tuple:
+    """``couplings`` (rows, cols, values) of term ``index`` if they keep its declarations,
+    else :class:`~ase_sheet.faults.TermError`: node pairs that share no bond of
+    ``topology`` only with ``couples_distant``, a pattern other than its last one's
+    (kept in ``seen``) only with ``changing_pattern``."""
+    rows = np.asarray(couplings[0], dtype=np.int64)
+    cols = np.asarray(couplings[1], dtype=np.int64)
+    name = f"term {index} ({type(term).__name__})"
+    if not term.couples_distant:
+        i, j = rows // 3, cols // 3
+        off = i != j
+        n = topology.n_nodes
+        keys = np.minimum(i[off], j[off]) * n + np.maximum(i[off], j[off])
+        bonds = topology.bonds[:, 0] * n + topology.bonds[:, 1]
+        if not np.isin(keys, bonds).all():
+            raise TermError(f"{name} couples nodes that share no bond: declare "
+                            "couples_distant = True on its class")
+    if not term.changing_pattern:
+        pattern = (len(rows), zlib.crc32(np.ascontiguousarray(rows).data),
+                   zlib.crc32(np.ascontiguousarray(cols).data))
+        if seen.setdefault(index, pattern) != pattern:
+            raise TermError(f"{name}'s Hessian couplings changed their pattern: declare "
+                            "changing_pattern = True on its class")
+    return couplings
 
 
 def check_terms(terms, n_nodes: int) -> None:

@@ -120,6 +120,8 @@ class PairSpring(ExternalTerm):
     nodes of each pair (:meth:`hessian_couplings`).  Its net force on the sheet is
     zero: it is internal."""
 
+    couples_distant = True  # any two nodes; the pairs are fixed, so is the pattern
+
     def __init__(self, pairs, rest, stiffness: float = 1.0):
         self._p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
         if len(self._p) == 0 or np.any(self._p < 0) or np.any(self._p[:, 0] == self._p[:, 1]):
