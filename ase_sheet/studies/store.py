@@ -120,16 +120,16 @@ class StudyStore:
         from ase.db import connect
 
         self.url = str(url)
-        check_store(self.url, create)
-        # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s for
-        # it), and ASE's lock file outlives a writer that is killed (SIGKILL of a study
-        # mid-write) and then blocks every later run forever.
-        if "://" in self.url:
+        if "://" in self.url:  # connect_server checks the server itself: one connection
             try:
                 self.db = connect_server(self.url)
             except ServerStoreError as exc:
                 raise StoreError(str(exc)) from None
         else:
+            check_store(self.url, create)
+            # No ASE lock file: SQLite locks the database itself (ASE waits up to 20 s
+            # for it), and ASE's lock file outlives a writer that is killed (SIGKILL of a
+            # study mid-write) and then blocks every later run forever.
             self.db = connect(self.url, use_lock_file=False)
 
     def label(self) -> dict | None:
