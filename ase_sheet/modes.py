@@ -40,8 +40,11 @@ RELATIVE_TOL = 1e-12
 #: below its lowest eigenvalue once iterated for over 400 s.
 ARPACK_MAXITER = 300
 
-#: Seconds the Lanczos run of one verdict may take (:func:`lowest_modes`).
-MODES_TIME_LIMIT = 120.0
+#: Seconds the Lanczos run of one verdict may take by default: none.  The restarts bound
+#: the work in solves already; a wall-clock limit would make a verdict depend on how
+#: fast and how loaded the host is (and cut a million-node sheet's short), so it is a
+#: caller's choice (``time_limit``).
+MODES_TIME_LIMIT: float | None = None
 
 
 class _Unresolved(RuntimeError):
@@ -130,16 +133,16 @@ def _factor(factorizer: Factorizer, A: sp.csr_matrix):
 
 def lowest_modes(atoms: Atoms, k: int = 4, tol: float | None = None,
                  order: np.ndarray | None = None,
-                 time_limit: float = MODES_TIME_LIMIT) -> Verdict:
+                 time_limit: float | None = MODES_TIME_LIMIT) -> Verdict:
     """The verdict on ``atoms`` (its SheetCalculator's exact Hessian) from its ``k``
     lowest eigenpairs in the constraints' reduced coordinates; ``tol`` (k): curvatures
     within it of zero (default :data:`RELATIVE_TOL` times the largest diagonal entry).
     Costs one factorisation of the reduced Hessian and a shift-invert Lanczos run (more
     factorisations at a saddle, to get below its lowest eigenvalue).  ``order``: a
     fill-reducing order of the reduced coordinates to reuse (SheetNewton's ``order``).
-    Lanczos is bounded (:data:`ARPACK_MAXITER` restarts, ``time_limit`` seconds): past
-    either the verdict is a saddle where the inertia shows one, else undetermined, and
-    its note says why."""
+    Lanczos is bounded (:data:`ARPACK_MAXITER` restarts, and ``time_limit`` seconds if
+    given): past either the verdict is a saddle where the inertia shows one, else
+    undetermined, and its note says why."""
     t0 = time.perf_counter()
     sheet_calculator(atoms, "lowest_modes")
     try:
@@ -217,7 +220,8 @@ ARPACK_TOL = 1e-12
 
 
 def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, order,
-                   W: np.ndarray | None = None, time_limit: float = MODES_TIME_LIMIT):
+                   W: np.ndarray | None = None,
+                   time_limit: float | None = MODES_TIME_LIMIT):
     """(index, the ``want`` lowest eigenvalues, their vectors) of ``A``: the index from
     the inertia of A + tol I (on the complement of W's free rigid motions,
     :func:`_index_beside`), then shifts down to below the lowest eigenvalue and
@@ -241,10 +245,10 @@ def _lowest_sparse(atoms: Atoms, P, A: sp.csr_matrix, tol: float, want: int, ord
             if negatives == 0:
                 break
             sigma *= 10.0
-        deadline = time.perf_counter() + time_limit
+        deadline = None if time_limit is None else time.perf_counter() + time_limit
 
         def solve(v):
-            if time.perf_counter() > deadline:
+            if deadline is not None and time.perf_counter() > deadline:
                 raise _Unresolved(f"Lanczos stopped after {time_limit:g} s (the time "
                                   "limit): no eigenvalues", index)
             return lu.solve(np.asarray(v, float).ravel())
