@@ -21,16 +21,17 @@ from .faults import SettingError
 BUILD_BYTES_PER_NODE = 2000
 
 #: The process itself (bytes): Python, NumPy, SciPy, ASE, numba compiling or loading the
-#: kernels, MKL; every estimate below adds to it.  A scene command on a small sheet peaks
-#: at 0.25 GiB with the kernels cached and 0.29 GiB compiling them
-#: (docs/guide/memory.md, ``benchmarks/memory_peaks.py``).
+#: kernels, MKL; every estimate below adds to it.  The ridge and d-cone commands (2,660
+#: and 2,089 nodes) peak at 0.25 GiB with the kernels cached and 0.29-0.30 GiB compiling
+#: them (docs/guide/memory_peaks.md, ``benchmarks/memory_peaks.py``).
 PROCESS_BYTES = 0.31 * 2**30
 
 #: What a Newton relaxation with SuperLU adds to the process at :data:`NEWTON_NODES`
 #: nodes: the mirror-symmetric crescent at side 120 peaked at 1.52 GiB in all (a sheet
 #: without symmetry needs up to twice as much); taken 10 % above that, since the paper
 #: study's workers (its largest sheets have more nodes than its reference scene) peaked
-#: above the estimate from it (1.46 GiB against 1.43, compiling); and the exponent of
+#: above the estimate from it in one run (1.46 GiB against 1.43, compiling; 1.40 in the
+#: run of docs/guide/memory_peaks.md); and the exponent of
 #: its growth with the node count (the factorisation's fill).
 NEWTON_PEAK = 1.1 * (1.52 * 2**30 - PROCESS_BYTES)
 NEWTON_NODES = 43_561

@@ -32,7 +32,8 @@ def test_a_pipe_into_head_keeps_the_result(tmp_path):
 
 def test_a_quiet_stream_stops_writing_once_the_reader_is_gone():
     r, w = os.pipe()
-    stream = QuietStream(os.fdopen(w, "w", buffering=1))
+    raw = os.fdopen(w, "w", buffering=1)
+    stream = QuietStream(raw)
     stream.write("one\n")
     assert os.read(r, 100) == b"one\n"
     os.close(r)
@@ -40,10 +41,14 @@ def test_a_quiet_stream_stops_writing_once_the_reader_is_gone():
     assert stream.reader_gone
     stream.write("three\n")
     stream.flush()
-    with pytest.raises(BrokenPipeError):  # the control: the same pipe, unwrapped
-        r2, w2 = os.pipe()
-        os.close(r2)
-        os.write(w2, b"x")
+    raw.close()  # the descriptor now points at /dev/null: closes quietly
+    r2, w2 = os.pipe()
+    os.close(r2)
+    try:
+        with pytest.raises(BrokenPipeError):  # the control: a closed pipe, unwrapped
+            os.write(w2, b"x")
+    finally:
+        os.close(w2)
 
 
 def test_a_path_taken_meanwhile_is_never_replaced(tmp_path):

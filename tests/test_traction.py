@@ -5,8 +5,9 @@ a^2) and B = A a^2.  On the lattice (spacing 1, a = 8, b = 24, T = 1e-3 k, linea
 regime) the measured stresses, binned by radius away from the rims, have the Lamé form:
 their trace constant (0.2 % here) and (sigma_tt - sigma_rr) r^2 constant (1.2 %); the
 radius they put the free rim at, sqrt(B/A), lies within the inner rim's zigzag; and
-sigma_rr at the outer rim's nodes is T (1 %).  The control: the same traction on both
-rims gives a uniform stress (B ~ 0), which the free-rim check refuses."""
+sigma_rr at the outer rim's nodes is T within 1.5 % (1.0 % here).  The control: the
+same traction on both rims gives a uniform stress (B ~ 0), which the free-rim check
+refuses."""
 
 import numpy as np
 import pytest
@@ -66,7 +67,7 @@ def test_an_outer_rim_traction_gives_lames_annulus():
     a_eff = np.sqrt(B.mean() / A.mean())
     assert inner_rim.min() <= a_eff <= inner_rim.max()  # the free rim where it is
     b_nodes = np.hypot(rest[load.nodes, 0], rest[load.nodes, 1]).mean()
-    assert A.mean() - B.mean() / b_nodes**2 == pytest.approx(T, rel=0.02)
+    assert A.mean() - B.mean() / b_nodes**2 == pytest.approx(T, rel=0.015)  # 1.0 % here
 
 
 def test_both_rims_pulled_is_not_an_annulus_with_a_free_rim():
